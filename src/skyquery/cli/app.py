@@ -11,8 +11,12 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-import click
 import typer
+
+try:  # typer >= 0.22 vendors click; older ones use the click package
+    from typer._click import exceptions as click_exc
+except ImportError:  # pragma: no cover
+    from click import exceptions as click_exc  # type: ignore[no-redef]
 
 from skyquery import __version__
 from skyquery.errors import SkyQueryError
@@ -65,12 +69,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = typer.main.get_command(app)
     try:
         command.main(args=args, prog_name="skyquery", standalone_mode=False)
-    except click.exceptions.Exit as e:
+    except typer.Exit as e:
         return _finish(int(e.exit_code or 0), argv)
-    except click.exceptions.UsageError as e:
+    except click_exc.UsageError as e:
         typer.echo(f"error: {e.format_message()}", err=True)
         return _finish(2, argv)
-    except click.exceptions.Abort:
+    except typer.Abort:
         typer.echo("error: aborted", err=True)
         return _finish(1, argv)
     except SkyQueryError as e:

@@ -143,7 +143,7 @@ class Telemetry:
         return cls(t=z, lon=z, lat=z, alt_m=z, yaw_deg=z, source=source)
 
     def __len__(self) -> int:
-        return int(len(self.t))
+        return len(self.t)
 
     def __getitem__(self, sel: npt.ArrayLike | slice) -> Telemetry:
         """Row selection by boolean mask, index array or slice."""

@@ -129,11 +129,13 @@ class Intrinsics:
             raise GeoError(
                 f"calibration file {p}: expected 'image_width' and 'image_height', found none"
             )
-        K = np.array(K, dtype=np.float64)
-        K[0, 2] += 0.5
-        K[1, 2] += 0.5
-        d = np.zeros(5) if dist is None else np.asarray(dist, dtype=np.float64).ravel()[:5]
-        return cls(int(w), int(h), K, d)
+        K_px: FloatArray = np.array(K, dtype=np.float64)
+        K_px[0, 2] += 0.5
+        K_px[1, 2] += 0.5
+        d: FloatArray = np.zeros(5, dtype=np.float64)
+        if dist is not None:
+            d = np.asarray(dist, dtype=np.float64).ravel()[:5]
+        return cls(int(w), int(h), K_px, d)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Intrinsics:
