@@ -71,9 +71,7 @@ class Intrinsics:
 
     def __post_init__(self) -> None:
         if int(self.width_px) <= 0 or int(self.height_px) <= 0:
-            raise GeoError(
-                f"image size must be positive, got {self.width_px}x{self.height_px} px"
-            )
+            raise GeoError(f"image size must be positive, got {self.width_px}x{self.height_px} px")
         K = np.asarray(self.K, dtype=np.float64)
         if K.shape != (3, 3) or not np.all(np.isfinite(K)):
             raise GeoError(f"camera matrix K must be a finite 3x3 matrix, got shape {K.shape}")
