@@ -58,3 +58,79 @@ class NotFoundError(SkyQueryError, KeyError):
 
 class RoutingError(SkyQueryError, ValueError):
     """A routing problem is invalid or an instance file is malformed."""
+
+
+class ProgramError(SkyQueryError):
+    """A fault in a DSL program, located at ``source_name:line:col``.
+
+    ``str()`` gives ``file:line:col: message``, then the source line and a caret under
+    column ``col``, then ``hint: ...`` when there is a hint. ``line``/``col`` are 1-based;
+    ``line == 0`` means the fault has no position (the caret lines are left out).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        source_name: str,
+        line: int,
+        col: int,
+        source_line: str = "",
+        hint: str | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.message = message
+        self.source_name = source_name
+        self.line = line
+        self.col = col
+        self.source_line = source_line
+        self.hint = hint
+
+    def __str__(self) -> str:
+        where = f"{self.source_name}:{self.line}:{self.col}" if self.line else self.source_name
+        parts = [f"{where}: {self.message}"]
+        if self.line:
+            text = self.source_line.rstrip("\r\n")
+            # Copy tabs so that the caret lines up however the terminal expands them.
+            pad = "".join("\t" if c == "\t" else " " for c in text[: max(self.col - 1, 0)])
+            parts += [f"  {text}", f"  {pad}^"]
+        if self.hint:
+            parts.append(f"hint: {self.hint}")
+        return "\n".join(parts)
+
+
+class ProgramSyntaxError(ProgramError, SyntaxError):
+    """A DSL program does not follow the grammar (bad token, unclosed paren, ...)."""
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        source_name: str,
+        line: int,
+        col: int,
+        source_line: str = "",
+        hint: str | None = None,
+    ) -> None:
+        super().__init__(
+            message,
+            source_name=source_name,
+            line=line,
+            col=col,
+            source_line=source_line,
+            hint=hint,
+        )
+        # Keep the builtin SyntaxError's fields meaningful for code that reads them.
+        self.msg = message
+        self.filename = source_name
+        self.lineno = line
+        self.offset = col
+        self.text = source_line
+
+
+class ProgramNameError(ProgramError, NameError):
+    """A DSL program uses a dataframe name that no earlier statement defines."""
+
+
+class TelemetryWarning(UserWarning):
+    """Part of a telemetry input was unusable and was skipped; the rest was read."""

@@ -36,6 +36,7 @@ app = typer.Typer(
 #: Command modules under ``skyquery.cli``; each defines ``register(app)``.
 COMMAND_MODULES: tuple[str, ...] = (
     "demo",
+    "check",
 )
 
 _state = {"debug": False}

@@ -1,0 +1,64 @@
+"""`skyquery check PROGRAM...` reports ok or the first located error (exit 2)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "programs"
+
+
+def test_check_paper_programs(cli) -> None:  # type: ignore[no-untyped-def]
+    """The three paper programs, in project order, check clean."""
+    code, out, err = cli(
+        "check", *(EXAMPLES / f"{n}.sky" for n in ("parking", "pedestrians", "hazards"))
+    )
+    assert (code, out, err) == (0, "ok: 21 statements in 3 programs\n", "")
+
+
+def test_check_singular_wording(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """One statement in one program is counted in the singular."""
+    p = tmp_path / "one.sky"
+    p.write_text("cars = ObjectDetection(Video, 'car_model')\n")
+    assert cli("check", p) == (0, "ok: 1 statement in 1 program\n", "")
+
+
+def test_check_name_error_in_wrong_order(cli) -> None:  # type: ignore[no-untyped-def]
+    """Without parking.sky first, `car_traj` is undefined: error with caret, exit 2."""
+    path = EXAMPLES / "pedestrians.sky"
+    code, out, err = cli("check", path)
+    assert code == 2
+    assert out == ""
+    assert err.split("\n") == [
+        f"error: {path}:5:23: expected a dataframe defined earlier in the project, "
+        "found undefined name 'car_traj'",
+        "  roads = Thin(ToMatrix(car_traj, func=CountSum))",
+        "                        ^",
+        "",
+    ]
+
+
+def test_check_syntax_error(cli, test_data: Path) -> None:  # type: ignore[no-untyped-def]
+    """An unclosed parenthesis is reported with its hint and exit 2."""
+    path = test_data / "program_unclosed_paren.sky"
+    code, _out, err = cli("check", path)
+    assert code == 2
+    assert err.split("\n")[0] == (
+        f"error: {path}:1:42: expected ')' or ',' after argument, found end of line"
+    )
+    assert err.split("\n")[3] == "hint: the '(' at 1:23 is never closed"
+
+
+def test_check_missing_file(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """A missing program file is a user error, exit 2."""
+    code, _out, err = cli("check", tmp_path / "nope.sky")
+    assert code == 2
+    assert err.startswith("error: expected a readable program file, found ")
+
+
+def test_check_help_has_example_and_planner_note(cli) -> None:  # type: ignore[no-untyped-def]
+    """--help shows an example and says that type checks arrive with the planner."""
+    code, out, _err = cli("check", "--help")
+    assert code == 0
+    assert "Example:" in out
+    assert "skyquery check parking.sky pedestrians.sky hazards.sky" in out
+    assert "arrive with the planner" in " ".join(out.split())
