@@ -37,6 +37,7 @@ app = typer.Typer(
 COMMAND_MODULES: tuple[str, ...] = (
     "demo",
     "check",
+    "telemetry",
 )
 
 _state = {"debug": False}
