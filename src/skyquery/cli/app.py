@@ -38,6 +38,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "demo",
     "check",
     "telemetry",
+    "ingest",
 )
 
 _state = {"debug": False}

@@ -1,0 +1,84 @@
+"""Fixtures for the store tests: a small real video, a flight, its telemetry, a catalog."""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import av
+import numpy as np
+import pytest
+
+from skyquery.flight.model import Flight, Telemetry
+from skyquery.geo.camera import Intrinsics
+from skyquery.geo.crs import Region
+from skyquery.store.catalog import Catalog
+
+START_T = 1700000000.0
+
+
+def _make_video(path: Path, n_frames: int = 20, fps: int = 10) -> Path:
+    with av.open(str(path), "w") as c:
+        s = c.add_stream("libx264", rate=fps)
+        s.width, s.height, s.pix_fmt = 64, 48, "yuv420p"
+        for i in range(n_frames):
+            img = np.full((48, 64, 3), 10 * i, dtype=np.uint8)
+            for p in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+    return path
+
+
+@pytest.fixture(scope="session")
+def video_2s(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real 64x48 H.264 video: 20 frames at 10 fps (2.0 s)."""
+    return _make_video(tmp_path_factory.mktemp("video") / "video.mp4")
+
+
+@pytest.fixture()
+def flight() -> Flight:
+    """The flight of tests/data/flightdir_basic."""
+    return Flight(
+        id="flightdir_basic",
+        drone="sim-1",
+        region=Region("demo", 8.68, 50.11),
+        camera=Intrinsics.from_fov(64, 48, 63.0),
+        start_t=START_T,
+        fps=10.0,
+    )
+
+
+@pytest.fixture()
+def telemetry() -> Telemetry:
+    """The telemetry of tests/data/flightdir_basic: 11 samples over 2 s heading north."""
+    k = np.arange(11, dtype=np.float64)
+    return Telemetry.from_columns(
+        t=START_T + 0.2 * k,
+        lon=np.full(11, 8.68),
+        lat=50.11 + 0.0001 * k,
+        alt_m=np.full(11, 60.0),
+        yaw_deg=9.0 * k,
+        source="telemetry.csv",
+    )
+
+
+@pytest.fixture()
+def cat() -> Iterator[Catalog]:
+    """An in-memory catalog."""
+    with Catalog.open(":memory:") as c:
+        yield c
+
+
+@pytest.fixture()
+def flight_dir(tmp_path: Path, test_data: Path, video_2s: Path) -> Callable[[str], Path]:
+    """Make a copy of tests/data/flightdir_basic (with the 2 s video) under ``tmp_path/name``."""
+
+    def make(name: str = "flight") -> Path:
+        d = tmp_path / name
+        shutil.copytree(test_data / "flightdir_basic", d)
+        shutil.copyfile(video_2s, d / "video.mp4")
+        return d
+
+    return make
