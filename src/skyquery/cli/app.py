@@ -39,6 +39,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "check",
     "telemetry",
     "ingest",
+    "simulate",
 )
 
 _state = {"debug": False}

@@ -1,0 +1,394 @@
+"""The nadir camera renderer: basemap warp, object sprites with shadows, sensor effects, H.264.
+
+Per frame, the renderer
+
+1. picks the basemap pyramid level whose resolution is just finer than the camera's
+   ground sample distance, and keeps a stitched mosaic of the tiles under the footprint
+   (plus a one-tile margin, so that it is rebuilt only every few seconds of flight);
+2. warps the mosaic into the image with one ``cv2.warpPerspective`` through the flat-ground
+   homography ``H_world_to_img`` of :class:`skyquery.geo.camera.Camera`;
+3. draws each visible object as an oriented sprite (a car body with windows, a pedestrian's
+   shoulders and head) over its shadow, cast in :data:`skyquery.sim.world.SHADOW_DIR_M`;
+4. applies sensor effects: a slowly drifting exposure gain, a slight Gaussian blur (lens and
+   demosaicing softness) and additive noise from a precomputed bank (drawing 6 M Gaussian
+   samples per frame would cost more than everything else together).
+
+:class:`VideoWriter` encodes frames as H.264 (libx264, yuv420p, so any player opens it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+
+import av
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from skyquery.errors import ParamError
+from skyquery.geo.camera import Camera, Intrinsics, Pose
+from skyquery.sim.objects import CLASS_ID, ObjectStates
+from skyquery.sim.world import SHADOW_DIR_M, World
+
+Image = npt.NDArray[np.uint8]
+FloatArray = npt.NDArray[np.float64]
+
+#: The paper's camera: 1080p video with a 63 degree horizontal field of view.
+PAPER_WIDTH_PX, PAPER_HEIGHT_PX, PAPER_FOV_X_DEG = 1920, 1080, 63.0
+
+
+def paper_camera(scale: float = 1.0) -> Intrinsics:
+    """The paper's 1920 x 1080, 63 degree camera, optionally scaled (e.g. 1/6 for tests)."""
+    cam = Intrinsics.from_fov(PAPER_WIDTH_PX, PAPER_HEIGHT_PX, PAPER_FOV_X_DEG)
+    return cam if scale == 1.0 else cam.scaled(scale)
+
+
+@dataclass(frozen=True)
+class RenderParams:
+    """Sensor effects of the simulated camera.
+
+    Parameters
+    ----------
+    seed : int
+        Seeds the noise bank and the exposure drift's phase.
+    noise_sigma_dn : float
+        Standard deviation of additive noise in 8-bit digital numbers (2-3 DN is typical
+        of a small-sensor camera in daylight after the in-camera denoiser).
+    blur_sigma_px : float
+        Gaussian blur; 0.5-0.8 px models lens and demosaicing softness at 1080p.
+    gain_drift : float
+        Amplitude of the exposure drift as a fraction (auto-exposure hunting and passing
+        clouds, a few per cent).
+    gain_period_s : float
+        Period of that drift.
+    effects : bool
+        False renders the clean geometric image (for tests of geometry).
+    shadows : bool
+        Draw object shadows.
+    """
+
+    seed: int = 0
+    noise_sigma_dn: float = 2.5
+    blur_sigma_px: float = 0.6
+    gain_drift: float = 0.05
+    gain_period_s: float = 75.0
+    effects: bool = True
+    shadows: bool = True
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.noise_sigma_dn <= 30.0):
+            raise ParamError(f"noise_sigma_dn must be in [0, 30], got {self.noise_sigma_dn!r}")
+        if not (0.0 <= self.blur_sigma_px <= 5.0):
+            raise ParamError(f"blur_sigma_px must be in [0, 5], got {self.blur_sigma_px!r}")
+        if not (0.0 <= self.gain_drift < 0.5):
+            raise ParamError(f"gain_drift must be in [0, 0.5), got {self.gain_drift!r}")
+        if not self.gain_period_s > 0:
+            raise ParamError(f"gain_period_s must be > 0, got {self.gain_period_s!r}")
+
+
+_A_IDX_TO_CONT = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [0.0, 0.0, 1.0]])
+_B_CONT_TO_IDX = np.array([[1.0, 0.0, -0.5], [0.0, 1.0, -0.5], [0.0, 0.0, 1.0]])
+_NOISE_BANK = 3
+_NOISE_PAD = 48
+
+
+class Renderer:
+    """Renders nadir frames of a :class:`~skyquery.sim.world.World`.
+
+    Parameters
+    ----------
+    world : World
+        The world to look at.
+    intrinsics : Intrinsics
+        An ideal (distortion-free) camera; :func:`paper_camera` by default.
+    params : RenderParams
+        Sensor effects.
+
+    Examples
+    --------
+    >>> from skyquery.sim.world import WorldParams
+    >>> r = Renderer(World(WorldParams(seed=1)), paper_camera(1 / 6))
+    >>> r.render(Pose(0.0, 0.0, 60.0, 0.0)).shape
+    (180, 320, 3)
+    """
+
+    def __init__(
+        self,
+        world: World,
+        intrinsics: Intrinsics | None = None,
+        params: RenderParams | None = None,
+    ) -> None:
+        self.world = world
+        self.intrinsics = intrinsics or paper_camera()
+        self.params = params or RenderParams()
+        if self.intrinsics.has_distortion:
+            raise ParamError(
+                "the renderer draws an ideal pinhole image, got a camera with distortion "
+                f"{self.intrinsics.dist.tolist()}"
+            )
+        self._mosaic: Image | None = None
+        self._mosaic_key: tuple[int, int, int, int, int] = (-1, 0, 0, -1, -1)
+        w, h = self.intrinsics.width_px, self.intrinsics.height_px
+        self._out = np.empty((h, w, 3), dtype=np.uint8)
+        self._noise: list[tuple[Image, Image]] = []
+        if self.params.effects and self.params.noise_sigma_dn > 0:
+            rng = np.random.default_rng([self.params.seed, 17])
+            for _ in range(_NOISE_BANK):
+                n = rng.normal(0.0, self.params.noise_sigma_dn, (h + _NOISE_PAD, w + _NOISE_PAD, 3))
+                n = np.rint(n)
+                self._noise.append(
+                    (
+                        np.clip(n, 0, 255).astype(np.uint8),
+                        np.clip(-n, 0, 255).astype(np.uint8),
+                    )
+                )
+        self._phase = float(np.random.default_rng([self.params.seed, 18]).uniform(0, 2 * np.pi))
+
+    # ----- geometry -------------------------------------------------------------------
+    def camera(self, pose: Pose) -> Camera:
+        """The camera at a pose."""
+        return Camera(self.intrinsics, pose)
+
+    def level_for(self, camera: Camera) -> int:
+        """The coarsest pyramid level that is still at least as fine as the image's GSD."""
+        gsd = camera.ground_sample_distance_m()
+        ratio = gsd / self.world.params.resolution_m
+        return int(min(max(math.floor(math.log2(ratio)) if ratio >= 1.0 else 0, 0), 6))
+
+    def _mosaic_for(self, camera: Camera, level: int) -> tuple[Image, int, int]:
+        fp = camera.footprint(samples_per_side=2)
+        i0, j0, i1, j1 = self.world.tile_range(level, fp.bounds)
+        k = self._mosaic_key
+        if not (k[0] == level and k[1] <= i0 and k[2] <= j0 and i1 <= k[3] and j1 <= k[4]):
+            i0, j0, i1, j1 = i0 - 1, j0 - 1, i1 + 1, j1 + 1
+            self._mosaic = self.world.window(level, i0, j0, i1, j1)
+            self._mosaic_key = (level, i0, j0, i1, j1)
+        if self._mosaic is None:  # pragma: no cover - set just above
+            raise RuntimeError("mosaic was not built")
+        return self._mosaic, self._mosaic_key[1], self._mosaic_key[2]
+
+    # ----- rendering ------------------------------------------------------------------
+    def render(
+        self,
+        pose: Pose,
+        objects: ObjectStates | None = None,
+        t_s: float = 0.0,
+        frame_idx: int = 0,
+    ) -> Image:
+        """Render one RGB frame (H, W, 3) uint8 at a pose.
+
+        The returned array is a buffer that the next call overwrites; copy it to keep it.
+        """
+        cam = self.camera(pose)
+        level = self.level_for(cam)
+        mosaic, i0, j0 = self._mosaic_for(cam, level)
+        t = self.world.params.tile_px
+        T_mosaic = np.array([[1.0, 0.0, -i0 * t], [0.0, 1.0, -j0 * t], [0.0, 0.0, 1.0]])
+        H_w2m = T_mosaic @ self.world.H_world_to_level_px(level)
+        M = _B_CONT_TO_IDX @ H_w2m @ cam.H_img_to_world() @ _A_IDX_TO_CONT
+        w, h = self.intrinsics.width_px, self.intrinsics.height_px
+        cv2.warpPerspective(
+            mosaic,
+            M,
+            (w, h),
+            dst=self._out,
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        img = self._out
+        if objects is not None and len(objects):
+            self._draw_objects(img, cam, objects)
+        if self.params.effects:
+            self._sensor(img, t_s, frame_idx)
+        return img
+
+    def _draw_objects(self, img: Image, cam: Camera, obj: ObjectStates) -> None:
+        H = cam.H_world_to_img()
+        # Cull to the objects near the image first (a shadow reaches a few metres out).
+        near = _project(H, np.column_stack([obj.x_m, obj.y_m]))
+        W0, H0 = img.shape[1], img.shape[0]
+        pad = 8.0 / max(cam.ground_sample_distance_m(), 1e-6)
+        keep = (near[:, 0] > -pad) & (near[:, 0] < W0 + pad)
+        keep &= (near[:, 1] > -pad) & (near[:, 1] < H0 + pad)
+        if not keep.any():
+            return
+        obj = obj.select(keep)
+        corners = obj.corners_m()  # (N, 4, 2)
+        n = len(obj)
+        if self.params.shadows:
+            sx, sy = SHADOW_DIR_M
+            off = np.stack([obj.height_m * sx, obj.height_m * sy], axis=-1)[:, None, :]
+            shadow = np.concatenate([corners, corners + off], axis=1)  # (N, 8, 2)
+            shadow_px = _project(H, shadow.reshape(-1, 2)).reshape(n, 8, 2)
+            self._shade(img, shadow_px)
+        corners_px = _project(H, corners.reshape(-1, 2)).reshape(n, 4, 2)
+        W, Hh = img.shape[1], img.shape[0]
+        lo = corners_px.min(axis=1)
+        hi = corners_px.max(axis=1)
+        vis = (hi[:, 0] > 0) & (lo[:, 0] < W) & (hi[:, 1] > 0) & (lo[:, 1] < Hh)
+        for k in np.flatnonzero(vis):
+            colour = tuple(int(c) for c in obj.rgb[k])
+            q = corners_px[k]
+            if obj.cls[k] == CLASS_ID["car"]:
+                _fill(img, q, colour)
+                # Windscreen and rear window: dark glass bands at 55-75 % and 15-25 % of
+                # the length from the rear.
+                rear, front = (q[3] + q[2]) / 2, (q[0] + q[1]) / 2
+                axis = front - rear
+                side_l, side_r = q[3] - rear, q[2] - rear
+                for a0, a1, shade in ((0.55, 0.75, 40), (0.12, 0.24, 55)):
+                    band = np.array(
+                        [
+                            rear + axis * a1 + side_l * 0.85,
+                            rear + axis * a1 + side_r * 0.85,
+                            rear + axis * a0 + side_r * 0.85,
+                            rear + axis * a0 + side_l * 0.85,
+                        ]
+                    )
+                    _fill(img, band, (shade, shade + 4, shade + 10))
+            else:
+                c = q.mean(axis=0)
+                r_px = float(np.linalg.norm(q[0] - q[2])) / 2
+                ellipse_axes = (max(r_px * 0.9, 1.0), max(r_px * 0.45, 1.0))
+                ang = math.degrees(math.atan2(q[0][1] - q[3][1], q[0][0] - q[3][0])) + 90.0
+                cv2.ellipse(
+                    img,
+                    (round(c[0] * 16 - 8), round(c[1] * 16 - 8)),
+                    (round(ellipse_axes[0] * 16), round(ellipse_axes[1] * 16)),
+                    ang,
+                    0,
+                    360,
+                    colour,
+                    -1,
+                    cv2.LINE_AA,
+                    4,
+                )
+                cv2.circle(
+                    img,
+                    (round(c[0] * 16 - 8), round(c[1] * 16 - 8)),
+                    round(max(r_px * 0.4, 1.0) * 16),
+                    (40, 30, 25),
+                    -1,
+                    cv2.LINE_AA,
+                    4,
+                )
+
+    def _shade(self, img: Image, shadow_px: FloatArray) -> None:
+        """Darken each object's shadow hull (the hull of its footprint and its cast copy).
+
+        Each shadow is blended in its own small bounding box, so the cost follows the
+        shadows' area, not the image's.
+        """
+        W, Hh = img.shape[1], img.shape[0]
+        for poly in shadow_px:
+            x0, y0 = (int(v) for v in np.floor(poly.min(axis=0)))
+            x1, y1 = (int(v) + 2 for v in np.ceil(poly.max(axis=0)))
+            x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, W), min(y1, Hh)
+            if x0 >= x1 or y0 >= y1:
+                continue
+            mask = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
+            hull = cv2.convexHull(np.round((poly - [x0 + 0.5, y0 + 0.5]) * 16).astype(np.int32))
+            cv2.fillConvexPoly(mask, hull, 255, cv2.LINE_AA, 4)
+            roi = img[y0:y1, x0:x1]
+            # Shadow factor 0.5: direct sun is blocked, the sky light remains.
+            f = 1.0 - mask.astype(np.float32) * np.float32(0.5 / 255.0)
+            roi[:] = (roi * f[..., None]).astype(np.uint8)
+
+    def _sensor(self, img: Image, t_s: float, frame_idx: int) -> None:
+        p = self.params
+        gain = 1.0 + p.gain_drift * math.sin(2 * math.pi * t_s / p.gain_period_s + self._phase)
+        if gain != 1.0:
+            cv2.convertScaleAbs(img, dst=img, alpha=gain, beta=0.0)
+        if p.blur_sigma_px > 0:
+            cv2.GaussianBlur(img, (3, 3), p.blur_sigma_px, dst=img)
+        if self._noise:
+            rng = np.random.default_rng([p.seed, 19, frame_idx])
+            b = int(rng.integers(len(self._noise)))
+            dy, dx = (int(v) for v in rng.integers(0, _NOISE_PAD, size=2))
+            h, w = img.shape[:2]
+            pos, neg = self._noise[b]
+            cv2.add(img, pos[dy : dy + h, dx : dx + w], dst=img)
+            cv2.subtract(img, neg[dy : dy + h, dx : dx + w], dst=img)
+
+
+def _project(H: FloatArray, xy: FloatArray) -> FloatArray:
+    p = np.column_stack([xy, np.ones(len(xy))]) @ H.T
+    return np.asarray(p[:, :2] / p[:, 2:3], dtype=np.float64)
+
+
+def _fill(img: Image, poly_px: FloatArray, colour: tuple[int, ...]) -> None:
+    pts = np.round((poly_px - 0.5) * 16).astype(np.int32)
+    cv2.fillConvexPoly(img, pts, colour, cv2.LINE_AA, 4)
+
+
+def object_boxes_px(cam: Camera, obj: ObjectStates) -> FloatArray:
+    """Axis-aligned pixel boxes ``(N, 4)`` as ``x0, y0, x1, y1`` of the objects' footprints."""
+    if not len(obj):
+        return np.zeros((0, 4), dtype=np.float64)
+    corners = obj.corners_m().reshape(-1, 2)
+    px = _project(cam.H_world_to_img(), corners).reshape(len(obj), 4, 2)
+    return np.concatenate([px.min(axis=1), px.max(axis=1)], axis=1)
+
+
+class VideoWriter:
+    """Encode RGB frames to H.264 (libx264, yuv420p) with PyAV.
+
+    Parameters
+    ----------
+    path : path
+        The ``.mp4`` to write.
+    width, height : int
+        Frame size (even numbers, as yuv420p needs).
+    fps : float
+        Frame rate.
+    crf : int
+        x264 quality (lower is better; 23 is x264's default).
+    preset : str
+        x264 speed preset; ``veryfast`` keeps encoding near real time on two cores.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        width: int,
+        height: int,
+        fps: float,
+        crf: int = 23,
+        preset: str = "veryfast",
+    ) -> None:
+        if width % 2 or height % 2:
+            raise ParamError(f"H.264 yuv420p needs an even frame size, got {width}x{height}")
+        from fractions import Fraction
+
+        self._c = av.open(str(path), "w")
+        rate = Fraction(fps).limit_denominator(1001)
+        self._s = self._c.add_stream("libx264", rate=rate)
+        self._s.width, self._s.height = width, height
+        self._s.pix_fmt = "yuv420p"
+        self._s.options = {"crf": str(crf), "preset": preset}
+
+    def write(self, rgb: Image) -> None:
+        """Encode one frame."""
+        frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+        for pkt in self._s.encode(frame):
+            self._c.mux(pkt)
+
+    def close(self) -> None:
+        """Flush the encoder and close the file."""
+        for pkt in self._s.encode():
+            self._c.mux(pkt)
+        self._c.close()
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()

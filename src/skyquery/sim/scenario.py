@@ -1,0 +1,337 @@
+"""A scenario: one drone flies a route over a world and writes a complete flight directory.
+
+Output (``out_dir``)::
+
+    flight.json              skyquery.flight.model.Flight.to_dict()
+    video.mp4                H.264 (libx264, yuv420p); absent in fast mode
+    telemetry.csv            t,lon,lat,alt_m,yaw_deg,speed_mps,battery_pct (noisy, 10 Hz)
+    groundtruth/poses.csv    frame_idx,t,x_m,y_m,h_m,yaw_rad,pitch_rad,roll_rad (true)
+    groundtruth/footprints.csv  frame_idx, then the image corners on the ground (x0_m..y3_m)
+    groundtruth/objects.csv  frame_idx,object_id,cls,x_m,y_m,heading_rad,length_m,width_m,
+                             x0_px,y0_px,x1_px,y1_px (every object seen, box clipped to the image)
+    groundtruth/world/       spots.csv, lots.csv, parked_intervals.csv, jaywalks.csv,
+                             cycle_lane_stops.csv (the events the applications must find)
+
+Telemetry and ground truth are written with fixed number formats from seeded draws, so the
+same seed gives the same bytes. The video is not compared byte for byte (x264 threads).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from skyquery.errors import ParamError
+from skyquery.flight.model import Flight, Telemetry
+from skyquery.geo.camera import Camera, Pose
+from skyquery.sim.agents import Agents, AgentsParams
+from skyquery.sim.drone import DroneParams, Route, Trajectory, simulate_telemetry
+from skyquery.sim.objects import CLASSES
+from skyquery.sim.render import Renderer, RenderParams, VideoWriter, object_boxes_px, paper_camera
+from skyquery.sim.world import World
+
+FloatArray = npt.NDArray[np.float64]
+
+#: 2024-05-14 14:00 UTC (09:00 in Ohio): a weekday morning, lots filling up.
+DEFAULT_START_T = 1715695200.0
+
+
+@dataclass(frozen=True)
+class ScenarioParams:
+    """One flight's settings.
+
+    Parameters
+    ----------
+    seed : int
+        Seeds the sensors, agents and camera effects (the world has its own seed).
+    minutes : float
+        Flight duration.
+    start_t : float
+        Unix time of frame 0.
+    fps : float
+        Video frame rate (30, as consumer drones record 1080p).
+    render : bool
+        False is the fast mode: no video, but poses, footprints and all ground truth.
+    camera_scale : float
+        Scales the paper's 1920 x 1080 camera (e.g. 1/6 for quick tests).
+    flight_id, drone_name : str
+        Written to flight.json.
+    drone, agents, render_params : params
+        The drone, its agents and its camera's sensor effects.
+    """
+
+    seed: int = 0
+    minutes: float = 2.0
+    start_t: float = DEFAULT_START_T
+    fps: float = 30.0
+    render: bool = True
+    camera_scale: float = 1.0
+    flight_id: str = "sim-0001"
+    drone_name: str = "sim-drone-1"
+    drone: DroneParams = field(default_factory=DroneParams)
+    agents: AgentsParams | None = None
+    render_params: RenderParams | None = None
+    crf: int = 23
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.minutes <= 24 * 60):
+            raise ParamError(f"scenario minutes must be in (0, 1440], got {self.minutes!r}")
+        if not (1.0 <= self.fps <= 120.0):
+            raise ParamError(f"scenario fps must be in [1, 120], got {self.fps!r}")
+        if not (0.05 <= self.camera_scale <= 2.0):
+            raise ParamError(f"camera_scale must be in [0.05, 2], got {self.camera_scale!r}")
+        if not math.isfinite(self.start_t):
+            raise ParamError(f"scenario start_t must be finite, got {self.start_t!r}")
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """What a scenario run wrote."""
+
+    out_dir: Path
+    n_frames: int
+    n_object_rows: int
+    telemetry: Telemetry
+
+
+def run_flight(
+    world: World,
+    route: Route,
+    params: ScenarioParams,
+    out_dir: str | Path,
+    on_frame: Callable[[int, int], None] | None = None,
+) -> FlightResult:
+    """Fly ``route`` over ``world`` and write the flight directory ``out_dir``.
+
+    Parameters
+    ----------
+    world : World
+        The world.
+    route : Route
+        Waypoints in the world's local metres.
+    params : ScenarioParams
+        Duration, seeds, fast mode, camera.
+    out_dir : path
+        Created (with parents); existing files in it are overwritten.
+    on_frame : callable, optional
+        Called as ``on_frame(done, total)`` after each frame (for progress bars).
+
+    Returns
+    -------
+    FlightResult
+    """
+    out = Path(out_dir)
+    gt = out / "groundtruth"
+    (gt / "world").mkdir(parents=True, exist_ok=True)
+    duration_s = params.minutes * 60.0
+    traj = Trajectory(route, params.drone)
+    tel, _ = simulate_telemetry(
+        traj, world.region, duration_s, params.start_t, params.seed, source=str(out)
+    )
+    intr = paper_camera(params.camera_scale)
+    flight = Flight(
+        id=params.flight_id,
+        drone=params.drone_name,
+        region=world.region,
+        camera=intr,
+        start_t=params.start_t,
+        fps=params.fps,
+        extra={"simulator": {"world_seed": world.params.seed, "seed": params.seed}},
+    )
+    (out / "flight.json").write_text(
+        json.dumps(flight.to_dict(), indent=2, sort_keys=True) + "\n", encoding="utf-8"
+    )
+    write_telemetry_csv(tel, out / "telemetry.csv")
+
+    n_frames = math.floor(duration_s * params.fps + 1e-9)
+    t_rel = np.arange(n_frames, dtype=np.float64) / params.fps
+    truth = traj.sample(t_rel)
+    t_abs = params.start_t + t_rel
+    _write_csv(
+        gt / "poses.csv",
+        "frame_idx,t,x_m,y_m,h_m,yaw_rad,pitch_rad,roll_rad",
+        [
+            np.arange(n_frames),
+            t_abs,
+            truth.x_m,
+            truth.y_m,
+            truth.h_m,
+            truth.yaw_rad,
+            np.zeros(n_frames),
+            np.zeros(n_frames),
+        ],
+        ["%d", "%.6f", "%.4f", "%.4f", "%.4f", "%.6f", "%.6f", "%.6f"],
+    )
+    agents = Agents(
+        world.plan,
+        params.agents or AgentsParams(seed=params.seed),
+        params.start_t,
+        duration_s + 1.0,
+    )
+    _write_world_truth(world, agents, gt / "world")
+
+    renderer = (
+        Renderer(world, intr, params.render_params or RenderParams(seed=params.seed))
+        if params.render
+        else None
+    )
+    writer = (
+        VideoWriter(out / "video.mp4", intr.width_px, intr.height_px, params.fps, crf=params.crf)
+        if renderer is not None
+        else None
+    )
+    corners = np.empty((n_frames, 8))
+    rows: list[FloatArray] = []
+    W, H = float(intr.width_px), float(intr.height_px)
+    border = np.array([[0.0, 0.0], [W, 0.0], [W, H], [0.0, H]])
+    try:
+        for k in range(n_frames):
+            pose = Pose(
+                float(truth.x_m[k]),
+                float(truth.y_m[k]),
+                float(truth.h_m[k]),
+                float(truth.yaw_rad[k]),
+            )
+            cam = Camera(intr, pose)
+            fp = cam.pixel_to_ground(border)
+            corners[k] = fp.ravel()
+            objs = agents.states(float(t_abs[k]))
+            # Cull by the footprint's bounding box (plus a car length) before projecting.
+            m = (
+                (objs.x_m > fp[:, 0].min() - 5)
+                & (objs.x_m < fp[:, 0].max() + 5)
+                & (objs.y_m > fp[:, 1].min() - 5)
+                & (objs.y_m < fp[:, 1].max() + 5)
+            )
+            objs = objs.select(m)
+            boxes = object_boxes_px(cam, objs)
+            seen = (boxes[:, 2] > 0) & (boxes[:, 0] < W) & (boxes[:, 3] > 0) & (boxes[:, 1] < H)
+            if seen.any():
+                o = objs.select(seen)
+                b = boxes[seen]
+                b = np.column_stack(
+                    [
+                        np.clip(b[:, 0], 0, W),
+                        np.clip(b[:, 1], 0, H),
+                        np.clip(b[:, 2], 0, W),
+                        np.clip(b[:, 3], 0, H),
+                    ]
+                )
+                rows.append(
+                    np.column_stack(
+                        [
+                            np.full(len(o), k),
+                            o.object_id,
+                            o.cls,
+                            o.x_m,
+                            o.y_m,
+                            o.heading_rad,
+                            o.length_m,
+                            o.width_m,
+                            b,
+                        ]
+                    )
+                )
+            if renderer is not None and writer is not None:
+                writer.write(renderer.render(pose, objs, float(t_rel[k]), k))
+            if on_frame is not None:
+                on_frame(k + 1, n_frames)
+    finally:
+        if writer is not None:
+            writer.close()
+    _write_csv(
+        gt / "footprints.csv",
+        "frame_idx," + ",".join(f"x{i}_m,y{i}_m" for i in range(4)),
+        [np.arange(n_frames), *corners.T],
+        ["%d"] + ["%.4f"] * 8,
+    )
+    obj = np.vstack(rows) if rows else np.zeros((0, 12))
+    _write_objects(gt / "objects.csv", obj)
+    return FlightResult(out, n_frames, len(obj), tel)
+
+
+def write_telemetry_csv(tel: Telemetry, path: Path) -> None:
+    """``t,lon,lat,alt_m,yaw_deg`` then the extras, with fixed formats (byte-stable)."""
+    names = sorted(tel.extra)
+    _write_csv(
+        path,
+        ",".join(["t", "lon", "lat", "alt_m", "yaw_deg", *names]),
+        [tel.t, tel.lon, tel.lat, tel.alt_m, tel.yaw_deg, *(tel.extra[n] for n in names)],
+        ["%.3f", "%.9f", "%.9f", "%.3f", "%.3f"] + ["%.3f"] * len(names),
+    )
+
+
+def _write_csv(path: Path, header: str, cols: list[npt.ArrayLike], fmt: list[str]) -> None:
+    data = np.column_stack([np.asarray(c, dtype=np.float64) for c in cols]) if cols else None
+    with open(path, "w", encoding="utf-8", newline="\n") as f:
+        f.write(header + "\n")
+        if data is not None and len(data):
+            np.savetxt(f, data, fmt=fmt, delimiter=",")
+
+
+def _write_objects(path: Path, obj: FloatArray) -> None:
+    cls_names = np.asarray(CLASSES)[obj[:, 2].astype(np.int64)] if len(obj) else np.zeros(0, str)
+    with open(path, "w", encoding="utf-8", newline="\n") as f:
+        f.write(
+            "frame_idx,object_id,cls,x_m,y_m,heading_rad,length_m,width_m,x0_px,y0_px,x1_px,y1_px\n"
+        )
+        fmt = (
+            "%d,%d,%s,"
+            + ",".join(["%.4f", "%.4f", "%.6f", "%.3f", "%.3f"])
+            + ","
+            + ",".join(["%.2f"] * 4)
+        )
+        for r, c in zip(obj, cls_names, strict=True):
+            f.write(fmt % (int(r[0]), int(r[1]), c, *r[3:]) + "\n")
+
+
+def _write_world_truth(world: World, agents: Agents, d: Path) -> None:
+    pl = world.plan
+    with open(d / "spots.csv", "w", encoding="utf-8", newline="\n") as f:
+        f.write("spot_id,lot_id,road_id,kind,heading_rad,wkt\n")
+        for i, g in enumerate(pl.spots):
+            lot = pl.spot_lot[i]
+            kind = pl.lot_kind[lot] if lot >= 0 else "kerb"
+            f.write(f'{i},{lot},{pl.spot_road[i]},{kind},{pl.spot_heading_rad[i]:.6f},"{g.wkt}"\n')
+    with open(d / "lots.csv", "w", encoding="utf-8", newline="\n") as f:
+        f.write("lot_id,kind,sale_start_t,wkt\n")
+        for i, g in enumerate(pl.lots):
+            sale = agents.sales.get(i)
+            f.write(f'{i},{pl.lot_kind[i]},{"" if sale is None else f"{sale:.3f}"},"{g.wkt}"\n')
+    pk = agents.parked
+    _write_csv(
+        d / "parked_intervals.csv",
+        "object_id,spot_id,t_start,t_end",
+        [pk.object_id, pk.spot_id, pk.t_start, pk.t_end],
+        ["%d", "%d", "%.3f", "%.3f"],
+    )
+    cr = agents.crossings
+    j = cr.jaywalk
+    _write_csv(
+        d / "jaywalks.csv",
+        "object_id,road_id,x0_m,y0_m,x1_m,y1_m,t_start,t_end",
+        [
+            cr.object_id[j],
+            cr.road_id[j],
+            cr.x0_m[j],
+            cr.y0_m[j],
+            cr.x1_m[j],
+            cr.y1_m[j],
+            cr.t_start[j],
+            cr.t_end[j],
+        ],
+        ["%d", "%d"] + ["%.3f"] * 6,
+    )
+    cs = agents.cycle_stops
+    _write_csv(
+        d / "cycle_lane_stops.csv",
+        "object_id,lane_id,x_m,y_m,heading_rad,t_start,t_end",
+        [cs.object_id, cs.lane_id, cs.x_m, cs.y_m, cs.heading_rad, cs.t_start, cs.t_end],
+        ["%d", "%d", "%.3f", "%.3f", "%.6f", "%.3f", "%.3f"],
+    )
