@@ -123,8 +123,7 @@ class Telemetry:
             if col.shape != t_a.shape:
                 raise TelemetryError(
                     f"telemetry column {name!r} must have {t_a.shape[0]} rows like 't', "
-                    f"got {col.shape[0] if col.ndim else 0}"
-                    + (f" in {source}" if source else "")
+                    f"got {col.shape[0] if col.ndim else 0}" + (f" in {source}" if source else "")
                 )
         if sort and len(t_a) > 1:
             order = np.argsort(t_a, kind="stable")
