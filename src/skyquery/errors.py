@@ -134,3 +134,15 @@ class ProgramNameError(ProgramError, NameError):
 
 class TelemetryWarning(UserWarning):
     """Part of a telemetry input was unusable and was skipped; the rest was read."""
+
+
+class TrackFormatError(SkyQueryError, ValueError):
+    """A MOTChallenge detection or track file is malformed."""
+
+
+class ProgramTypeError(ProgramError, TypeError):
+    """A DSL program passes an operator the wrong operand type or number of arguments."""
+
+
+class ProgramFileError(ProgramError, FileNotFoundError):
+    """A DSL program imports a file that does not exist."""

@@ -36,10 +36,25 @@ def test_unknown_command_is_a_user_error(cli) -> None:  # type: ignore[no-untype
     assert "Traceback" not in err
 
 
-def test_demo_says_what_exists(cli) -> None:  # type: ignore[no-untyped-def]
-    """make demo's command says plainly that the loop arrives with the simulator issue."""
-    code, out, _ = cli("demo")
-    assert code == 0 and "arrives with the" in out and "simulator" in out
+def test_demo_command_runs(cli, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """skyquery demo runs the sensing half and says plainly what is not in it yet."""
+    code, out, _ = cli(
+        "demo",
+        "--out",
+        tmp_path / "d",
+        "--minutes",
+        "0.05",
+        "--fps",
+        "5",
+        "--scale",
+        "0.1",
+        "--altitude",
+        "15",
+    )
+    assert code == 0
+    assert "frames (video)" in out and "15" in out
+    assert "Not yet in the demo" in out
+    assert (tmp_path / "d" / "world_map.png").is_file()
 
 
 def test_console_script_exit_code() -> None:

@@ -40,6 +40,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "telemetry",
     "ingest",
     "simulate",
+    "track",
 )
 
 _state = {"debug": False}

@@ -1,25 +1,73 @@
-"""``skyquery demo``: the closed sensing loop on a simulated city (grows with each issue)."""
+"""``skyquery demo``: simulate a flight over the procedural city, ingest it, and draw it.
+
+The demo grows with each issue into the closed sensing loop with the web UI; today it runs the
+sensing half (simulate, ingest, summarise) and says so.
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
+from rich.console import Console
+from rich.table import Table
 
 
 def register(app: typer.Typer) -> None:
     """Add the ``demo`` command to ``app``."""
 
     @app.command("demo")
-    def demo() -> None:
-        """Run the closed sensing loop on a simulated city, with the web UI.
+    def demo(
+        out: Path = typer.Option(Path("demo-out"), "--out", help="Folder to write (replaced)."),
+        minutes: float = typer.Option(2.0, "--minutes", help="Flight length in minutes."),
+        fps: float = typer.Option(10.0, "--fps", help="Video frame rate."),
+        scale: float = typer.Option(
+            0.5, "--scale", help="Camera scale of the paper's 1920x1080 (0.5 = 960x540)."
+        ),
+        seed: int = typer.Option(0, "--seed", help="Seed of sensors, agents and camera."),
+        altitude: float = typer.Option(60.0, "--altitude", help="Flight height in metres."),
+    ) -> None:
+        """Simulate a flight over the procedural city, ingest it, print a summary, draw PNGs.
+
+        The closed loop (analytics, routing, web UI) joins this demo with later issues.
 
         Example:
 
-          skyquery demo
+          skyquery demo --out demo-out --minutes 2
         """
-        typer.echo(
-            "The SkyQuery demo (simulate a city, fly, align, query, route) arrives with the\n"
-            "world-simulator issue; it is not built yet. What works today:\n"
-            "  skyquery telemetry FILE      read DJI SRT / CSV / GPX / EXIF telemetry\n"
-            "  skyquery ingest FLIGHT_DIR   store a flight directory in the catalog\n"
-            "  skyquery --help              every command, each with an example"
+        from skyquery.cli.progress import progress_bar
+        from skyquery.pipeline.demo import DemoParams, run_demo
+
+        params = DemoParams(
+            minutes=minutes, fps=fps, camera_scale=scale, seed=seed, altitude_m=altitude
+        )
+        with progress_bar() as bar:
+            task = bar.add_task("simulating", total=None)
+
+            def tick(done: int, total: int) -> None:
+                bar.update(task, completed=done, total=total)
+
+            s = run_demo(out, params, on_frame=tick)
+
+        console = Console()
+        table = Table(title=f"SkyQuery demo: {s.flight_id}", show_header=False)
+        table.add_row("frames (video)", f"{s.n_frames}")
+        table.add_row("telemetry rows (10 Hz)", f"{s.n_telemetry}")
+        for cls, n in s.objects_per_class.items():
+            table.add_row(f"ground-truth {cls} rows", f"{n}")
+        table.add_row("parked-car intervals", f"{s.n_parked_intervals}")
+        table.add_row("jaywalking events", f"{s.n_jaywalks}")
+        table.add_row(
+            "GPS error vs true track",
+            f"median {s.gps_error_median_m:.2f} m, p90 {s.gps_error_p90_m:.2f} m",
+        )
+        table.add_row("store rows", ", ".join(f"{k} {v}" for k, v in s.store_rows.items()))
+        table.add_row("flight directory", str(s.out_dir / "flight"))
+        table.add_row("store", str(s.out_dir / "skyquery.duckdb"))
+        table.add_row("map", str(s.map_png))
+        table.add_row(f"frame {s.frame_idx} with boxes", str(s.frame_png))
+        console.print(table)
+        console.print(
+            "Not yet in the demo: alignment, the analytics program, routing and the web UI "
+            "(they arrive with their issues)."
         )

@@ -1,0 +1,41 @@
+"""Forecast models for ``ForecastRates``: fitted on each cell's differences (paper §5.3).
+
+``SimpleGaussian`` (per-cell, per-time-of-day Gaussian random walk), ``GP`` (scikit-learn
+Gaussian process) and ``ARIMA`` (statsforecast). Each has ``fit``, ``update`` (one flight at
+a time), ``predict(cell_ids, t_s, last_obs_t_s, last_value) -> (mean, variance)`` and
+``state_dict`` / ``from_state``. :func:`forecast_rates` gives ``(rates, predictions)``.
+"""
+
+from typing import Any
+
+from skyquery.engine.forecast.arima import ARIMA as ARIMA
+from skyquery.engine.forecast.arima import ARIMAParams as ARIMAParams
+from skyquery.engine.forecast.base import ForecastModel as ForecastModel
+from skyquery.engine.forecast.base import forecast_rates as forecast_rates
+from skyquery.engine.forecast.gaussian import SimpleGaussian as SimpleGaussian
+from skyquery.engine.forecast.gaussian import SimpleGaussianParams as SimpleGaussianParams
+from skyquery.engine.forecast.gp import GP as GP
+from skyquery.engine.forecast.gp import GPParams as GPParams
+from skyquery.errors import ParamError
+
+#: Model classes by their DSL name, lower-cased (names are case-insensitive).
+MODELS: dict[str, type[ForecastModel]] = {
+    "simplegaussian": SimpleGaussian,
+    "gp": GP,
+    "arima": ARIMA,
+}
+
+
+def model_class(name: str) -> type[ForecastModel]:
+    """The model class named ``name`` (case-insensitive)."""
+    try:
+        return MODELS[name.lower()]
+    except KeyError:
+        raise ParamError(
+            f"expected a forecast model, one of SimpleGaussian, GP, ARIMA; got {name!r}"
+        ) from None
+
+
+def model_from_state(state: dict[str, Any]) -> ForecastModel:
+    """Rebuild whichever model wrote ``state`` (its ``"model"`` entry names it)."""
+    return model_class(str(state.get("model", ""))).from_state(state)

@@ -1,0 +1,1 @@
+"""The pipeline: flights in, aligned frames and detections out, and the demo that drives it."""

@@ -1,0 +1,175 @@
+"""The demo: simulate a flight over the procedural city, ingest it, summarise it, draw it.
+
+This is the first stage of the closed loop that ``make demo`` will grow into (sensing, then
+analytics, then routing). Today it runs the sensing half: the simulator flies one drone over a
+lawn-mower route and writes a flight directory; the store ingests it; the summary compares the
+drone's noisy GPS with the simulator's true track; two PNGs show the flight on the city map and
+one frame with its ground-truth objects boxed.
+
+The defaults (960 x 540 at 10 fps) keep the whole run, set-up included, well under five minutes
+on two cores; ``scale=1.0, fps=30`` gives the paper's 1080p30 video.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow.csv as pacsv
+from shapely.geometry import Polygon
+
+from skyquery.errors import ParamError
+from skyquery.flight.io import read_flight_dir
+from skyquery.flight.video import VideoSource
+from skyquery.pipeline.preview import frame_boxes_png, world_map_png
+from skyquery.sim.drone import DroneParams, Route
+from skyquery.sim.scenario import ScenarioParams, run_flight
+from skyquery.sim.world import World, WorldParams
+from skyquery.store.catalog import Catalog
+from skyquery.store.ingest import ingest_flight_dir
+
+
+@dataclass(frozen=True)
+class DemoParams:
+    """Settings of the demo run; validated on construction."""
+
+    minutes: float = 2.0
+    fps: float = 10.0
+    camera_scale: float = 0.5
+    world_seed: int = 7
+    seed: int = 0
+    altitude_m: float = 60.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.minutes <= 60:
+            raise ParamError(f"demo minutes must be in (0, 60], got {self.minutes}")
+        if not 0 < self.fps <= 60:
+            raise ParamError(f"demo fps must be in (0, 60], got {self.fps}")
+        if not 0.05 <= self.camera_scale <= 1.0:
+            raise ParamError(f"demo camera_scale must be in [0.05, 1], got {self.camera_scale}")
+
+
+@dataclass(frozen=True)
+class DemoSummary:
+    """What the demo measured and wrote."""
+
+    out_dir: Path
+    flight_id: str
+    n_frames: int
+    n_telemetry: int
+    objects_per_class: dict[str, int]
+    n_parked_intervals: int
+    n_jaywalks: int
+    gps_error_median_m: float
+    gps_error_p90_m: float
+    store_rows: dict[str, int]
+    map_png: Path
+    frame_png: Path
+    frame_idx: int
+
+
+def run_demo(
+    out_dir: str | Path,
+    params: DemoParams | None = None,
+    on_frame: Callable[[int, int], None] | None = None,
+) -> DemoSummary:
+    """Simulate, ingest, summarise and draw; ``out_dir`` is replaced on every run."""
+    p = params or DemoParams()
+    out = Path(out_dir)
+    if out.exists():
+        # The demo owns this folder; a fresh run must not collide with an older flight
+        # whose video bytes differ (x264 is not byte-deterministic across thread counts).
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    world = World(WorldParams(seed=p.world_seed))
+    route = Route.lawnmower((-140.0, -100.0, 140.0, 100.0), spacing_m=40.0)
+    scen = ScenarioParams(
+        seed=p.seed,
+        minutes=p.minutes,
+        fps=p.fps,
+        camera_scale=p.camera_scale,
+        flight_id="demo-0001",
+        drone=DroneParams(alt_m=p.altitude_m),
+    )
+    flight_dir = out / "flight"
+    run_flight(world, route, scen, flight_dir, on_frame=on_frame)
+
+    with Catalog.open(out / "skyquery.duckdb") as cat:
+        res = ingest_flight_dir(cat, flight_dir)
+        store_rows = {
+            name: int(cat.query(f"SELECT count(*) AS n FROM {name}").column("n")[0].as_py())
+            for name in ("regions", "flights", "telemetry")
+        }
+
+    fd = read_flight_dir(flight_dir)
+    poses = pacsv.read_csv(flight_dir / "groundtruth" / "poses.csv")
+    t_true = poses.column("t").to_numpy()
+    x_true = poses.column("x_m").to_numpy()
+    y_true = poses.column("y_m").to_numpy()
+    tel = fd.telemetry
+    gx, gy = fd.flight.region.to_local(tel.lon, tel.lat)
+    inside = (tel.t >= t_true[0]) & (tel.t <= t_true[-1])
+    ex = gx[inside] - np.interp(tel.t[inside], t_true, x_true)
+    ey = gy[inside] - np.interp(tel.t[inside], t_true, y_true)
+    err = np.hypot(ex, ey)
+
+    objects = pacsv.read_csv(flight_dir / "groundtruth" / "objects.csv")
+    obj_frame = objects.column("frame_idx").to_numpy()
+    obj_cls = np.asarray(objects.column("cls").to_pylist(), dtype=object)
+    per_class = {str(c): int(np.sum(obj_cls == c)) for c in sorted(set(obj_cls.tolist()))}
+
+    footprints = _footprints(
+        flight_dir / "groundtruth" / "footprints.csv", every=max(1, int(p.fps * 10))
+    )
+    map_png = world_map_png(
+        world.plan,
+        out / "world_map.png",
+        true_xy_m=np.column_stack([x_true, y_true]),
+        gps_xy_m=np.column_stack([gx, gy]),
+        footprints_m=footprints,
+        title=f"{fd.flight.id}: true track, GPS track and a footprint every 10 s",
+    )
+
+    # The frame with the most objects in view makes the best picture.
+    counts = np.bincount(obj_frame, minlength=res.media.frame_count)
+    k = int(np.argmax(counts))
+    with VideoSource(flight_dir / "video.mp4") as src:
+        frame = src.read(k)
+    sel = obj_frame == k
+    boxes = np.column_stack(
+        [objects.column(c).to_numpy()[sel] for c in ("x0_px", "y0_px", "x1_px", "y1_px")]
+    )
+    frame_png = frame_boxes_png(
+        frame.image,
+        boxes,
+        [str(c) for c in obj_cls[sel]],
+        out / "frame_groundtruth.png",
+        title=f"frame {k} of {fd.flight.id}, ground truth:",
+    )
+
+    world_dir = flight_dir / "groundtruth" / "world"
+    return DemoSummary(
+        out_dir=out,
+        flight_id=fd.flight.id,
+        n_frames=res.media.frame_count,
+        n_telemetry=res.telemetry_rows,
+        objects_per_class=per_class,
+        n_parked_intervals=pacsv.read_csv(world_dir / "parked_intervals.csv").num_rows,
+        n_jaywalks=pacsv.read_csv(world_dir / "jaywalks.csv").num_rows,
+        gps_error_median_m=float(np.median(err)),
+        gps_error_p90_m=float(np.quantile(err, 0.9)),
+        store_rows=store_rows,
+        map_png=map_png,
+        frame_png=frame_png,
+        frame_idx=k,
+    )
+
+
+def _footprints(path: Path, every: int) -> list[Polygon]:
+    fp = pacsv.read_csv(path)
+    cols = [fp.column(f"{a}{i}_m").to_numpy() for i in range(4) for a in ("x", "y")]
+    xy = np.column_stack(cols).reshape(-1, 4, 2)
+    return [Polygon(q) for q in xy[::every]]
