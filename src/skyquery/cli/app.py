@@ -41,6 +41,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "ingest",
     "simulate",
     "track",
+    "route",
 )
 
 _state = {"debug": False}

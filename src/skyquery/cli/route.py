@@ -1,0 +1,83 @@
+"""``skyquery route``: solve an orienteering instance or a SkyQuery routing problem."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from skyquery.errors import ParamError
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``route`` command to ``app``."""
+
+    @app.command("route")
+    def route(
+        instance: Path | None = typer.Option(
+            None,
+            "--instance",
+            help="A Chao TOP (n/m/tmax header) or Tsiligirides (Tmax P header) file.",
+        ),
+        problem: Path | None = typer.Option(
+            None,
+            "--problem",
+            help="A problem JSON file (format: python -m pydoc skyquery.routing.problem).",
+        ),
+        solver: str = typer.Option(
+            "pyvrp", "--solver", help="ortools, pyvrp, or best (both, keep the higher score)."
+        ),
+        time_limit: float = typer.Option(1.0, "--time-limit", help="Search budget, seconds."),
+        seed: int = typer.Option(0, "--seed", help="Random seed of the search."),
+    ) -> None:
+        """Route drones to collect the most prize within their batteries; prints JSON.
+
+        For an instance, routes are node indices (row numbers of the file, start and
+        end included) and the score is the sum of visited scores. For a problem, routes
+        are the cell ids each drone visits, in order, from its position to the depot.
+
+        Example:
+
+          skyquery route --instance p2.3.h.txt --solver pyvrp --time-limit 1.5
+
+          skyquery route --problem problem.json --solver ortools
+        """
+        from skyquery.routing import RoutingProblem, read_instance, solve
+
+        if (instance is None) == (problem is None):
+            raise ParamError(
+                "expected exactly one of --instance FILE or --problem FILE, got "
+                + ("both" if instance is not None else "neither")
+            )
+        out: dict[str, Any]
+        if instance is not None:
+            inst = read_instance(instance)
+            prob = inst.to_problem()
+            plan = solve(prob, solver, time_limit, seed=seed)
+            out = {
+                "instance": inst.name,
+                "format": inst.format,
+                "solver": plan.solver,
+                "score": plan.score,
+                "routes": inst.paths(plan, prob),
+                "lengths": [r.duration_s for r in plan.routes],
+                "tmax": inst.tmax,
+            }
+        else:
+            prob = RoutingProblem.from_json(Path(str(problem)))
+            plan = solve(prob, solver, time_limit, seed=seed)
+            ids = prob.cells.ids
+            out = {
+                "problem": str(problem),
+                "solver": plan.solver,
+                "score": plan.score,
+                "routes": [[int(i) for i in ids[r.cells]] for r in plan.routes],
+                "drones": [prob.drones[r.drone].name for r in plan.routes],
+                "durations_s": [r.duration_s for r in plan.routes],
+            }
+        out["solve_time_s"] = plan.solve_time_s
+        out["repaired"] = plan.repaired
+        out["reason"] = plan.reason
+        typer.echo(json.dumps(out))

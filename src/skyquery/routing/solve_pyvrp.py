@@ -1,0 +1,92 @@
+"""The PyVRP back end: optional clients carrying prizes, iterated local search.
+
+Time (flight plus dwell) is the shift-duration constraint of each vehicle type; the
+scaled distance is the arc cost that breaks ties between equal prizes. Drones with the
+same start, speed and battery share one vehicle type, which removes symmetric copies
+from the search (a TOP instance's team is one type with ``num_available = m``).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any, cast
+
+import numpy as np
+from pyvrp import Client, Depot, Location, ProblemData, VehicleType
+from pyvrp import solve as pyvrp_solve
+from pyvrp.exceptions import PenaltyBoundWarning
+from pyvrp.stop import MaxRuntime
+
+from skyquery.routing.solve import ScaledProblem
+
+
+def solve_pyvrp(sp: ScaledProblem, time_limit_s: float, seed: int = 0) -> list[list[int]]:
+    """Solve a scaled problem; returns, per drone, the visited candidate cells in order."""
+    k, n = sp.n_drones, sp.n_cells
+    n_nodes = 1 + k + n
+    locations = [Location(0.0, 0.0) for _ in range(n_nodes)]
+    depots = [Depot(location=i) for i in range(1 + k)]  # depot index == node index
+    clients = [
+        Client(
+            location=1 + k + c,
+            service_duration=int(sp.dwell[1 + k + c]),
+            prize=int(sp.prize[c]),
+            required=False,
+        )
+        for c in range(n)
+    ]
+
+    # One routing profile per distinct travel-time matrix (per distinct speed).
+    profiles: list[np.ndarray] = []
+    profile_of = []
+    for v in range(k):
+        for p, mat in enumerate(profiles):
+            if np.array_equal(mat, sp.travel[v]):
+                profile_of.append(p)
+                break
+        else:
+            profile_of.append(len(profiles))
+            profiles.append(sp.travel[v])
+
+    # Group drones that are interchangeable: same start point, profile and battery.
+    groups: dict[tuple[bytes, int, int], list[int]] = {}
+    for v in range(k):
+        key = (sp.cost[1 + v].tobytes(), profile_of[v], int(sp.battery[v]))
+        groups.setdefault(key, []).append(v)
+    vehicle_types = [
+        VehicleType(
+            num_available=len(members),
+            start_depot=1 + members[0],
+            end_depot=0,
+            shift_duration=int(sp.battery[members[0]]),
+            profile=profile_of[members[0]],
+        )
+        for members in groups.values()
+    ]
+    data = ProblemData(
+        locations=locations,
+        clients=clients,
+        depots=depots,
+        vehicle_types=vehicle_types,
+        # PyVRP's stubs spell the matrix type as ndarray[int], which no real array has.
+        distance_matrices=cast(Any, [sp.cost for _ in profiles]),
+        duration_matrices=cast(Any, profiles),
+    )
+    with warnings.catch_warnings():
+        # Raised when the penalty for a violated battery saturates; the float check
+        # and repair in solve() keep the plan feasible either way.
+        warnings.simplefilter("ignore", PenaltyBoundWarning)
+        result = pyvrp_solve(
+            data, stop=MaxRuntime(time_limit_s), seed=seed, collect_stats=False, display=False
+        )
+    routes: list[list[int]] = [[] for _ in range(k)]
+    if not result.best.is_feasible():
+        return routes
+    used = {i: 0 for i in range(len(vehicle_types))}
+    members_of = list(groups.values())
+    for route in result.best.routes():
+        t = route.vehicle_type()
+        v = members_of[t][used[t]]
+        used[t] += 1
+        routes[v] = [int(a.idx) for a in route if a.is_client()]
+    return routes

@@ -1,0 +1,74 @@
+"""``skyquery route``: JSON for instances and problem files, and its user errors."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+
+def test_route_instance_prints_score_and_node_paths(cli, test_data: Path) -> None:  # type: ignore[no-untyped-def]
+    """The tiny TOP file: score 30, paths start at row 0 and end at row 4, lengths <= tmax."""
+    code, out, err = cli(
+        "route",
+        "--instance",
+        test_data / "route_top_tiny.txt",
+        "--solver",
+        "ortools",
+        "--time-limit",
+        "0.1",
+    )
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["score"] == 30 and doc["format"] == "top"
+    assert sorted(doc["routes"]) == [[0, 1, 4], [0, 2, 4]]
+    assert all(length <= 10.5 for length in doc["lengths"])
+    assert doc["solve_time_s"] > 0 and doc["reason"] is None
+
+
+def test_route_problem_json_hand_computed(cli, test_data: Path) -> None:  # type: ignore[no-untyped-def]
+    """The two-drone problem: 'pad' takes cell 101 (4), 'air' takes 102 (3); 103 is claimed."""
+    code, out, err = cli(
+        "route",
+        "--problem",
+        test_data / "route_problem_two_drones.json",
+        "--solver",
+        "pyvrp",
+        "--time-limit",
+        "0.1",
+    )
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["drones"] == ["pad", "air"]
+    assert doc["routes"] == [[101], [102]]
+    assert doc["score"] == 7.0
+    assert doc["durations_s"] == pytest.approx([22.0, 5.0 + math.hypot(20.0, 5.0)])
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        ((), "expected exactly one of --instance FILE or --problem FILE, got neither"),
+        (("--instance", "nope.txt"), "expected an instance file, found nothing at nope.txt"),
+        (("--instance", "route_top_tiny.txt", "--solver", "cplex"), "solver must be one of"),
+        (("--instance", "route_top_tiny.txt", "--time-limit", "-1"), "time_limit_s must be > 0"),
+        (("--instance", "route_top_row_count_mismatch.txt"), "expected n = 4 node rows, got 3"),
+        (("--problem", "route_top_tiny.txt"), "expected JSON in"),
+    ],
+)
+def test_route_user_errors_exit_2(
+    cli, test_data: Path, args: tuple[str, ...], message: str
+) -> None:  # type: ignore[no-untyped-def]
+    """Bad flags and bad files print one 'error: ...' line and exit 2."""
+    fixed = [str(test_data / a) if a.startswith("route_") else a for a in args]
+    code, out, err = cli("route", *fixed)
+    assert code == 2 and out == ""
+    assert err.startswith("error: ") and message in err
+
+
+def test_route_help_has_example(cli) -> None:  # type: ignore[no-untyped-def]
+    """``route --help`` shows an Example block."""
+    code, out, _ = cli("route", "--help")
+    assert code == 0 and "Example:" in out and "--instance" in out
