@@ -36,12 +36,13 @@ app = typer.Typer(
 #: Command modules under ``skyquery.cli``; each defines ``register(app)``.
 COMMAND_MODULES: tuple[str, ...] = (
     "demo",
-    "check",
-    "telemetry",
     "ingest",
+    "check",
+    "run",
+    "telemetry",
+    "route",
     "simulate",
     "track",
-    "route",
 )
 
 _state = {"debug": False}

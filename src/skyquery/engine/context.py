@@ -1,0 +1,306 @@
+"""What the engine reads and writes while it runs: the :class:`RunContext` protocol.
+
+The engine never imports the store. It reads detections, frame footprints and image crops,
+and keeps operator state, through the small protocols here; ``pipeline`` and ``store``
+implement them over DuckDB, and :class:`MemoryContext` implements them over in-memory tables
+for tests and for ``skyquery run --detections``.
+
+* :class:`DetectionSource` gives the detections of one model for some flights.
+* :class:`FootprintIndex` gives the frames' footprints per flight: "was this place visible
+  at time t?" (Merge, ToMatrix's zero observations, Priority's resets, TTLRates).
+* :class:`StateStore` keeps bytes by key between batches (operator state, materialised
+  outputs), so a restarted server carries on where it stopped.
+* :class:`CropProvider` cuts a detection's image crop out of the video (Merge's similarity
+  test). It may be absent (``crops is None``); Merge then skips the similarity condition.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+import numpy.typing as npt
+
+from skyquery.engine.frames import Detections, Footprints
+from skyquery.errors import NotFoundError, ParamError
+from skyquery.geo.crs import Region
+
+
+@dataclass(frozen=True)
+class VideoBatch:
+    """What ``Video`` stands for in one batch: the flights whose video is new."""
+
+    flight_ids: tuple[str, ...]
+
+
+@runtime_checkable
+class DetectionSource(Protocol):
+    """Detections per model name and flight."""
+
+    def models(self) -> Collection[str]:
+        """The model names this source can serve."""
+        ...
+
+    def detections(self, model: str, flight_ids: Sequence[str]) -> Detections:
+        """All detections of ``model`` in the frames of ``flight_ids``, in world metres."""
+        ...
+
+
+@runtime_checkable
+class FootprintIndex(Protocol):
+    """The ground footprint of every frame, per flight."""
+
+    def footprints(self, flight_ids: Sequence[str]) -> Footprints:
+        """The frames of ``flight_ids`` (in that order, each by frame index)."""
+        ...
+
+
+@runtime_checkable
+class StateStore(Protocol):
+    """Bytes by key, kept between batches."""
+
+    def get(self, key: str) -> bytes | None:
+        """The value at ``key``, or None."""
+        ...
+
+    def put(self, key: str, value: bytes) -> None:
+        """Store ``value`` at ``key`` (replacing any older value)."""
+        ...
+
+
+@runtime_checkable
+class CropProvider(Protocol):
+    """Image crops of detections."""
+
+    def crop(
+        self, flight_id: str, frame_idx: int, box_px: tuple[float, float, float, float]
+    ) -> npt.NDArray[np.uint8] | None:
+        """The pixels of ``box_px`` (xmin, ymin, xmax, ymax) in that frame, or None."""
+        ...
+
+
+@runtime_checkable
+class RunContext(Protocol):
+    """Everything an operator may read while it runs.
+
+    Attributes
+    ----------
+    region : Region
+        The region frame (GeoJSON output, GeoJSON imports in lon/lat).
+    bounds_m : (xmin, ymin, xmax, ymax)
+        The extent that every matrix grid covers; fixed for a project, so that grids agree
+        between batches.
+    detections, footprints, state, crops
+        The sources above; ``crops`` may be None.
+    base_dir : Path
+        Where relative ``Import`` paths are looked up when the program gives no directory.
+    """
+
+    region: Region
+    bounds_m: tuple[float, float, float, float]
+    detections: DetectionSource
+    footprints: FootprintIndex
+    state: StateStore
+    crops: CropProvider | None
+    base_dir: Path
+
+
+@dataclass(frozen=True)
+class BatchContext:
+    """The run context as one batch sees it: the context plus which flights are in play.
+
+    The executor builds one per batch and passes it to every operator.
+
+    Attributes
+    ----------
+    ctx : RunContext
+        The underlying context (its sources, state store, region, bounds).
+    flights : tuple of str
+        Every flight processed so far, this batch's included, in arrival order.
+    new_flights : tuple of str
+        This batch's flights.
+    now_t : float
+        The time the results describe: the latest frame time of any flight so far (NaN
+        before any frame).
+    start_t : float
+        The earliest frame time of any flight so far.
+    """
+
+    ctx: RunContext
+    flights: tuple[str, ...]
+    new_flights: tuple[str, ...]
+    now_t: float
+    start_t: float
+    cache: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def region(self) -> Region:
+        """The region frame."""
+        return self.ctx.region
+
+    @property
+    def bounds_m(self) -> tuple[float, float, float, float]:
+        """The extent every grid covers."""
+        return self.ctx.bounds_m
+
+    @property
+    def detections(self) -> DetectionSource:
+        """The detection source."""
+        return self.ctx.detections
+
+    @property
+    def crops(self) -> CropProvider | None:
+        """The crop provider, or None."""
+        return self.ctx.crops
+
+    @property
+    def base_dir(self) -> Path:
+        """Where relative Import paths are looked up."""
+        return self.ctx.base_dir
+
+    def all_footprints(self) -> Footprints:
+        """The footprints of every flight so far (read once per batch)."""
+        if "footprints" not in self.cache:
+            self.cache["footprints"] = self.ctx.footprints.footprints(list(self.flights))
+        out: Footprints = self.cache["footprints"]
+        return out
+
+
+# ------------------------------------------------------------------ in memory
+
+
+@dataclass
+class MemoryDetections:
+    """A :class:`DetectionSource` over one in-memory table (its ``model`` column names it)."""
+
+    table: Detections
+
+    def models(self) -> Collection[str]:
+        """Every model name in the table."""
+        return sorted(set(self.table.model.tolist()))
+
+    def detections(self, model: str, flight_ids: Sequence[str]) -> Detections:
+        """The rows of ``model`` in ``flight_ids``, flights in the order given."""
+        if model not in self.models():
+            raise NotFoundError(
+                f"expected detections of model {model!r}, found models {list(self.models())}"
+            )
+        d = self.table
+        keep = (d.model == model) & np.isin(d.flight_id, np.asarray(flight_ids, dtype=object))
+        sub = d[keep]
+        rank = {f: k for k, f in enumerate(flight_ids)}
+        order = np.lexsort(
+            (sub.id, sub.frame_idx, np.asarray([rank[f] for f in sub.flight_id], np.int64))
+        )
+        return sub[order]
+
+
+@dataclass
+class MemoryFootprints:
+    """A :class:`FootprintIndex` over one in-memory :class:`Footprints` table."""
+
+    table: Footprints
+
+    def footprints(self, flight_ids: Sequence[str]) -> Footprints:
+        """The frames of ``flight_ids`` ordered by flight (as given), then frame index."""
+        f = self.table
+        keep = np.isin(f.flight_id, np.asarray(flight_ids, dtype=object))
+        sub = f[keep]
+        rank = {fid: k for k, fid in enumerate(flight_ids)}
+        order = np.lexsort((sub.frame_idx, np.asarray([rank[x] for x in sub.flight_id], np.int64)))
+        return sub[order]
+
+
+@dataclass
+class MemoryState:
+    """A :class:`StateStore` in a dict."""
+
+    data: dict[str, bytes] = field(default_factory=dict)
+
+    def get(self, key: str) -> bytes | None:
+        """The value at ``key``, or None."""
+        return self.data.get(key)
+
+    def put(self, key: str, value: bytes) -> None:
+        """Store ``value`` at ``key``."""
+        if not isinstance(value, bytes):
+            raise ParamError(f"state values must be bytes, got {type(value).__name__}")
+        self.data[key] = value
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.data)
+
+
+@dataclass
+class MemoryCrops:
+    """A :class:`CropProvider` from ready crops keyed by ``(flight_id, frame_idx, box_px)``.
+
+    Tests give crops directly; a lookup matches on flight and frame and takes the crop whose
+    box centre is nearest to the asked box.
+    """
+
+    crops: Mapping[
+        tuple[str, int], Sequence[tuple[tuple[float, float, float, float], npt.NDArray[np.uint8]]]
+    ]
+
+    def crop(
+        self, flight_id: str, frame_idx: int, box_px: tuple[float, float, float, float]
+    ) -> npt.NDArray[np.uint8] | None:
+        """The stored crop nearest to ``box_px`` in that frame, or None."""
+        items = self.crops.get((flight_id, int(frame_idx)), ())
+        if not items:
+            return None
+        cx, cy = (box_px[0] + box_px[2]) / 2, (box_px[1] + box_px[3]) / 2
+        dist = [abs((b[0] + b[2]) / 2 - cx) + abs((b[1] + b[3]) / 2 - cy) for b, _ in items]
+        return items[int(np.argmin(dist))][1]
+
+
+@dataclass
+class MemoryContext:
+    """A :class:`RunContext` over in-memory tables (tests, ``skyquery run --detections``).
+
+    Examples
+    --------
+    >>> ctx = MemoryContext.from_tables(Detections.empty(), Footprints.empty(),
+    ...                                 bounds_m=(0.0, 0.0, 100.0, 100.0))
+    >>> ctx.bounds_m
+    (0.0, 0.0, 100.0, 100.0)
+    """
+
+    region: Region
+    bounds_m: tuple[float, float, float, float]
+    detections: DetectionSource
+    footprints: FootprintIndex
+    state: StateStore
+    crops: CropProvider | None = None
+    base_dir: Path = field(default_factory=Path)
+
+    @classmethod
+    def from_tables(
+        cls,
+        detections: Detections | DetectionSource,
+        footprints: Footprints,
+        *,
+        bounds_m: tuple[float, float, float, float],
+        region: Region | None = None,
+        state: StateStore | None = None,
+        crops: CropProvider | None = None,
+        base_dir: str | Path = ".",
+    ) -> MemoryContext:
+        """A context over a detections table (or any source) and a footprints table."""
+        xmin, ymin, xmax, ymax = (float(v) for v in bounds_m)
+        if not (xmax > xmin and ymax > ymin):
+            raise ParamError(f"bounds_m must have xmax > xmin and ymax > ymin, got {bounds_m}")
+        source = MemoryDetections(detections) if isinstance(detections, Detections) else detections
+        return cls(
+            region=region or Region("local", 0.0, 0.0),
+            bounds_m=(xmin, ymin, xmax, ymax),
+            detections=source,
+            footprints=MemoryFootprints(footprints),
+            state=state if state is not None else MemoryState(),
+            crops=crops,
+            base_dir=Path(base_dir),
+        )

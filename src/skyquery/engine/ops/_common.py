@@ -1,0 +1,67 @@
+"""Helpers that several operator families share: grids, cell lookups, visibility."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import shapely
+
+from skyquery.engine.frames import Footprints
+from skyquery.geo.grid import Grid
+
+IntArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
+
+
+def grid_for(ctx: Any, cell_m: float) -> Grid:
+    """The project grid of ``cell_m`` cells: it covers ``ctx.bounds_m`` from its south-west."""
+    return Grid.covering(ctx.bounds_m, float(cell_m))
+
+
+def frame_cells(foot: Footprints, grid: Grid) -> tuple[IntArray, IntArray]:
+    """Every (frame row, cell id) such that the cell's centre lies in the frame's footprint.
+
+    Candidate cells come from each footprint's bounding box, all frames at once; one
+    vectorised point-in-polygon test keeps the covered ones.
+    """
+    n = len(foot)
+    if n == 0:
+        e = np.zeros(0, np.int64)
+        return e, e.copy()
+    b = shapely.bounds(foot.polygon)  # (n, 4)
+    x0, y0 = grid.origin_m
+    c = grid.cell_m
+    j0 = np.clip(np.ceil((b[:, 0] - x0) / c - 0.5).astype(np.int64), 0, grid.n_cols)
+    j1 = np.clip(np.floor((b[:, 2] - x0) / c - 0.5).astype(np.int64), -1, grid.n_cols - 1)
+    i0 = np.clip(np.ceil((b[:, 1] - y0) / c - 0.5).astype(np.int64), 0, grid.n_rows)
+    i1 = np.clip(np.floor((b[:, 3] - y0) / c - 0.5).astype(np.int64), -1, grid.n_rows - 1)
+    nj = np.maximum(j1 - j0 + 1, 0)
+    ni = np.maximum(i1 - i0 + 1, 0)
+    count = ni * nj
+    frame = np.repeat(np.arange(n, dtype=np.int64), count)
+    if len(frame) == 0:
+        e = np.zeros(0, np.int64)
+        return e, e.copy()
+    k = np.arange(len(frame)) - np.repeat(np.cumsum(count) - count, count)
+    nj_r = nj[frame]
+    ii = i0[frame] + k // nj_r
+    jj = j0[frame] + k % nj_r
+    cx = x0 + (jj + 0.5) * c
+    cy = y0 + (ii + 0.5) * c
+    inside = shapely.intersects_xy(foot.polygon[frame], cx, cy)
+    return frame[inside], (ii * grid.n_cols + jj)[inside]
+
+
+def detection_cells(x_m: FloatArray, y_m: FloatArray, grid: Grid) -> IntArray:
+    """Cell id of each point (-1 outside the grid)."""
+    return grid.cell_id(x_m, y_m)
+
+
+def group_starts(sorted_keys: npt.NDArray[Any]) -> npt.NDArray[np.bool_]:
+    """True where a sorted key array starts a new run of equal values."""
+    out = np.ones(len(sorted_keys), dtype=np.bool_)
+    if len(sorted_keys) > 1:
+        out[1:] = sorted_keys[1:] != sorted_keys[:-1]
+    return out

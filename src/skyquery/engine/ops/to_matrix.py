@@ -1,0 +1,177 @@
+"""ToMatrix (S → M): observations of grid cells, valued by an aggregator over sequences.
+
+An *observation* of a cell is a maximal run of consecutive frames of one flight whose
+footprints cover the cell (its centre lies in the footprint). Its time is the run's middle
+(the mean of its first and last frame times). Its value is the aggregator over the sequences
+that have a detection (box centre) in the cell during the run; an observed cell without any
+gives 0. Cells that no frame covered have no row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated
+
+import numpy as np
+import numpy.typing as npt
+
+from skyquery.engine.context import BatchContext
+from skyquery.engine.frames import Footprints, Matrix, Sequences
+from skyquery.engine.ops._common import frame_cells, grid_for, group_starts
+from skyquery.engine.registry import Operator, operator, param
+from skyquery.engine.tables import TOMATRIX_AGGREGATORS
+from skyquery.errors import ParamError
+from skyquery.geo.grid import Grid
+
+IntArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ToMatrixParams:
+    """The aggregator and the cell size.
+
+    Parameters
+    ----------
+    func : str
+        One of :data:`~skyquery.engine.tables.TOMATRIX_AGGREGATORS` (any case).
+    cell : float or None
+        Cell side in metres; None takes the project default (the planner fills it in).
+    """
+
+    func: Annotated[
+        str, param("symbol", table=TOMATRIX_AGGREGATORS, doc="Count, CountNew or CountSum")
+    ]
+    cell: Annotated[float | None, param("number", doc="cell side in metres (project default)")] = (
+        None
+    )
+
+    def __post_init__(self) -> None:
+        canon = TOMATRIX_AGGREGATORS.canonical(str(self.func))
+        if canon is None:
+            raise ParamError(f"func must be one of {list(TOMATRIX_AGGREGATORS)}, got {self.func!r}")
+        object.__setattr__(self, "func", canon)
+        if self.cell is not None and not (float(self.cell) > 0 and np.isfinite(self.cell)):
+            raise ParamError(f"cell must be a finite number of metres > 0, got {self.cell!r}")
+
+
+@dataclass(frozen=True)
+class Runs:
+    """Observation runs: one row per (flight, cell, maximal run of covering frames)."""
+
+    cell: IntArray
+    first: IntArray  # first frame row (into the footprints table)
+    last: IntArray
+    t: FloatArray
+
+    def __len__(self) -> int:
+        return len(self.cell)
+
+
+def observation_runs(foot: Footprints, grid: Grid) -> Runs:
+    """The observation runs of every cell (``foot`` ordered by flight, then frame)."""
+    fr, cell = frame_cells(foot, grid)
+    if len(fr) == 0:
+        e = np.zeros(0, np.int64)
+        return Runs(e, e.copy(), e.copy(), np.zeros(0))
+    _, fcode = np.unique(foot.flight_id.astype(str), return_inverse=True)
+    order = np.lexsort((fr, cell))
+    fr, cell = fr[order], cell[order]
+    new = group_starts(cell)
+    new[1:] |= (fr[1:] - fr[:-1] != 1) | (fcode[fr[1:]] != fcode[fr[:-1]])
+    start = np.flatnonzero(new)
+    end = np.append(start[1:], len(fr)) - 1
+    first, last = fr[start], fr[end]
+    return Runs(cell[start], first, last, 0.5 * (foot.t[first] + foot.t[last]))
+
+
+def run_members(
+    seqs: Sequences, foot: Footprints, runs: Runs, grid: Grid
+) -> tuple[IntArray, IntArray]:
+    """Unique ``(run, sequence row)`` pairs: the sequences seen in each observation."""
+    d = seqs.detections
+    mem = seqs.members
+    seq_row = seqs.sequence_of_member
+    # Frame row of each member detection: match (flight, frame_idx) against the footprints.
+    flights, fcode = np.unique(foot.flight_id.astype(str), return_inverse=True)
+    big = np.int64(max(int(foot.frame_idx.max()) + 1, 1)) if len(foot) else np.int64(1)
+    fkey = fcode.astype(np.int64) * big + foot.frame_idx
+    korder = np.argsort(fkey, kind="stable")
+    dflight = d.flight_id[mem].astype(str)
+    dcode = np.searchsorted(flights, dflight)
+    dcode_ok = (dcode < len(flights)) & (flights[np.minimum(dcode, len(flights) - 1)] == dflight)
+    dkey = dcode.astype(np.int64) * big + d.frame_idx[mem]
+    pos = np.searchsorted(fkey[korder], dkey)
+    pos_c = np.minimum(pos, len(korder) - 1)
+    found = dcode_ok & (pos < len(korder)) & (fkey[korder][pos_c] == dkey)
+    frow = korder[pos_c]
+    # The run of each member: the run of its cell that starts at or before its frame.
+    dcell = grid.cell_id(d.x_m[mem], d.y_m[mem])
+    ok = found & (dcell >= 0)
+    n_rows = np.int64(len(foot) + 1)
+    rkey = runs.cell * n_rows + runs.first
+    rorder = np.argsort(rkey, kind="stable")
+    qkey = dcell * n_rows + frow
+    k = np.searchsorted(rkey[rorder], qkey, side="right") - 1
+    kc = np.maximum(k, 0)
+    run = rorder[kc]
+    ok &= (k >= 0) & (runs.cell[run] == dcell) & (runs.last[run] >= frow)
+    pairs = np.unique(run[ok].astype(np.int64) * np.int64(len(seqs) + 1) + seq_row[ok])
+    return pairs // np.int64(len(seqs) + 1), pairs % np.int64(len(seqs) + 1)
+
+
+def aggregate_runs(func: str, runs: Runs, run: IntArray, seq: IntArray) -> FloatArray:
+    """The value of every run under ``func`` from its ``(run, sequence)`` pairs."""
+    n = len(runs)
+    if func == "Count":
+        return np.bincount(run, minlength=n).astype(np.float64)
+    # First observation (by time, then run row) of each (cell, sequence) pair.
+    cell = runs.cell[run]
+    order = np.lexsort((run, runs.t[run], cell, seq))
+    firsts = group_starts(cell[order] + (seq[order] << np.int64(32)))
+    new = np.bincount(run[order][firsts], minlength=n).astype(np.float64)
+    if func == "CountNew":
+        return new
+    # CountSum: cumulative CountNew per cell in time order.
+    order = np.lexsort((np.arange(n), runs.t, runs.cell))
+    c = np.cumsum(new[order])
+    starts = group_starts(runs.cell[order])
+    base = np.maximum.accumulate(np.where(starts, np.arange(n), 0))
+    before = np.where(base > 0, c[np.maximum(base - 1, 0)], 0.0)
+    out = np.empty(n)
+    out[order] = c - before
+    return out
+
+
+@operator("ToMatrix")
+class ToMatrix(Operator[ToMatrixParams]):
+    """Turn sequences into a matrix of cell observations, valued by an aggregator.
+
+    An observation is a maximal run of consecutive frames of one flight whose footprints
+    cover the cell; its time is the run's middle and its value the aggregator (``Count``,
+    ``CountNew``, ``CountSum``) over the sequences with a detection in the cell during the
+    run. An observed cell with none gives 0; an unobserved cell has no row.
+
+    Example: ``raw = ToMatrix(parked, Count, 64)``.
+    """
+
+    inputs = (Sequences,)
+    output = Matrix
+    params_type = ToMatrixParams
+
+    def run(self, ctx: BatchContext, seqs: Sequences) -> Matrix:
+        """Observations of every cell over every flight so far."""
+        if self.params.cell is None:
+            raise ParamError("ToMatrix needs a cell size; the planner fills in the default")
+        grid = grid_for(ctx, self.params.cell)
+        foot = ctx.all_footprints()
+        key = f"runs/{grid.cell_m}"
+        if key not in ctx.cache:
+            ctx.cache[key] = observation_runs(foot, grid)
+        runs: Runs = ctx.cache[key]
+        run, seq = run_members(seqs, foot, runs, grid) if len(seqs) else (
+            np.zeros(0, np.int64), np.zeros(0, np.int64))  # fmt: skip
+        value = aggregate_runs(self.params.func, runs, run, seq)
+        i, j = np.divmod(runs.cell, grid.n_cols)
+        m = Matrix(grid, i, j, runs.t, value, extra={"flight_id": foot.flight_id[runs.first]})
+        return m.sorted()
