@@ -43,6 +43,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "route",
     "simulate",
     "track",
+    "align",
 )
 
 _state = {"debug": False}

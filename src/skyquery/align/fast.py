@@ -1,0 +1,273 @@
+"""The paper's fast alignment: SIFT key frames, LK flow between them, stable and global groups.
+
+Per frame (:meth:`FastAligner.push`):
+
+1. The telemetry prior (:mod:`skyquery.align.prior`) and a grayscale copy at the
+   processing scale.
+2. LK optical flow carries every active stable group's last keypoint into the frame.
+3. On a key frame, SIFT keypoints join groups (descriptor within ``T_f`` of the group mean,
+   LK prediction within ``T_d_px``) or start new ones, and unlinked groups are linked to the
+   global groups near their predicted ground position. The key-frame interval adapts: a new
+   key frame is taken when too many tracks are lost, when the view has shifted by a share
+   of its height (new ground entering), or after ``key_max_interval`` frames. Without flow
+   (``use_flow=False``) every frame is a key frame.
+4. Each group seen in the frame gets an observation under the frame's GPS/compass pose (the
+   paper's equations (1)-(2), accumulated as normal equations).
+5. The frame pose is a RANSAC fit of the frame's pixels to the world positions of their
+   global groups; with too few of those (ground seen for the first time), to the current
+   least-squares positions of the frame's stable groups; failing both, the telemetry pose.
+6. Groups that LK loses or that go unmatched are closed and merged into the global groups.
+
+Why this beats GPS: a group's position averages the GPS/compass poses of all the frames
+that saw it, and a global group averages its stable groups over every pass and flight.
+White GPS and compass noise average out within a pass; the slowly varying GPS bias (the
+simulator's Gauss-Markov walk, 120 s) averages out only across passes that are minutes
+apart, so the accuracy grows with how often a place has been flown over.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import defaultdict
+
+import numpy as np
+
+from skyquery.align.baselines import fallback_pose
+from skyquery.align.global_ import GlobalGroups
+from skyquery.align.keypoints import SiftExtractor, prepare, sharpness
+from skyquery.align.params import AlignParams
+from skyquery.align.pose import fit_nadir_pose, ground_points
+from skyquery.align.prior import Prior, PriorTracker
+from skyquery.align.stable import ClosedGroups, StableGroups
+from skyquery.align.types import REASON_OK, FramePose, Image, TelemetryFix, pose_homography
+from skyquery.geo.camera import Intrinsics, Pose
+
+#: Gray-level standard deviation below which a frame without keypoints is "textureless".
+TEXTURELESS_STD = 6.0
+
+
+class FastAligner:
+    """The paper's method (see the module docstring).
+
+    Parameters
+    ----------
+    intrinsics : Intrinsics
+        The full-resolution camera.
+    params : AlignParams
+        Thresholds and the key-frame policy.
+    groups : GlobalGroups, optional
+        The region's global groups from earlier flights (updated in place).
+    """
+
+    def __init__(
+        self,
+        intrinsics: Intrinsics,
+        params: AlignParams | None = None,
+        groups: GlobalGroups | None = None,
+    ) -> None:
+        self.intrinsics = intrinsics
+        self.params = params or AlignParams()
+        self.name = "fast" if self.params.use_flow else "fast-no-flow"
+        self.groups = groups if groups is not None else GlobalGroups()
+        self.stable = StableGroups(self.params)
+        self._proc = intrinsics.scaled(self.params.scale)
+        self._sift = SiftExtractor(self.params.sift_features)
+        self._prior = PriorTracker(self.params)
+        self._prev: Image | None = None
+        self._prev_t: float | None = None
+        self._since_key = 0
+        self._n_at_key = 0
+        self._shift_px = 0.0
+        self._last_pose: Pose | None = None
+        #: Seconds spent per stage (a profile), and frame / key-frame counts.
+        self.timings: dict[str, float] = defaultdict(float)
+        self.n_frames = 0
+        self.n_key_frames = 0
+
+    # ----- the stream ------------------------------------------------------------------
+    def push(self, frame_idx: int, t: float, image: Image | None, fix: TelemetryFix) -> FramePose:
+        """Align the next frame."""
+        p = self.params
+        tm = self.timings
+        c0 = time.perf_counter()
+        prior = self._prior.update(fix)
+        self.n_frames += 1
+        if image is None:
+            self._restart()
+            return fallback_pose(self.intrinsics, frame_idx, t, prior, self.name, ("no image",))
+        gray = prepare(image, p.scale)
+        c1 = time.perf_counter()
+        tm["prepare"] += c1 - c0
+        if float(gray.std()) < TEXTURELESS_STD:
+            # LK "tracks" anything on a blank frame; nothing seen here can be trusted.
+            self._restart()
+            self._prev_t = t
+            return fallback_pose(
+                self.intrinsics, frame_idx, t, prior, self.name, ("textureless frame",)
+            )
+        extra: list[str] = []
+        if self._prev_t is not None and t - self._prev_t > p.max_drop_s:
+            extra.append(f"dropped frames ({t - self._prev_t:.1f} s); tracking restarted")
+            self._restart()
+        if self._prev is not None and self._prev.shape != gray.shape:
+            self._restart()
+        if self._prev is not None:
+            self._merge(self.stable.track(self._prev, gray))
+            self._shift_px += self.stable.last_shift_px
+        c2 = time.perf_counter()
+        tm["flow"] += c2 - c1
+        self._since_key += 1
+        key = (
+            not p.use_flow
+            or self._prev is None
+            or self._since_key >= p.key_max_interval
+            or (
+                self._since_key >= p.key_min_interval
+                and (
+                    len(self.stable) < p.key_min_tracked_frac * self._n_at_key
+                    or self._shift_px > p.key_max_shift_frac * gray.shape[0]
+                )
+            )
+        )
+        if key:
+            problem = self._key_frame(gray, prior)
+            if problem:
+                extra.append(problem)
+        c3 = time.perf_counter()
+        tm["keyframe"] += c3 - c2
+        self._prev, self._prev_t = gray, t
+        out = self._pose(frame_idx, t, prior, tuple(extra))
+        tm["pose"] += time.perf_counter() - c3
+        return out
+
+    def close(self) -> None:
+        """End of the stream: close every stable group into the global groups."""
+        self._restart()
+
+    # ----- steps -----------------------------------------------------------------------
+    def _restart(self) -> None:
+        self._merge(self.stable.close_all())
+        self._prev = None
+        self._since_key = 0
+        self._shift_px = 0.0
+
+    def _merge(self, closed: ClosedGroups) -> None:
+        c = time.perf_counter()
+        self.groups.merge(closed, self.params.T_d_m, self.params.T_f)
+        self.timings["merge"] += time.perf_counter() - c
+
+    def _key_frame(self, gray: Image, prior: Prior) -> str:
+        p = self.params
+        self.n_key_frames += 1
+        self._since_key = 0
+        self._shift_px = 0.0
+        c = time.perf_counter()
+        kps = self._sift(gray)
+        self.timings["sift"] += time.perf_counter() - c
+        if len(kps) < p.min_keypoints:
+            self.stable.misses += 1
+            self._merge(self.stable.close_stale())
+            self._n_at_key = len(self.stable)
+            self.stable.seen[:] = False  # LK positions on such a frame are not trusted
+            if sharpness(gray) < p.min_sharpness:
+                return "blurred frame"
+            return f"few keypoints ({len(kps)})"
+        _, _, unmatched = self.stable.match(kps)
+        self._merge(self.stable.close_stale())
+        self.stable.add(kps, unmatched)
+        self._n_at_key = len(self.stable)
+        # Link the frame's unlinked groups to global groups near their predicted ground spot.
+        seen = np.flatnonzero(self.stable.seen & (self.stable.global_id < 0))
+        if len(seen) and len(self.groups):
+            pose = self._predict(prior)
+            if pose is not None:
+                xn, yn = self._normalized(seen)
+                pred = ground_points(xn, yn, pose)
+                gid = self.groups.link(pred, self.stable.mean_desc(seen), p.link_radius_m, p.T_f)
+                self.stable.global_id[seen] = gid
+        return ""
+
+    def _predict(self, prior: Prior) -> Pose | None:
+        """The best pose guess before linking: a fit to already linked groups, else prior."""
+        fit = self._fit_global()
+        if fit is not None:
+            return fit[0]
+        return prior.pose
+
+    def _normalized(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        xy = self._proc.pixel_to_normalized(self.stable.xy[idx].astype(np.float64))
+        return xy[:, 0], xy[:, 1]
+
+    def _fit_global(self) -> tuple[Pose, int, float] | None:
+        p = self.params
+        seen = np.flatnonzero(self.stable.seen & (self.stable.global_id >= 0))
+        if len(seen) < p.min_global:
+            return None
+        xn, yn = self._normalized(seen)
+        world = self.groups.xyz_m[self.stable.global_id[seen], :2]
+        r = fit_nadir_pose(xn, yn, world, p.ransac_thresh_m, p.min_global)
+        if r is None:
+            return None
+        return r[0], int(r[1].sum()), r[2]
+
+    def _fit_stable(self) -> tuple[Pose, int, float] | None:
+        p = self.params
+        seen = np.flatnonzero(self.stable.seen & (self.stable.n_obs >= p.min_group_obs))
+        if len(seen) < p.min_inliers:
+            return None
+        xn, yn = self._normalized(seen)
+        world = self.stable.positions(seen)[:, :2]
+        r = fit_nadir_pose(xn, yn, world, p.ransac_thresh_m, p.min_inliers)
+        if r is None:
+            return None
+        return r[0], int(r[1].sum()), r[2]
+
+    def _plausible(self, pose: Pose, prior: Prior) -> bool:
+        """A fit far from clean telemetry is a wrong consensus, not a better pose."""
+        pp = prior.pose
+        if pp is None:
+            return True
+        lim = self.params.max_prior_dev_m
+        if "GPS jump" in prior.problems or "no GPS position" in prior.problems:
+            lim *= 3.0
+        if math.hypot(pose.x_m - pp.x_m, pose.y_m - pp.y_m) > lim:
+            return False
+        if abs(pose.h_m - pp.h_m) > max(0.2 * pp.h_m, 5.0):
+            return False
+        if "missing heading" in prior.problems:
+            return True
+        d = math.remainder(pose.yaw_rad - pp.yaw_rad, 2 * math.pi)
+        return abs(d) < math.radians(self.params.max_prior_dev_deg)
+
+    def _pose(self, frame_idx: int, t: float, prior: Prior, extra: tuple[str, ...]) -> FramePose:
+        p = self.params
+        seen = np.flatnonzero(self.stable.seen)
+        if prior.usable and prior.pose is not None and len(seen):
+            xn, yn = self._normalized(seen)
+            pp = prior.pose
+            self.stable.observe(seen, xn, yn, (pp.x_m, pp.y_m, pp.h_m, pp.yaw_rad))
+        fit = self._fit_global()
+        weight, source = 1.0, ""
+        if fit is not None and not self._plausible(fit[0], prior):
+            fit = None
+        if fit is None:
+            fit = self._fit_stable()
+            weight, source = 0.6, "aligned to this pass's stable groups (ground not seen before)"
+        if fit is not None and not self._plausible(fit[0], prior):
+            fit = None
+        if fit is None:
+            return fallback_pose(
+                self.intrinsics, frame_idx, t, prior, self.name, (*extra, "too few matched groups")
+            )
+        pose, n_inl, rms = fit
+        problems = (*extra, *prior.problems)
+        q = weight * min(1.0, n_inl / 40.0) * math.exp(-rms / (2.0 * p.ransac_thresh_m))
+        if problems:
+            q *= 0.8
+        parts = [s for s in (source, *problems) if s]
+        reason = "; ".join(parts) if parts else REASON_OK
+        self._last_pose = pose
+        return FramePose(
+            frame_idx, t, pose, pose_homography(self.intrinsics, pose), q, reason, self.name, n_inl
+        )

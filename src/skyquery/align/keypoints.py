@@ -1,0 +1,63 @@
+"""SIFT keypoints of a frame at the processing scale, and the frame's preprocessing."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from skyquery.errors import VideoError
+
+FloatArray = npt.NDArray[np.float64]
+Image = npt.NDArray[np.uint8]
+
+
+@dataclass(frozen=True)
+class Keypoints:
+    """Keypoints of one frame: positions (N, 2) in processing-scale pixels (continuous
+    convention, so pixel centres are at ``+0.5``) and SIFT descriptors (N, 128) float32."""
+
+    xy_px: FloatArray
+    desc: npt.NDArray[np.float32]
+
+    def __len__(self) -> int:
+        return len(self.xy_px)
+
+
+def prepare(image: Image, scale: float) -> Image:
+    """A grayscale copy of an RGB/BGR or gray frame, resized by ``scale``."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8 or img.ndim not in (2, 3) or img.size == 0:
+        raise VideoError(
+            f"expected a uint8 image of shape (H, W) or (H, W, 3), got {img.dtype} {img.shape}"
+        )
+    gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if img.ndim == 3 else img
+    if scale != 1.0:
+        w = max(round(gray.shape[1] * scale), 8)
+        h = max(round(gray.shape[0] * scale), 8)
+        gray = cv2.resize(gray, (w, h), interpolation=cv2.INTER_AREA)
+    return np.ascontiguousarray(gray)
+
+
+def sharpness(gray: Image) -> float:
+    """Variance of the Laplacian: near 0 for blurred or textureless frames."""
+    return float(cv2.Laplacian(gray, cv2.CV_32F).var())
+
+
+class SiftExtractor:
+    """OpenCV SIFT keeping at most ``n_features`` keypoints per frame."""
+
+    def __init__(self, n_features: int) -> None:
+        self._sift = cv2.SIFT_create(nfeatures=int(n_features))  # type: ignore[attr-defined]
+
+    def __call__(self, gray: Image) -> Keypoints:
+        """Detect and describe."""
+        kp, desc = self._sift.detectAndCompute(gray, None)
+        if not kp or desc is None:
+            return Keypoints(np.zeros((0, 2)), np.zeros((0, 128), dtype=np.float32))
+        # OpenCV keypoints sit on integer pixel centres; the continuous convention adds 0.5.
+        pts = cv2.KeyPoint_convert(kp)  # type: ignore[attr-defined]
+        xy = np.asarray(pts, dtype=np.float64) + 0.5
+        return Keypoints(xy, np.asarray(desc, dtype=np.float32))

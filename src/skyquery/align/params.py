@@ -1,0 +1,156 @@
+"""``AlignParams``: thresholds and policies of the frame aligners (validated eagerly)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from skyquery.errors import ParamError
+
+
+@dataclass(frozen=True)
+class AlignParams:
+    """Settings of the fast aligner and the baselines.
+
+    Parameters
+    ----------
+    T_f : float
+        The paper's descriptor threshold: a keypoint joins a group when the L2 distance of
+        its SIFT descriptor to the group's mean descriptor is below it (OpenCV SIFT
+        descriptors have norm about 512; matches are typically below 200).
+    T_d_px : float
+        The paper's T_d for stable groups: the LK-predicted position of a group's last
+        keypoint must land within this many pixels (at the processing scale) of the keypoint.
+    T_d_m : float
+        The paper's T_d for global groups: stable groups whose 3-D positions are closer
+        than this (metres) merge.
+    link_radius_m : float
+        How far (metres) from a new keypoint's predicted ground position a global group
+        may be when the keypoint is matched to it (covers the GPS error of the prediction).
+    sift_features : int
+        Keypoints kept per key frame (OpenCV's ``nfeatures``).
+    scale : float
+        Processing scale: frames are resized by it before SIFT and LK.
+    key_min_interval, key_max_interval : int
+        Bounds of the adaptive key-frame interval, in frames.
+    key_min_tracked_frac : float
+        A new key frame is taken when fewer than this share of the last key frame's
+        tracked groups survive LK.
+    key_max_shift_frac : float
+        ... or when the image has moved by more than this share of its height since the
+        last key frame (new ground enters the view).
+    use_flow : bool
+        False runs SIFT on every frame (the paper's "without OF optimisation").
+    ransac_thresh_m : float
+        RANSAC inlier threshold of the frame-pose fit, in ground metres.
+    min_inliers : int
+        Fewest RANSAC inliers for an image-based pose.
+    min_global : int
+        Fewest matches to global groups before the frame is aligned against them rather
+        than against the current pass's stable groups.
+    min_group_obs : int
+        Fewest observations of a stable group before it is placed in the world.
+    max_misses : int
+        Key frames a stable group may go unmatched before it is closed.
+    height_prior_weight : float
+        Weight (in observation units) of a prior pulling a group's height to the ground
+        plane, so that a group seen without parallax still has a position.
+    min_keypoints : int
+        Fewer SIFT keypoints than this marks a frame textureless.
+    min_sharpness : float
+        Variance of the Laplacian (processing scale) below which a frame counts as blurred.
+    max_gap_s : float
+        Telemetry samples further apart than this around a frame mark a telemetry gap.
+    max_speed_mps : float
+        A GPS fix implying a faster move than this since the last good fix is a GPS jump.
+    max_drop_s : float
+        Frames further apart than this mean frames were dropped: tracking restarts.
+    max_prior_dev_m, max_prior_dev_deg : float
+        An image-based pose further than this from clean telemetry (position, heading) is
+        rejected as a wrong consensus (GPS is good to a few metres, compasses to degrees).
+    ortho_ratio : float
+        Lowe ratio test of OrthoimageSIFT matching.
+    ortho_ransac_px : float
+        RANSAC threshold of OrthoimageSIFT's homography, in orthoimage pixels.
+    """
+
+    T_f: float = 250.0
+    T_d_px: float = 3.0
+    T_d_m: float = 1.5
+    link_radius_m: float = 8.0
+    sift_features: int = 500
+    scale: float = 0.25
+    key_min_interval: int = 1
+    key_max_interval: int = 15
+    key_min_tracked_frac: float = 0.6
+    key_max_shift_frac: float = 0.15
+    use_flow: bool = True
+    ransac_thresh_m: float = 1.0
+    min_inliers: int = 8
+    min_global: int = 10
+    min_group_obs: int = 3
+    max_misses: int = 2
+    height_prior_weight: float = 1.0
+    min_keypoints: int = 20
+    min_sharpness: float = 4.0
+    max_gap_s: float = 1.0
+    max_speed_mps: float = 30.0
+    max_drop_s: float = 0.5
+    max_prior_dev_m: float = 8.0
+    max_prior_dev_deg: float = 10.0
+    ortho_ratio: float = 0.8
+    ortho_ransac_px: float = 4.0
+
+    def __post_init__(self) -> None:
+        positive = (
+            "T_f",
+            "T_d_px",
+            "T_d_m",
+            "link_radius_m",
+            "scale",
+            "ransac_thresh_m",
+            "max_gap_s",
+            "max_speed_mps",
+            "max_drop_s",
+            "max_prior_dev_m",
+            "max_prior_dev_deg",
+            "ortho_ransac_px",
+        )
+        for name in positive:
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v > 0):
+                raise ParamError(f"AlignParams.{name} must be a finite number > 0, got {v!r}")
+        if self.scale > 2.0:
+            raise ParamError(f"AlignParams.scale must be in (0, 2], got {self.scale!r}")
+        ints = (
+            "sift_features",
+            "key_min_interval",
+            "key_max_interval",
+            "min_inliers",
+            "min_global",
+            "min_group_obs",
+            "min_keypoints",
+        )
+        for name in ints:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ParamError(f"AlignParams.{name} must be an integer >= 1, got {v!r}")
+        if self.min_inliers < 3:
+            raise ParamError(f"AlignParams.min_inliers must be >= 3, got {self.min_inliers!r}")
+        if self.key_max_interval < self.key_min_interval:
+            raise ParamError(
+                "AlignParams.key_max_interval must be >= key_min_interval, got "
+                f"{self.key_max_interval} < {self.key_min_interval}"
+            )
+        if isinstance(self.max_misses, bool) or not isinstance(self.max_misses, int):
+            raise ParamError(f"AlignParams.max_misses must be an integer, got {self.max_misses!r}")
+        if self.max_misses < 0:
+            raise ParamError(f"AlignParams.max_misses must be >= 0, got {self.max_misses!r}")
+        for name in ("key_min_tracked_frac", "key_max_shift_frac", "ortho_ratio"):
+            v = float(getattr(self, name))
+            if not (0.0 < v <= 1.0):
+                raise ParamError(f"AlignParams.{name} must be in (0, 1], got {v!r}")
+        for name in ("height_prior_weight", "min_sharpness"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= 0):
+                raise ParamError(f"AlignParams.{name} must be a finite number >= 0, got {v!r}")
