@@ -7,11 +7,16 @@ on the same frames:
 - ``cold``: the first pass, basemap tiles generated on demand (what a fresh run pays);
 - ``warm``: the same frames again with the tiles cached (the steady-state render cost);
 - ``no_mosaic_reuse``: a baseline that re-stitches the tile mosaic for every frame;
-- ``render+encode``: warm rendering plus H.264 encoding (libx264 veryfast) through PyAV.
+- ``render+encode seq``: warm rendering plus H.264 encoding (libx264 veryfast) through PyAV,
+  one after the other in one thread (the baseline);
+- ``render+encode threaded``: the same with encoding in a background thread (what
+  ``VideoWriter`` does by default), so rendering overlaps x264;
+- ``render+encode threaded superfast``: the same with x264's ``superfast`` preset (larger
+  files at the same CRF).
 
-The target is on ``cold`` rendering (the issue's "rendering frames per second"); encoding is
-reported beside it. Usage: ``python bench/sim.py [--quick]``. Writes bench/results/sim.json
-and sim.png.
+The target is on ``cold`` rendering (the issue's "rendering frames per second"); the encode
+figures are information beside it (on 2 cores, x264 and the renderer share the CPU).
+Usage: ``python bench/sim.py [--quick]``. Writes bench/results/sim.json and sim.png.
 """
 
 from __future__ import annotations
@@ -66,34 +71,44 @@ def main() -> None:
     cold = _run(r, agents, poses)
     warm = _run(r, agents, poses)
     base = _run(r, agents, poses[: max(n // 3, 30)], reuse=False)
-    with tempfile.TemporaryDirectory() as d:
-        vw = VideoWriter(Path(d) / "bench.mp4", 1920, 1080, FPS)
-        t0 = time.perf_counter()
-        for k, p in enumerate(poses):
-            vw.write(r.render(p, agents.states(agents.start_t + k / FPS), k / FPS, k))
-        vw.close()
-        enc_s = time.perf_counter() - t0
+    enc: dict[str, tuple[float, float]] = {}
+    for name, threaded, preset in (
+        ("render+encode seq", False, "veryfast"),
+        ("render+encode threaded", True, "veryfast"),
+        ("render+encode threaded superfast", True, "superfast"),
+    ):
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "bench.mp4"
+            vw = VideoWriter(out, 1920, 1080, FPS, preset=preset, threaded=threaded)
+            t0 = time.perf_counter()
+            for k, p in enumerate(poses):
+                vw.write(r.render(p, agents.states(agents.start_t + k / FPS), k / FPS, k))
+            vw.close()
+            enc[name] = (time.perf_counter() - t0, out.stat().st_size / 1e6)
     frame = r.render(poses[n // 2], agents.states(agents.start_t + n / 2 / FPS)).copy()
 
     fps = {
         "cold": n / sum(cold),
         "warm": n / sum(warm),
         "no_mosaic_reuse": len(base) / sum(base),
-        "render+encode": n / enc_s,
+        **{k: n / v[0] for k, v in enc.items()},
     }
     med_ms = {
         "cold": 1000 * statistics.median(cold),
         "warm": 1000 * statistics.median(warm),
         "no_mosaic_reuse": 1000 * statistics.median(base),
-        "render+encode": 1000 * enc_s / n,
+        **{k: 1000 * v[0] / n for k, v in enc.items()},
     }
     table = Table(title=f"sim render, 1920x1080, {n} frames at 10 m/s, 60 m")
-    for c in ("mode", "fps", "median ms/frame"):
+    for c in ("mode", "fps", "median ms/frame", "video MB"):
         table.add_column(c)
     for k in fps:
-        table.add_row(k, f"{fps[k]:.1f}", f"{med_ms[k]:.1f}")
+        mb = f"{enc[k][1]:.1f}" if k in enc else ""
+        table.add_row(k, f"{fps[k]:.1f}", f"{med_ms[k]:.1f}", mb)
     Console().print(table)
     print(f"warm / no-mosaic-reuse speed-up: {fps['warm'] / fps['no_mosaic_reuse']:.2f}x")
+    seq, thr = fps["render+encode seq"], fps["render+encode threaded"]
+    print(f"threaded / sequential encode speed-up: {thr / seq:.2f}x (mean ms for encode rows)")
 
     import matplotlib
 
@@ -121,6 +136,8 @@ def main() -> None:
         fps=fps,
         median_ms=med_ms,
         frames=n,
+        video_mb={k: v[1] for k, v in enc.items()},
+        encode_note="render+encode rows are information; the target is render fps",
     )
     print(f"wrote {out}")
 

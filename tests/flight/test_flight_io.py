@@ -126,6 +126,17 @@ def test_bad_flight_dir(
     assert str(d) in str(e.value)
 
 
+def test_read_without_media_when_not_required(tmp_path: Path, test_data: Path) -> None:
+    """With require_media=False a directory without video reads; media_path then raises."""
+    d = basic_dir(tmp_path, test_data)
+    (d / "video.mp4").unlink()
+    fd = read_flight_dir(d, require_media=False)
+    assert (fd.video_path, fd.frames_dir, fd.media_kind) == (None, None, "none")
+    assert len(fd.telemetry) == 11
+    with pytest.raises(FlightFormatError, match=r"expected a video or frames/ in flight dir"):
+        _ = fd.media_path
+
+
 def test_missing_directory(tmp_path: Path) -> None:
     """A path that is not a directory is a FlightFormatError naming it."""
     with pytest.raises(FlightFormatError, match=r"expected a flight directory at .*nope"):

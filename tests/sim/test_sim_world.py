@@ -96,3 +96,30 @@ def test_tile_cache_is_bounded() -> None:
     for i in range(20):
         w.tile(0, i, 0)
     assert len(w._cache) == 8
+
+
+def test_toml_world_equals_its_json_twin() -> None:
+    """examples/worlds/suburb_parks.toml gives the same WorldParams as the JSON file."""
+    from skyquery.sim.worldfile import load_world
+
+    a = load_world(ROOT / "examples/worlds/suburb_parks.toml").params
+    b = WorldParams.from_file(ROOT / "examples/worlds/suburb_parks.json")
+    assert a == b and a.seed == 21 and a.size_m == (800.0, 600.0)
+
+
+def test_bad_toml_world_names_the_file(tmp_path: Path) -> None:
+    """A TOML syntax error is a ParamError naming the file."""
+    from skyquery.sim.worldfile import load_world
+
+    p = tmp_path / "w.toml"
+    p.write_text("seed = = 3\n")
+    with pytest.raises(ParamError, match=r"w\.toml: expected TOML"):
+        load_world(p)
+
+
+def test_toml_route_reads() -> None:
+    """The shipped TOML route has 4 waypoints and is 680 m long."""
+    from skyquery.sim.drone import Route
+
+    r = Route.from_file(ROOT / "examples/worlds/routes/fleet_east_west.toml")
+    assert r.waypoints_m.shape == (4, 2) and r.length_m == 680.0

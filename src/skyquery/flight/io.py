@@ -71,23 +71,32 @@ class FlightDir:
     def media_path(self) -> Path:
         """The video file or the frames folder, whichever the flight has."""
         media = self.video_path or self.frames_dir
-        if media is None:  # read_flight_dir never builds one without media
-            raise FlightFormatError(f"flight directory {self.root} has no video or frames/")
+        if media is None:  # only with read_flight_dir(..., require_media=False)
+            raise FlightFormatError(
+                f"expected a video or frames/ in flight directory {self.root}, found neither"
+            )
         return media
 
     @property
     def media_kind(self) -> str:
-        """``"video"`` or ``"frames"``."""
-        return "video" if self.video_path is not None else "frames"
+        """``"video"``, ``"frames"``, or ``"none"`` (read with ``require_media=False``)."""
+        if self.video_path is not None:
+            return "video"
+        return "frames" if self.frames_dir is not None else "none"
 
 
-def read_flight_dir(path: str | Path) -> FlightDir:
+def read_flight_dir(path: str | Path, *, require_media: bool = True) -> FlightDir:
     """Read and check a flight directory.
 
     Parameters
     ----------
     path : str or Path
         The flight directory.
+    require_media : bool
+        With ``False``, a directory with neither a video nor ``frames/`` is
+        accepted (``video_path`` and ``frames_dir`` are then None). The
+        simulator's fast mode writes such directories, marked with
+        ``"render": false`` in flight.json's ``extra``.
 
     Returns
     -------
@@ -97,7 +106,8 @@ def read_flight_dir(path: str | Path) -> FlightDir:
     ------
     FlightFormatError
         The folder is missing, flight.json is missing or not a JSON object with
-        the flight fields, there is no video and no ``frames/``, or both, or
+        the flight fields, there is no video and no ``frames/`` (unless
+        ``require_media`` is false), or both, or
         there is no telemetry file or more than one.
     TelemetryError
         The telemetry file is malformed (raised by its reader).
@@ -112,7 +122,7 @@ def read_flight_dir(path: str | Path) -> FlightDir:
     if not root.is_dir():
         raise FlightFormatError(f"expected a flight directory at {root}, found none")
     flight = _read_flight_json(root / FLIGHT_JSON)
-    video_path, frames_dir = _find_media(root)
+    video_path, frames_dir = _find_media(root, require_media)
     telemetry_path = _find_telemetry(root)
     telemetry = _read_telemetry(telemetry_path)
     gt = root / GROUNDTRUTH_DIR
@@ -234,7 +244,7 @@ def _read_flight_json(p: Path) -> Flight:
         raise FlightFormatError(f"{p}: {e}") from e
 
 
-def _find_media(root: Path) -> tuple[Path | None, Path | None]:
+def _find_media(root: Path, required: bool = True) -> tuple[Path | None, Path | None]:
     videos = [root / n for n in VIDEO_NAMES if (root / n).is_file()]
     frames = root / FRAMES_DIR
     has_frames = frames.is_dir()
@@ -247,6 +257,8 @@ def _find_media(root: Path) -> tuple[Path | None, Path | None]:
         return videos[0], None
     if has_frames:
         return None, frames
+    if not required:
+        return None, None
     raise FlightFormatError(
         f"{root}: expected a video ({VIDEO_NAMES[0]}) or a {FRAMES_DIR}/ folder, found neither"
     )

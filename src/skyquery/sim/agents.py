@@ -255,8 +255,9 @@ class Agents:
     # ----- moving cars --------------------------------------------------------------------
     def _movers(self, rng: np.random.Generator) -> None:
         pl = self.plan
-        n = self.params.n_moving_cars
         roads = pl.roads
+        # Without streets (an orthophoto world) nobody drives or walks along them.
+        n = self.params.n_moving_cars if roads else 0
         x0, y0, x1, y1 = pl.bounds_m
         self._mv_id = self._ids(n)
         r_idx = rng.integers(len(roads), size=n) if roads else np.zeros(n, dtype=np.int64)
@@ -277,8 +278,8 @@ class Agents:
     # ----- pedestrians on sidewalks ------------------------------------------------------
     def _walkers(self, rng: np.random.Generator) -> None:
         pl = self.plan
-        n = self.params.n_pedestrians
         roads = pl.roads
+        n = self.params.n_pedestrians if roads else 0
         x0, y0, x1, y1 = pl.bounds_m
         self._pd_id = self._ids(n)
         r_idx = rng.integers(len(roads), size=n) if roads else np.zeros(n, dtype=np.int64)

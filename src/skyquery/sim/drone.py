@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -170,6 +171,20 @@ class Route:
             raise ParamError(f"{p}: expected JSON, found an error at line {e.lineno}") from e
         if not isinstance(d, dict):
             raise ParamError(f"{p}: expected a JSON object, found {type(d).__name__}")
+        return cls.from_dict(d, source=str(p))
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> Route:
+        """Read a route from a ``.json`` or ``.toml`` file (the same keys in both)."""
+        p = Path(path)
+        if p.suffix.lower() != ".toml":
+            return cls.from_json(p)
+        try:
+            d = tomllib.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError as e:
+            raise ParamError(f"expected a route file at {p}, found none") from e
+        except tomllib.TOMLDecodeError as e:
+            raise ParamError(f"{p}: expected TOML, found an error: {e}") from e
         return cls.from_dict(d, source=str(p))
 
     @classmethod

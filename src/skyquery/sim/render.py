@@ -19,6 +19,8 @@ Per frame, the renderer
 from __future__ import annotations
 
 import math
+import queue
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -130,6 +132,7 @@ class Renderer:
                 f"{self.intrinsics.dist.tolist()}"
             )
         self._mosaic: Image | None = None
+        self._marker: Image | None = None
         self._mosaic_key: tuple[int, int, int, int, int] = (-1, 0, 0, -1, -1)
         w, h = self.intrinsics.width_px, self.intrinsics.height_px
         self._out = np.empty((h, w, 3), dtype=np.uint8)
@@ -199,11 +202,64 @@ class Renderer:
             borderMode=cv2.BORDER_REPLICATE,
         )
         img = self._out
+        self._draw_marker(img, cam)
         if objects is not None and len(objects):
             self._draw_objects(img, cam, objects)
         if self.params.effects:
             self._sensor(img, t_s, frame_idx)
         return img
+
+    def _draw_marker(self, img: Image, cam: Camera) -> None:
+        """Redraw the landing pad's ArUco marker at image resolution where it is in view.
+
+        The basemap holds the marker too, but at 5 cm/px a 1 m marker has 3.3 px cells with
+        edges on the basemap grid; from a few metres up that would be a blurred, misplaced
+        marker. Here it is warped from a sharp 64 px-per-cell image, exactly where the
+        camera model puts it (bilinear, so edges are anti-aliased).
+        """
+        w = self.world
+        px, py = w.pad_center_m
+        half = w.aruco_side_m / 2 * w.aruco_quiet_scale
+        quad = np.array([[px - half, py + half], [px + half, py + half], [px + half, py - half],
+                         [px - half, py - half]])  # fmt: skip
+        H = cam.H_world_to_img()
+        q = _project(H, quad)
+        W0, H0 = img.shape[1], img.shape[0]
+        x0, y0 = np.floor(q.min(axis=0)).astype(int) - 1
+        x1, y1 = np.ceil(q.max(axis=0)).astype(int) + 1
+        x0, y0, x1, y1 = max(int(x0), 0), max(int(y0), 0), min(int(x1), W0), min(int(y1), H0)
+        if x0 >= x1 or y0 >= y1:
+            return
+        src = self._marker_image()
+        n = src.shape[0]
+        # Marker-image continuous pixels -> world -> image, then to the ROI's index frame.
+        A = np.array([[2 * half / n, 0.0, px - half], [0.0, -2 * half / n, py + half], [0, 0, 1]])
+        T = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
+        M = _B_CONT_TO_IDX @ T @ H @ A @ _A_IDX_TO_CONT
+        size = (x1 - x0, y1 - y0)
+        patch = cv2.warpPerspective(src, M, size, flags=cv2.INTER_LINEAR)
+        alpha = cv2.warpPerspective(np.full_like(src, 255), M, size, flags=cv2.INTER_LINEAR).astype(
+            np.float32
+        )[..., None] * np.float32(1.0 / 255.0)
+        roi = img[y0:y1, x0:x1]
+        blend = roi.astype(np.float32) * (1.0 - alpha) + patch[..., None].astype(np.float32) * alpha
+        roi[:] = np.clip(blend + 0.5, 0, 255).astype(np.uint8)
+
+    def _marker_image(self) -> Image:
+        if self._marker is None:
+            w = self.world
+            bits = w._aruco_bits  # (cells, cells), 0 or 255
+            cells = bits.shape[0]
+            px_cell = 64
+            quiet = round(cells * px_cell * (w.aruco_quiet_scale - 1.0) / 2)
+            big = np.repeat(np.repeat(bits, px_cell, axis=0), px_cell, axis=1)
+            # The basemap's marker values: black 20, white 245.
+            big = (20 + big.astype(np.float32) * (225.0 / 255.0)).astype(np.uint8)
+            self._marker = np.asarray(
+                cv2.copyMakeBorder(big, quiet, quiet, quiet, quiet, cv2.BORDER_CONSTANT, value=236),
+                dtype=np.uint8,
+            )
+        return self._marker
 
     def _draw_objects(self, img: Image, cam: Camera, obj: ObjectStates) -> None:
         H = cam.H_world_to_img()
@@ -348,6 +404,11 @@ class VideoWriter:
         x264 quality (lower is better; 23 is x264's default).
     preset : str
         x264 speed preset; ``veryfast`` keeps encoding near real time on two cores.
+    threaded : bool
+        Encode in a background thread (PyAV releases the GIL while x264 works), so that
+        rendering the next frame overlaps encoding this one; bench/sim.py measures the
+        gain. Frames are copied into the encoder's own buffer by :meth:`write`, so the
+        renderer may reuse its array at once.
     """
 
     def __init__(
@@ -358,6 +419,7 @@ class VideoWriter:
         fps: float,
         crf: int = 23,
         preset: str = "veryfast",
+        threaded: bool = True,
     ) -> None:
         if width % 2 or height % 2:
             raise ParamError(f"H.264 yuv420p needs an even frame size, got {width}x{height}")
@@ -369,18 +431,57 @@ class VideoWriter:
         self._s.width, self._s.height = width, height
         self._s.pix_fmt = "yuv420p"
         self._s.options = {"crf": str(crf), "preset": preset}
+        self._q: queue.Queue[av.VideoFrame | None] | None = None
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
+        self._closed = False
+        if threaded:
+            self._q = queue.Queue(maxsize=4)
+            self._thread = threading.Thread(target=self._work, name="sim-h264", daemon=True)
+            self._thread.start()
 
-    def write(self, rgb: Image) -> None:
-        """Encode one frame."""
-        frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+    def _encode(self, frame: av.VideoFrame | None) -> None:
         for pkt in self._s.encode(frame):
             self._c.mux(pkt)
 
+    def _work(self) -> None:
+        if self._q is None:  # pragma: no cover - only started with a queue
+            return
+        while True:
+            frame = self._q.get()
+            if frame is None:
+                return
+            if self._error is None:
+                try:
+                    self._encode(frame)
+                except BaseException as e:  # re-raised in the caller's thread
+                    self._error = e
+
+    def write(self, rgb: Image) -> None:
+        """Encode one frame (queued for the encoder thread when ``threaded``)."""
+        if self._error is not None:
+            raise self._error
+        frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+        if self._q is not None:
+            self._q.put(frame)
+        else:
+            self._encode(frame)
+
     def close(self) -> None:
-        """Flush the encoder and close the file."""
-        for pkt in self._s.encode():
-            self._c.mux(pkt)
-        self._c.close()
+        """Wait for queued frames, flush the encoder and close the file."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._q is not None and self._thread is not None:
+            self._q.put(None)
+            self._thread.join()
+        try:
+            if self._error is None:
+                self._encode(None)
+        finally:
+            self._c.close()
+        if self._error is not None:
+            raise self._error
 
     def __enter__(self) -> VideoWriter:
         return self

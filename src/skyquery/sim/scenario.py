@@ -2,15 +2,23 @@
 
 Output (``out_dir``)::
 
-    flight.json              skyquery.flight.model.Flight.to_dict()
+    flight.json              skyquery.flight.model.Flight.to_dict(); extra["render"] says
+                             whether video.mp4 was written, extra["simulator"] the seeds
     video.mp4                H.264 (libx264, yuv420p); absent in fast mode
-    telemetry.csv            t,lon,lat,alt_m,yaw_deg,speed_mps,battery_pct (noisy, 10 Hz)
+    telemetry.csv            t,lon,lat,alt_m,yaw_deg,speed_mps,battery_pct (noisy, 10 Hz),
+                             written by skyquery.flight.telemetry.csv.write_csv
     groundtruth/poses.csv    frame_idx,t,x_m,y_m,h_m,yaw_rad,pitch_rad,roll_rad (true)
     groundtruth/footprints.csv  frame_idx, then the image corners on the ground (x0_m..y3_m)
     groundtruth/objects.csv  frame_idx,object_id,cls,x_m,y_m,heading_rad,length_m,width_m,
                              x0_px,y0_px,x1_px,y1_px (every object seen, box clipped to the image)
     groundtruth/world/       spots.csv, lots.csv, parked_intervals.csv, jaywalks.csv,
-                             cycle_lane_stops.csv (the events the applications must find)
+                             cycle_lane_stops.csv (the events the applications must find;
+                             a fleet scenario writes these once, beside its flights)
+
+A rendered directory reads with :func:`skyquery.flight.io.read_flight_dir` and ingests with
+:func:`skyquery.store.ingest.ingest_flight_dir`. A fast-mode directory has no video, so it
+reads with ``read_flight_dir(path, require_media=False)``; ingest (which probes the video)
+refuses it.
 
 Telemetry and ground truth are written with fixed number formats from seeded draws, so the
 same seed gives the same bytes. The video is not compared byte for byte (x264 threads).
@@ -28,7 +36,9 @@ import numpy as np
 import numpy.typing as npt
 
 from skyquery.errors import ParamError
+from skyquery.flight.io import FLIGHT_JSON, TELEMETRY_CSV
 from skyquery.flight.model import Flight, Telemetry
+from skyquery.flight.telemetry.csv import write_csv
 from skyquery.geo.camera import Camera, Pose
 from skyquery.sim.agents import Agents, AgentsParams
 from skyquery.sim.drone import DroneParams, Route, Trajectory, simulate_telemetry
@@ -106,6 +116,9 @@ def run_flight(
     params: ScenarioParams,
     out_dir: str | Path,
     on_frame: Callable[[int, int], None] | None = None,
+    *,
+    agents: Agents | None = None,
+    world_truth: bool = True,
 ) -> FlightResult:
     """Fly ``route`` over ``world`` and write the flight directory ``out_dir``.
 
@@ -121,6 +134,11 @@ def run_flight(
         Created (with parents); existing files in it are overwritten.
     on_frame : callable, optional
         Called as ``on_frame(done, total)`` after each frame (for progress bars).
+    agents : Agents, optional
+        The world's agents, shared by several flights (a fleet); they must cover the
+        flight's time window. By default the flight draws its own from ``params``.
+    world_truth : bool
+        Write ``groundtruth/world/`` (a fleet writes it once for all its flights instead).
 
     Returns
     -------
@@ -128,8 +146,15 @@ def run_flight(
     """
     out = Path(out_dir)
     gt = out / "groundtruth"
-    (gt / "world").mkdir(parents=True, exist_ok=True)
+    gt.mkdir(parents=True, exist_ok=True)
     duration_s = params.minutes * 60.0
+    if agents is not None and not (
+        agents.start_t <= params.start_t and params.start_t + duration_s <= agents.end_t
+    ):
+        raise ParamError(
+            f"the agents cover {agents.start_t:.3f} to {agents.end_t:.3f} s, but flight "
+            f"{params.flight_id} runs {params.start_t:.3f} to {params.start_t + duration_s:.3f} s"
+        )
     traj = Trajectory(route, params.drone)
     tel, _ = simulate_telemetry(
         traj, world.region, duration_s, params.start_t, params.seed, source=str(out)
@@ -142,12 +167,19 @@ def run_flight(
         camera=intr,
         start_t=params.start_t,
         fps=params.fps,
-        extra={"simulator": {"world_seed": world.params.seed, "seed": params.seed}},
+        extra={
+            "simulator": {"world_seed": world.params.seed, "seed": params.seed},
+            "render": params.render,
+        },
     )
-    (out / "flight.json").write_text(
+    # The same serialisation as skyquery.flight.io.write_flight_dir.
+    (out / FLIGHT_JSON).write_text(
         json.dumps(flight.to_dict(), indent=2, sort_keys=True) + "\n", encoding="utf-8"
     )
-    write_telemetry_csv(tel, out / "telemetry.csv")
+    write_csv(tel, out / TELEMETRY_CSV)
+    if not params.render:
+        # A stale video from an earlier rendered run would contradict "render": false.
+        (out / "video.mp4").unlink(missing_ok=True)
 
     n_frames = math.floor(duration_s * params.fps + 1e-9)
     t_rel = np.arange(n_frames, dtype=np.float64) / params.fps
@@ -168,13 +200,15 @@ def run_flight(
         ],
         ["%d", "%.6f", "%.4f", "%.4f", "%.4f", "%.6f", "%.6f", "%.6f"],
     )
-    agents = Agents(
-        world.plan,
-        params.agents or AgentsParams(seed=params.seed),
-        params.start_t,
-        duration_s + 1.0,
-    )
-    _write_world_truth(world, agents, gt / "world")
+    if agents is None:
+        agents = Agents(
+            world.plan,
+            params.agents or AgentsParams(seed=params.seed),
+            params.start_t,
+            duration_s + 1.0,
+        )
+    if world_truth:
+        write_world_truth(world, agents, gt / "world")
 
     renderer = (
         Renderer(world, intr, params.render_params or RenderParams(seed=params.seed))
@@ -256,17 +290,6 @@ def run_flight(
     return FlightResult(out, n_frames, len(obj), tel)
 
 
-def write_telemetry_csv(tel: Telemetry, path: Path) -> None:
-    """``t,lon,lat,alt_m,yaw_deg`` then the extras, with fixed formats (byte-stable)."""
-    names = sorted(tel.extra)
-    _write_csv(
-        path,
-        ",".join(["t", "lon", "lat", "alt_m", "yaw_deg", *names]),
-        [tel.t, tel.lon, tel.lat, tel.alt_m, tel.yaw_deg, *(tel.extra[n] for n in names)],
-        ["%.3f", "%.9f", "%.9f", "%.3f", "%.3f"] + ["%.3f"] * len(names),
-    )
-
-
 def _write_csv(path: Path, header: str, cols: list[npt.ArrayLike], fmt: list[str]) -> None:
     data = np.column_stack([np.asarray(c, dtype=np.float64) for c in cols]) if cols else None
     with open(path, "w", encoding="utf-8", newline="\n") as f:
@@ -291,7 +314,14 @@ def _write_objects(path: Path, obj: FloatArray) -> None:
             f.write(fmt % (int(r[0]), int(r[1]), c, *r[3:]) + "\n")
 
 
-def _write_world_truth(world: World, agents: Agents, d: Path) -> None:
+def write_world_truth(world: World, agents: Agents, d: str | Path) -> None:
+    """Write the world's ground truth (spots, lots and every event) into folder ``d``.
+
+    Files: ``spots.csv``, ``lots.csv``, ``parked_intervals.csv``, ``jaywalks.csv`` and
+    ``cycle_lane_stops.csv`` (columns in docs/simulator.md).
+    """
+    d = Path(d)
+    d.mkdir(parents=True, exist_ok=True)
     pl = world.plan
     with open(d / "spots.csv", "w", encoding="utf-8", newline="\n") as f:
         f.write("spot_id,lot_id,road_id,kind,heading_rad,wkt\n")

@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import json
 import math
+import tomllib
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -34,6 +36,7 @@ from shapely.geometry.base import BaseGeometry
 from skyquery.errors import ParamError
 from skyquery.geo.crs import Region
 from skyquery.sim.layout import CityPlan, build_plan
+from skyquery.sim.ortho import OrthoSource, fine_detail
 from skyquery.sim.texture import MATERIAL_ID, paint_wear, shade_materials
 
 Image = npt.NDArray[np.uint8]
@@ -130,7 +133,12 @@ class WorldParams:
                 f"{source}: expected world keys among {sorted(known)}, got unknown {unknown}"
             )
         kw = dict(d)
-        kw.pop("kind", None)
+        kind = kw.pop("kind", "procedural")
+        if kind != "procedural":
+            raise ParamError(
+                f"{source}: WorldParams reads procedural worlds, got kind {kind!r} "
+                "(use skyquery.sim.worldfile.load_world)"
+            )
         if "size_m" in kw:
             s = kw["size_m"]
             kw["size_m"] = (float(s), float(s)) if isinstance(s, int | float) else tuple(s)
@@ -138,6 +146,23 @@ class WorldParams:
             return cls(**kw)
         except TypeError as e:
             raise ParamError(f"{source}: {e}") from e
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> WorldParams:
+        """Read a procedural world's ``.json`` or ``.toml`` file.
+
+        :func:`skyquery.sim.worldfile.load_world` reads orthophoto worlds as well.
+        """
+        p = Path(path)
+        if p.suffix.lower() != ".toml":
+            return cls.from_json(p)
+        try:
+            d = tomllib.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError as e:
+            raise ParamError(f"expected a world file at {p}, found none") from e
+        except tomllib.TOMLDecodeError as e:
+            raise ParamError(f"{p}: expected TOML, found an error: {e}") from e
+        return cls.from_dict(d, source=str(p))
 
     @classmethod
     def from_json(cls, path: str | Path) -> WorldParams:
@@ -166,6 +191,10 @@ class _DrawItem:
 class World:
     """A procedural city: region, vector layers and a lazily rendered, tiled basemap.
 
+    With ``ortho`` (see :mod:`skyquery.sim.worldfile` and :mod:`skyquery.sim.ortho`), the
+    basemap is a user's orthophoto with seeded fine detail, and the vector layers are its
+    GeoJSON layers; ``params`` then gives the seed, resolution, tiling, anchor and size.
+
     Examples
     --------
     >>> w = World(WorldParams(seed=1))
@@ -175,6 +204,7 @@ class World:
     """
 
     params: WorldParams
+    ortho: OrthoSource | None = None
     _cache: OrderedDict[tuple[int, int, int], Image] = field(
         default_factory=OrderedDict, init=False, repr=False
     )
@@ -189,6 +219,8 @@ class World:
     @cached_property
     def plan(self) -> CityPlan:
         """The vector layers (roads, lots, spots, markings, buildings, trees)."""
+        if self.ortho is not None:
+            return self.ortho.plan
         p = self.params
         return build_plan(
             p.seed,
@@ -212,7 +244,9 @@ class World:
     #: The landing pad's ArUco marker: dictionary, id and printed side length.
     aruco_dict: ClassVar[int] = cv2.aruco.DICT_4X4_50
     aruco_id: ClassVar[int] = 0
-    aruco_side_m: ClassVar[float] = 1.6
+    aruco_side_m: ClassVar[float] = 1.0
+    #: The white quiet zone around the marker, as a multiple of its side.
+    aruco_quiet_scale: ClassVar[float] = 1.25
 
     @cached_property
     def _draw(self) -> tuple[list[_DrawItem], shapely.STRtree]:
@@ -222,6 +256,10 @@ class World:
         def add(kind: str, value: float | str, g: BaseGeometry) -> None:
             if not g.is_empty:
                 items.append(_DrawItem(len(items), kind, value, g))
+
+        if self.ortho is not None:
+            # The photo shows roads, lots and buildings already; only the pad is added.
+            return self._pad_items(items, add)
 
         add("label", MATERIAL_ID["kerb"], pl.sidewalks.intersection(pl.carriageway.buffer(0.3)))
         add("label", MATERIAL_ID["sidewalk"], pl.sidewalks.difference(pl.carriageway.buffer(0.3)))
@@ -257,11 +295,16 @@ class World:
             add("tint", 0.75, c.buffer(r, 16))
             add("tint", 1.0, shapely.Point(x - 0.2 * r, y - 0.2 * r).buffer(0.7 * r, 16))
             add("tint", 1.2, shapely.Point(x - 0.35 * r, y - 0.35 * r).buffer(0.35 * r, 12))
-        px, py = pl.pad_center_m
-        add("label", MATERIAL_ID["pad"], box(px - 2.5, py - 2.5, px + 2.5, py + 2.5))
         for g, colour in pl.markings:
             add("paint", colour, g)
-        s = self.aruco_side_m / 2 * 1.25
+        return self._pad_items(items, add)
+
+    def _pad_items(
+        self, items: list[_DrawItem], add: Callable[[str, float | str, BaseGeometry], None]
+    ) -> tuple[list[_DrawItem], shapely.STRtree]:
+        px, py = self.pad_center_m
+        add("label", MATERIAL_ID["pad"], box(px - 2.5, py - 2.5, px + 2.5, py + 2.5))
+        s = self.aruco_side_m / 2 * self.aruco_quiet_scale
         add("paint", "white", box(px - s, py - s, px + s, py + s))
         tree = shapely.STRtree([it.geom for it in items])
         return items, tree
@@ -381,7 +424,10 @@ class World:
                 cv2.fillPoly(tint, rings, float(it.value), lineType=cv2.LINE_8, shift=4)
             else:
                 cv2.fillPoly(paint[str(it.value)], rings, 255, lineType=cv2.LINE_AA, shift=4)
-        rgb = shade_materials(labels, tint, col0, row0, p.seed)
+        if self.ortho is None:
+            rgb = shade_materials(labels, tint, col0, row0, p.seed)
+        else:
+            rgb = self._ortho_tile(labels, tint, col0, row0, tx0, ty1)
         wear = paint_wear(col0, row0, t, t, p.seed)
         for colour, mask in paint.items():
             if not mask.any():
@@ -390,6 +436,31 @@ class World:
             rgb = rgb * (1.0 - a) + np.asarray(_PAINT_RGB[colour], dtype=np.float32) * a
         self._draw_marker(rgb, tx0, ty1)
         return np.clip(rgb, 0.0, 255.0).astype(np.uint8)
+
+    def _ortho_tile(
+        self,
+        labels: npt.NDArray[np.uint8],
+        tint: npt.NDArray[np.float32],
+        col0: int,
+        row0: int,
+        tx0: float,
+        ty1: float,
+    ) -> npt.NDArray[np.float32]:
+        """The photo, bicubically upsampled, times seeded detail; grass where it has no data."""
+        if self.ortho is None:  # pragma: no cover - only called for orthophoto worlds
+            raise RuntimeError("not an orthophoto world")
+        p = self.params
+        t = p.tile_px
+        win = self.ortho.photo.window(tx0, ty1, p.resolution_m, t, t)
+        a = win[..., 3].astype(np.float32) * np.float32(1.0 / 255.0)
+        a[labels == MATERIAL_ID["pad"]] = 0.0
+        photo = win[..., :3].astype(np.float32)
+        if self.ortho.detail > 0:
+            photo *= fine_detail(col0, row0, t, t, p.seed, self.ortho.detail)[..., None]
+        if float(a.min()) >= 1.0:
+            return photo
+        base = shade_materials(labels, tint, col0, row0, p.seed)
+        return np.asarray(base * (1.0 - a[..., None]) + photo * a[..., None], dtype=np.float32)
 
     def _draw_marker(self, rgb: npt.NDArray[np.float32], tx0: float, ty1: float) -> None:
         """Paint the landing pad's ArUco marker (black and white cells) where it falls."""
