@@ -55,10 +55,12 @@ def test_check_missing_file(cli, tmp_path: Path) -> None:  # type: ignore[no-unt
     assert err.startswith("error: expected a readable program file, found ")
 
 
-def test_check_help_has_example_and_planner_note(cli) -> None:  # type: ignore[no-untyped-def]
-    """--help shows an example and says that type checks arrive with the planner."""
+def test_check_help_has_example_and_store_note(cli) -> None:  # type: ignore[no-untyped-def]
+    """--help shows an example and says what --store adds to the checks."""
     code, out, _err = cli("check", "--help")
     assert code == 0
     assert "Example:" in out
     assert "skyquery check parking.sky pedestrians.sky hazards.sky" in out
-    assert "arrive with the planner" in " ".join(out.split())
+    assert "With --store, it also checks that every ObjectDetection model is registered" in (
+        " ".join(out.split())
+    )

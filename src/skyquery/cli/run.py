@@ -13,11 +13,11 @@ import typer
 
 from skyquery.cli.progress import progress_bar
 from skyquery.engine.context import DetectionSource, MemoryContext
-from skyquery.engine.execute import Executor
+from skyquery.engine.execute import Executor, Output
 from skyquery.engine.frames import Detections, Footprints, Sequences
 from skyquery.engine.ops.detection import GroundTruthParams, GroundTruthSource
 from skyquery.engine.plan import PlanParams, plan_project
-from skyquery.engine.project import load_project
+from skyquery.engine.project import Project, load_project
 from skyquery.errors import ParamError
 from skyquery.geo.crs import Region
 
@@ -65,6 +65,9 @@ def register(app: typer.Typer) -> None:
         ),
         anchor: str = typer.Option("0,0", "--anchor", help="Region anchor lon,lat (GeoJSON)."),
         cell: float = typer.Option(5.0, "--cell", help="Default grid cell in metres."),
+        store: Path | None = typer.Option(
+            None, "--store", help="A project store (DuckDB): run over its flights, keep state."
+        ),
     ) -> None:
         """Run programs (one project) flight by flight and write each named dataframe.
 
@@ -77,8 +80,24 @@ def register(app: typer.Typer) -> None:
         Example:
 
           skyquery run parking.sky --groundtruth flights/f1 --groundtruth flights/f2 --out out
+
+          skyquery run parking.sky --store project.duckdb --out out
+
+        With --store, every stored flight not processed before is one batch, detections
+        come from the store's detections table (or 'groundtruth' from a simulated flight's
+        folder), and the operators' state is kept in the store: a second run after a new
+        ingest processes only the new flight.
         """
         project = load_project(programs)
+        if store is not None:
+            if detections is not None or footprints is not None or groundtruth:
+                raise ParamError(
+                    "expected --store or --detections/--footprints/--groundtruth, got both"
+                )
+            gtp = GroundTruthParams(jitter_m=jitter_m, miss_rate=miss_rate, seed=seed)
+            b_store = None if bounds is None else _numbers(bounds, 4, "--bounds")
+            _run_store(project, store, out, cell, gtp, b_store)
+            return
         plan = plan_project(project, PlanParams(default_cell_m=cell), check_files=True)
         sources: list[DetectionSource] = []
         foots: list[Footprints] = []
@@ -129,15 +148,58 @@ def register(app: typer.Typer) -> None:
                 bar.advance(task)
             if not flights:
                 results = ex.run_batch([])
-        out.mkdir(parents=True, exist_ok=True)
-        for name, o in results.items():
-            frame = o.frame
-            (out / f"{name}.geojson").write_text(
-                json.dumps(frame.to_geojson(region)) + "\n", encoding="utf-8"
-            )
-            table = frame.to_arrow()
-            pq.write_table(table, out / f"{name}.parquet")
-            frame.to_csv(out / f"{name}.csv")
-            if isinstance(frame, Sequences):
-                pq.write_table(frame.detection_table(), out / f"{name}.detections.parquet")
-            typer.echo(f"{name}\t{type(frame).__name__}\t{len(frame)}")
+        _write_outputs(results, out, region)
+
+
+def _write_outputs(results: dict[str, Output], out: Path, region: Region) -> None:
+    """Each named dataframe as GeoJSON, Parquet and CSV; stdout lists name, type, rows."""
+    out.mkdir(parents=True, exist_ok=True)
+    for name, o in results.items():
+        frame = o.frame
+        (out / f"{name}.geojson").write_text(
+            json.dumps(frame.to_geojson(region)) + "\n", encoding="utf-8"
+        )
+        pq.write_table(frame.to_arrow(), out / f"{name}.parquet")
+        frame.to_csv(out / f"{name}.csv")
+        if isinstance(frame, Sequences):
+            pq.write_table(frame.detection_table(), out / f"{name}.detections.parquet")
+        typer.echo(f"{name}\t{type(frame).__name__}\t{len(frame)}")
+
+
+def _run_store(
+    project: Project,
+    store: Path,
+    out: Path,
+    cell: float,
+    gtp: GroundTruthParams,
+    bounds_m: tuple[float, ...] | None,
+) -> None:
+    """``run --store``: new stored flights as batches, state kept in the store."""
+    from skyquery.pipeline.context import store_context
+    from skyquery.store.catalog import Catalog
+
+    if not store.is_file():
+        raise ParamError(f"expected a store at {store}, found no such file")
+    with Catalog.open(store) as cat:
+        ctx = store_context(cat, bounds_m=bounds_m, groundtruth=gtp)  # type: ignore[arg-type]
+        plan = plan_project(
+            project,
+            PlanParams(default_cell_m=cell),
+            models=ctx.detections.models(),
+            check_files=True,
+        )
+        ex = Executor(plan, ctx, persist=True)
+        todo = [r.id for r in cat.list_flights() if r.id not in ex.flights]
+        results: dict[str, Output] = {}
+        with progress_bar() as bar:
+            task = bar.add_task("flights", total=max(len(todo), 1))
+            for f in todo:
+                results = ex.run_batch([f])
+                bar.advance(task)
+            if not todo:
+                results = ex.run_batch([])
+        typer.echo(
+            f"processed {len(todo)} new flight{'s' * (len(todo) != 1)} ({len(ex.flights)} in all)",
+            err=True,
+        )
+        _write_outputs(results, out, ctx.region)

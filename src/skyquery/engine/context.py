@@ -177,10 +177,15 @@ class MemoryDetections:
     """A :class:`DetectionSource` over one in-memory table (its ``model`` column names it)."""
 
     table: Detections
+    _models: list[str] | None = field(default=None, init=False, repr=False, compare=False)
 
     def models(self) -> Collection[str]:
-        """Every model name in the table."""
-        return sorted(set(self.table.model.tolist()))
+        """Every model name in the table (found once)."""
+        if self._models is None:
+            m = self.table.model
+            heads = m[np.flatnonzero(np.append(True, m[1:] != m[:-1]))] if len(m) else m
+            self._models = sorted(set(heads.tolist()))
+        return self._models
 
     def detections(self, model: str, flight_ids: Sequence[str]) -> Detections:
         """The rows of ``model`` in ``flight_ids``, flights in the order given."""
@@ -189,13 +194,12 @@ class MemoryDetections:
                 f"expected detections of model {model!r}, found models {list(self.models())}"
             )
         d = self.table
-        keep = (d.model == model) & np.isin(d.flight_id, np.asarray(flight_ids, dtype=object))
-        sub = d[keep]
-        rank = {f: k for k, f in enumerate(flight_ids)}
-        order = np.lexsort(
-            (sub.id, sub.frame_idx, np.asarray([rank[f] for f in sub.flight_id], np.int64))
-        )
-        return sub[order]
+        of_model = d.model == model
+        parts = []
+        for f in flight_ids:
+            sub = d[of_model & (d.flight_id == f)]
+            parts.append(sub[np.lexsort((sub.id, sub.frame_idx))])
+        return Detections.concat(parts) if parts else d[np.zeros(len(d), bool)]
 
 
 @dataclass
@@ -207,11 +211,11 @@ class MemoryFootprints:
     def footprints(self, flight_ids: Sequence[str]) -> Footprints:
         """The frames of ``flight_ids`` ordered by flight (as given), then frame index."""
         f = self.table
-        keep = np.isin(f.flight_id, np.asarray(flight_ids, dtype=object))
-        sub = f[keep]
-        rank = {fid: k for k, fid in enumerate(flight_ids)}
-        order = np.lexsort((sub.frame_idx, np.asarray([rank[x] for x in sub.flight_id], np.int64)))
-        return sub[order]
+        parts = []
+        for fid in flight_ids:
+            sub = f[f.flight_id == fid]
+            parts.append(sub[np.argsort(sub.frame_idx, kind="stable")])
+        return Footprints.concat(parts) if parts else f[np.zeros(len(f), bool)]
 
 
 @dataclass

@@ -21,11 +21,13 @@ from __future__ import annotations
 
 import io
 import json
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.ipc
 
@@ -83,6 +85,8 @@ class Executor:
         self.flights: list[str] = []
         self.start_t = float("nan")
         self.now_t = float("nan")
+        #: Seconds each node took in the last batch, by node id (for benchmarks).
+        self.timings: dict[int, float] = {}
         if persist:
             self._load()
 
@@ -119,6 +123,7 @@ class Executor:
                     new_in.append(new_rows[r.node][r.port])
                     app_in.append(appended[r.node][r.port])
             prev = self.outputs.get(node.id)
+            t_start = time.perf_counter()
             incremental = all(app_in)
             if op.mode == "append":
                 if incremental and prev is not None:
@@ -138,6 +143,7 @@ class Executor:
             self.outputs[node.id] = out
             new_rows[node.id] = tuple(d[0] for d in diffs)
             appended[node.id] = tuple(d[1] for d in diffs)
+            self.timings[node.id] = time.perf_counter() - t_start
         if self.persist:
             self._save()
         return {
@@ -223,13 +229,34 @@ def canonical(f: Frame) -> Frame:
     return f[order]
 
 
-def _row_keys(f: Frame) -> list[tuple[float, ...]]:
+def _row_keys(f: Frame) -> npt.NDArray[np.float64]:
+    """What identifies a row (and its version), as an ``(n, k)`` float array."""
     if isinstance(f, Detections):
-        return [(float(v),) for v in f.id]
+        return f.id.astype(np.float64)[:, None]
     if isinstance(f, Sequences):
-        return [tuple(r) for r in f.signature().tolist()]
+        return f.signature()
     t = np.nan_to_num(f.t, nan=-1.0)
-    return list(zip(f.i.tolist(), f.j.tolist(), t.tolist(), f.value.tolist(), strict=True))
+    return np.column_stack([f.i, f.j, t, f.value]).astype(np.float64)
+
+
+def _present(old: npt.NDArray[np.float64], cur: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
+    """For each row of ``cur``, whether an equal row is in ``old`` (NaN equals NaN)."""
+    if len(cur) == 0 or len(old) == 0:
+        return np.zeros(len(cur), bool)
+    both = np.nan_to_num(np.concatenate([old, cur]), nan=np.inf, posinf=np.inf) + 0.0
+    src = np.concatenate([np.zeros(len(old), np.int8), np.ones(len(cur), np.int8)])
+    order = np.lexsort((src, *both.T[::-1]))
+    s = both[order]
+    same = np.ones(len(order), bool)
+    same[1:] = np.all(s[1:] == s[:-1], axis=1)
+    same[0] = False
+    # Walk each run of equal rows: a cur row is present when its run holds an old row.
+    run = np.cumsum(~same) - 1
+    has_old = np.zeros(int(run[-1]) + 1, bool)
+    has_old[run[src[order] == 0]] = True
+    out = np.empty(len(order), bool)
+    out[order] = has_old[run]
+    return out[len(old) :]
 
 
 def diff(prev: Frame | None, cur: Frame) -> tuple[Frame, bool]:
@@ -237,11 +264,10 @@ def diff(prev: Frame | None, cur: Frame) -> tuple[Frame, bool]:
     added rows to ``prev`` (every row of ``prev`` is still there, unchanged)."""
     if prev is None or len(prev) == 0:
         return cur, True
-    old = set(_row_keys(prev))
-    keys = _row_keys(cur)
-    is_new = np.asarray([k not in old for k in keys], dtype=bool)
-    kept = len(keys) - int(is_new.sum())
-    return cur[is_new], kept == len(old)
+    old, keys = _row_keys(prev), _row_keys(cur)
+    is_new = ~_present(old, keys)
+    kept = _present(keys, old)
+    return cur[is_new], bool(kept.all())
 
 
 # ------------------------------------------------------------------ serialising

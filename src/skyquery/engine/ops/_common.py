@@ -65,3 +65,20 @@ def group_starts(sorted_keys: npt.NDArray[Any]) -> npt.NDArray[np.bool_]:
     if len(sorted_keys) > 1:
         out[1:] = sorted_keys[1:] != sorted_keys[:-1]
     return out
+
+
+def flight_codes(flight_id: npt.NDArray[Any]) -> tuple[IntArray, list[str]]:
+    """A small integer per row for its flight (in order of first appearance), and the names.
+
+    Rows of one flight usually come together, so only the first row of each run of equal
+    names is looked up: no Python loop over rows.
+    """
+    n = len(flight_id)
+    if n == 0:
+        return np.zeros(0, np.int64), []
+    starts = np.flatnonzero(group_starts(flight_id))
+    heads = flight_id[starts].tolist()
+    names = list(dict.fromkeys(heads))
+    index = {f: k for k, f in enumerate(names)}
+    run_code = np.asarray([index[f] for f in heads], dtype=np.int64)
+    return np.repeat(run_code, np.diff(np.append(starts, n))), names

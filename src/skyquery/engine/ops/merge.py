@@ -30,10 +30,12 @@ import shapely
 
 from skyquery.engine.context import BatchContext
 from skyquery.engine.frames import Detections, Footprints, Sequences
+from skyquery.engine.ops._sort_batch import overlap_pairs_2d
 from skyquery.engine.registry import Operator, operator, param
 from skyquery.errors import ParamError
 
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 
 
 @dataclass(frozen=True)
@@ -58,44 +60,92 @@ class MergeParams:
             raise ParamError(f"crop_px must be an integer >= 7, got {self.crop_px!r}")
 
 
-def _iou(box: FloatArray, boxes: FloatArray) -> FloatArray:
-    ix = np.minimum(box[2], boxes[:, 2]) - np.maximum(box[0], boxes[:, 0])
-    iy = np.minimum(box[3], boxes[:, 3]) - np.maximum(box[1], boxes[:, 1])
-    inter = np.clip(ix, 0, None) * np.clip(iy, 0, None)
-    area = (box[2] - box[0]) * (box[3] - box[1])
-    areas = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = inter / (area + areas - inter)
-    return np.nan_to_num(out, nan=0.0)
-
-
 class _Visibility:
-    """Answers "was this box wholly visible in some frame between two times?"."""
+    """Answers "was this box wholly visible in some frame between two times?", for many
+    boxes at once.
+
+    Frames are sorted by time and grouped in blocks of :attr:`BLOCK`; a box can only be
+    inside a frame's footprint when it is inside the block's union bounding box, so most of
+    a long time window is ruled out block by block, and only the frames of the remaining
+    blocks get the exact test (bounding box, then the four corners in the polygon).
+    """
+
+    BLOCK = 64
+    #: Most (query, block) rows expanded at once, to bound memory.
+    CHUNK = 2_000_000
 
     def __init__(self, foot: Footprints) -> None:
         order = np.argsort(foot.t, kind="stable")
         self.t = foot.t[order]
         self.poly = foot.polygon[order]
         self.bounds = shapely.bounds(self.poly) if len(order) else np.zeros((0, 4))
+        n = len(order)
+        starts = np.arange(0, n, self.BLOCK)
+        if n:
+            bb = self.bounds
+            self.block = np.column_stack(
+                [
+                    np.minimum.reduceat(bb[:, 0], starts),
+                    np.minimum.reduceat(bb[:, 1], starts),
+                    np.maximum.reduceat(bb[:, 2], starts),
+                    np.maximum.reduceat(bb[:, 3], starts),
+                ]
+            )
+        else:
+            self.block = np.zeros((0, 4))
 
     def seen(self, box: FloatArray, t0: float, t1: float) -> bool:
-        a, b = np.searchsorted(self.t, [t0, t1], side="left")
-        if b <= a:
-            return False
-        bb = self.bounds[a:b]
-        cand = (
-            (bb[:, 0] <= box[0])
-            & (bb[:, 1] <= box[1])
-            & (bb[:, 2] >= box[2])
-            & (bb[:, 3] >= box[3])
+        """One query (see :meth:`seen_many`)."""
+        return bool(self.seen_many(box[None, :], np.array([t0]), np.array([t1]))[0])
+
+    def seen_many(self, boxes: FloatArray, t0: FloatArray, t1: FloatArray) -> npt.NDArray[np.bool_]:
+        """Per query, whether a frame with ``t0 <= t < t1`` holds the box wholly."""
+        out = np.zeros(len(boxes), bool)
+        if len(boxes) == 0 or len(self.t) == 0:
+            return out
+        a = np.searchsorted(self.t, t0, side="left")
+        b = np.searchsorted(self.t, t1, side="left")
+        live = np.flatnonzero(b > a)
+        B = self.BLOCK
+        n_blocks = ((b[live] - 1) // B) - (a[live] // B) + 1
+        cum = np.cumsum(n_blocks)
+        lo = 0
+        while lo < len(live):
+            hi = int(np.searchsorted(cum, (cum[lo - 1] if lo else 0) + self.CHUNK, "right"))
+            hi = max(hi, lo + 1)
+            q = live[lo:hi]
+            out[q] = self._chunk(boxes[q], a[q], b[q], n_blocks[lo:hi])
+            lo = hi
+        return out
+
+    def _chunk(
+        self, boxes: FloatArray, a: IntArray, b: IntArray, n_blocks: IntArray
+    ) -> npt.NDArray[np.bool_]:
+        B = self.BLOCK
+        qi = np.repeat(np.arange(len(boxes)), n_blocks)
+        blk = np.repeat(a // B, n_blocks) + (
+            np.arange(len(qi)) - np.repeat(np.cumsum(n_blocks) - n_blocks, n_blocks)
         )
-        if not cand.any():
-            return False
-        polys = self.poly[a:b][cand]
-        inside = np.ones(len(polys), bool)
-        for x, y in ((box[0], box[1]), (box[2], box[1]), (box[2], box[3]), (box[0], box[3])):
-            inside &= shapely.intersects_xy(polys, x, y)
-        return bool(inside.any())
+        bb, bx = self.block[blk], boxes[qi]
+        ok = (bb[:, 0] <= bx[:, 0]) & (bb[:, 1] <= bx[:, 1]) & (bb[:, 2] >= bx[:, 2])
+        ok &= bb[:, 3] >= bx[:, 3]
+        qi, blk = qi[ok], blk[ok]
+        f0 = np.maximum(blk * B, a[qi])
+        f1 = np.minimum(blk * B + B, b[qi])
+        cnt = np.maximum(f1 - f0, 0)
+        qf = np.repeat(qi, cnt)
+        fr = np.repeat(f0, cnt) + (np.arange(len(qf)) - np.repeat(np.cumsum(cnt) - cnt, cnt))
+        fb, bx = self.bounds[fr], boxes[qf]
+        ok = (fb[:, 0] <= bx[:, 0]) & (fb[:, 1] <= bx[:, 1]) & (fb[:, 2] >= bx[:, 2])
+        ok &= fb[:, 3] >= bx[:, 3]
+        qf, fr, bx = qf[ok], fr[ok], bx[ok]
+        polys = self.poly[fr]
+        inside = np.ones(len(qf), bool)
+        for xc, yc in ((0, 1), (2, 1), (2, 3), (0, 3)):
+            inside &= shapely.intersects_xy(polys, bx[:, xc], bx[:, yc])
+        hit = np.zeros(len(boxes), bool)
+        hit[qf[inside]] = True
+        return hit
 
 
 def _similar(ctx: BatchContext, d: Detections, a: int, b: int, p: MergeParams) -> bool:
@@ -140,48 +190,69 @@ class Merge(Operator[MergeParams]):
     output = Sequences
     params_type = MergeParams
     mode = "stateful"
+    #: Candidates per new sequence whose visibility is tested in one vectorised call.
+    EAGER = 1
 
     def update(self, ctx: BatchContext, previous: Sequences | None, new: Sequences) -> Sequences:
-        """Fold the new sequences, in start-time order, into the previous merged ones."""
+        """Fold the new sequences, in start-time order, into the previous merged ones.
+
+        The candidate pairs (overlap, time order, not visible in between) are found for
+        all new sequences at once; a short loop over the new sequences then takes, for
+        each, its best candidate that is still the end of a merged sequence, as the
+        paper's iterative algorithm does one sequence at a time.
+        """
         p = self.params
         prev = previous if previous is not None else Sequences.empty()
         pool = Detections.concat([prev.detections, new.detections])
         base = len(prev.detections)
-        # Output sequences so far: id, pool row of the last detection.
-        out_id = list(prev.id.tolist())
-        last_row = list(prev.last.tolist())
-        labels = [np.repeat(prev.id, prev.length)]
-        index = [prev.members]
-        vis = _Visibility(ctx.all_footprints())
-        boxes = np.column_stack([pool.xmin_m, pool.ymin_m, pool.xmax_m, pool.ymax_m])
+        n_prev, n_new = len(prev), len(new)
+        # Segments: the previous outputs (by their last detection), then the new sequences.
         order = np.lexsort((new.id, new.start_t))
+        rank = np.empty(n_new, np.int64)
+        rank[order] = np.arange(n_new)
+        seg_last = np.concatenate([prev.last, new.last + base])
+        seg_rank = np.concatenate([np.full(n_prev, -1, np.int64), rank])
         first_new = new.first + base
-        last_new = new.last + base
-        seq_label = new.id.copy()
-        for k in order.tolist():
-            d2 = int(first_new[k])
-            target = None
-            if out_id:
-                rows = np.asarray(last_row, dtype=np.int64)
-                iou = _iou(boxes[d2], boxes[rows])
-                ok = (iou >= p.min_iou) & (iou > 0) & (pool.t[rows] <= pool.t[d2])
-                cand = np.flatnonzero(ok)
-                cand = cand[np.lexsort((-iou[cand], -pool.t[rows[cand]]))]
-                for c in cand.tolist():
-                    d1 = int(rows[c])
-                    t0, t1 = pool.t[d1] + p.guard_s, pool.t[d2] - p.guard_s
-                    if vis.seen(boxes[d1], t0, t1):
-                        continue
-                    if not _similar(ctx, pool, d1, d2, p):
-                        continue
-                    target = c
-                    break
-            if target is None:
-                out_id.append(int(new.id[k]))
-                last_row.append(int(last_new[k]))
-            else:
-                seq_label[k] = out_id[target]
-                last_row[target] = int(last_new[k])
-        labels.append(np.repeat(seq_label, new.length))
-        index.append(new.members + base)
-        return Sequences.from_labels(np.concatenate(labels), np.concatenate(index), pool)
+        boxes = np.column_stack([pool.xmin_m, pool.ymin_m, pool.xmax_m, pool.ymax_m])
+        q, c, iou = overlap_pairs_2d(boxes[first_new], boxes[seg_last])
+        d1, d2 = seg_last[c], first_new[q]
+        ok = (iou >= p.min_iou) & (iou > 0) & (pool.t[d1] <= pool.t[d2])
+        ok &= seg_rank[c] < rank[q]
+        q, c, iou, d1, d2 = q[ok], c[ok], iou[ok], d1[ok], d2[ok]
+        # Each query's candidates: latest d1 first, then the largest IoU.
+        srt = np.lexsort((c, -iou, -pool.t[d1], rank[q]))
+        q, c, d1, d2 = q[srt], c[srt], d1[srt], d2[srt]
+        starts_a = np.searchsorted(rank[q], np.arange(n_new + 1), "left")
+        # Visibility is the costly test: run it at once on each query's first candidates
+        # (almost always the one taken) and one by one on the rare others.
+        nth = np.arange(len(q)) - np.repeat(starts_a[:-1], np.diff(starts_a))
+        vis = _Visibility(ctx.all_footprints())
+        early = np.flatnonzero(nth < self.EAGER)
+        hidden = np.zeros(len(q), np.int8)  # 0 unknown, 1 hidden, 2 seen
+        seen = vis.seen_many(boxes[d1[early]], pool.t[d1[early]] + p.guard_s,
+                             pool.t[d2[early]] - p.guard_s)  # fmt: skip
+        hidden[early] = np.where(seen, 2, 1)
+        starts = starts_a.tolist()
+        c_l, d1_l, d2_l, h_l = c.tolist(), d1.tolist(), d2.tolist(), hidden.tolist()
+        t = pool.t
+        is_tail = np.ones(len(seg_last), bool).tolist()
+        seg_label = np.concatenate([prev.id, new.id]).tolist()
+        for r in range(n_new):
+            for k in range(starts[r], starts[r + 1]):
+                s1 = c_l[k]
+                if not is_tail[s1]:
+                    continue
+                if h_l[k] == 0:
+                    a, b = d1_l[k], d2_l[k]
+                    seen_k = vis.seen(boxes[a], t[a] + p.guard_s, t[b] - p.guard_s)
+                    h_l[k] = 2 if seen_k else 1
+                if h_l[k] == 2 or not _similar(ctx, pool, d1_l[k], d2_l[k], p):
+                    continue
+                is_tail[s1] = False
+                seg_label[n_prev + int(order[r])] = seg_label[s1]
+                break
+        label = np.asarray(seg_label, dtype=np.int64)
+        labels = np.concatenate([np.repeat(label[:n_prev], prev.length),
+                                 np.repeat(label[n_prev:], new.length)])  # fmt: skip
+        index = np.concatenate([prev.members, new.members + base])
+        return Sequences.from_labels(labels, index, pool)

@@ -8,8 +8,10 @@ from typing import Annotated, Any
 import numpy as np
 
 from skyquery.engine.frames import Detections, Sequences
+from skyquery.engine.ops._common import flight_codes, group_starts
+from skyquery.engine.ops._sort_batch import sort_flights
 from skyquery.engine.registry import Operator, operator, param
-from skyquery.engine.track import TrackParams, track
+from skyquery.engine.track import TrackParams
 
 
 @dataclass(frozen=True)
@@ -41,27 +43,22 @@ class ObjectTracking(Operator[ObjectTrackingParams]):
     mode = "append"
 
     def run(self, ctx: Any, dets: Detections) -> Sequences:
-        """Track every flight in ``dets`` (new flights only: tracks never span flights)."""
+        """Track every flight in ``dets`` (new flights only: tracks never span flights).
+
+        All flights step together (:func:`~skyquery.engine.ops._sort_batch.sort_flights`),
+        which gives what SORT gives on each flight alone.
+        """
         p = self.params
         tp = TrackParams(p.max_age, p.min_hits, p.iou_threshold)
-        labels, index = [], []
-        for fid in dict.fromkeys(dets.flight_id.tolist()):
-            rows = np.flatnonzero(dets.flight_id == fid)
-            f = dets.frame_idx[rows]
-            xyxy = np.column_stack(
-                [dets.xmin_m[rows], dets.ymin_m[rows], dets.xmax_m[rows], dets.ymax_m[rows]]
-            )
-            tr = track(f, xyxy, tp, first_frame=int(f.min()) if len(f) else 1)
-            if len(tr) == 0:
-                continue
-            members = rows[tr.det]
-            # A sequence's id is its first detection's id: stable across batches.
-            order = np.lexsort((dets.t[members], tr.ids))
-            ids_sorted, mem_sorted = tr.ids[order], members[order]
-            first = np.unique(ids_sorted, return_index=True)[1]
-            seq_id = dets.id[mem_sorted[first]]
-            labels.append(np.repeat(seq_id, np.diff(np.append(first, len(ids_sorted)))))
-            index.append(mem_sorted)
-        if not labels:
+        code, _ = flight_codes(dets.flight_id)
+        xyxy = np.column_stack([dets.xmin_m, dets.ymin_m, dets.xmax_m, dets.ymax_m])
+        members, track_id = sort_flights(code, dets.frame_idx, xyxy, tp)
+        if len(members) == 0:
             return Sequences.from_labels(np.zeros(0, np.int64), np.zeros(0, np.int64), dets)
-        return Sequences.from_labels(np.concatenate(labels), np.concatenate(index), dets)
+        # A sequence's id is its first detection's id: stable across batches.
+        order = np.lexsort((dets.t[members], track_id))
+        ids_sorted, mem_sorted = track_id[order], members[order]
+        first = np.flatnonzero(group_starts(ids_sorted))
+        seq_id = dets.id[mem_sorted[first]]
+        labels = np.repeat(seq_id, np.diff(np.append(first, len(ids_sorted))))
+        return Sequences.from_labels(labels, mem_sorted, dets)

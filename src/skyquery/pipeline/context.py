@@ -1,0 +1,214 @@
+"""The engine's run context over the store: detections, footprints and state in DuckDB.
+
+The engine never imports the store (DESIGN.md); this module joins them. It implements the
+engine's protocols (:mod:`skyquery.engine.context`) over a :class:`~skyquery.store.Catalog`:
+
+* :class:`StoreDetections` serves a registered model's rows of the ``detections`` table,
+  and the built-in ``'groundtruth'`` source from a simulated flight's ``groundtruth/``
+  folder (beside the ingested video), with the configured noise;
+* :class:`StoreFootprints` serves the footprints of the ``frames`` table, or, for a flight
+  without aligned frames, the simulator's ``groundtruth/footprints.csv``;
+* :class:`skyquery.store.state.StoreState` keeps the operator state in ``engine_state``.
+
+:func:`store_context` puts them together. The grid extent is fixed the first time a
+project runs (saved in the state) so that matrices of later runs are on the same grid.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Collection, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import shapely
+
+from skyquery.engine.context import MemoryContext
+from skyquery.engine.frames import Detections, Footprints
+from skyquery.engine.ops.detection import (
+    GROUNDTRUTH,
+    GroundTruthParams,
+    GroundTruthSource,
+    read_groundtruth,
+)
+from skyquery.errors import NotFoundError, ParamError
+from skyquery.geo.crs import Region
+from skyquery.store.catalog import Catalog
+from skyquery.store.state import StoreState
+
+#: The state key under which the grid extent of a project is kept.
+BOUNDS_KEY = "context/bounds_m"
+
+_DET_COLUMNS = ("id", "flight_id", "frame_idx", "t", "cls", "score", "xmin_m", "ymin_m",
+                "xmax_m", "ymax_m", "xmin_px", "ymin_px", "xmax_px", "ymax_px",
+                "model")  # fmt: skip
+
+
+def flight_dir(catalog: Catalog, flight_id: str) -> Path | None:
+    """The folder a flight was ingested from (its video's folder), or None."""
+    rec = catalog.get_flight_record(flight_id)
+    return Path(rec.media_path).parent if rec.media_path else None
+
+
+def _groundtruth_dir(catalog: Catalog, flight_id: str) -> Path:
+    d = flight_dir(catalog, flight_id)
+    if d is None or not (d / "groundtruth" / "objects.csv").is_file():
+        raise NotFoundError(
+            f"expected a simulated flight with groundtruth/objects.csv for {flight_id!r}, "
+            f"found none in {d}"
+        )
+    return d
+
+
+def _column(tbl: pa.Table, name: str, dtype: type) -> np.ndarray:
+    col = tbl.column(name)
+    if dtype is float:
+        return np.asarray(pc.fill_null(col.cast(pa.float64()), np.nan).to_numpy(), np.float64)
+    if dtype is int:
+        return np.asarray(col.to_numpy(), np.int64)
+    return np.asarray(pc.fill_null(col, "").to_numpy(zero_copy_only=False), dtype=object)
+
+
+@dataclass
+class StoreDetections:
+    """A :class:`~skyquery.engine.context.DetectionSource` over the store.
+
+    Parameters
+    ----------
+    catalog : Catalog
+    groundtruth : GroundTruthParams
+        The noise of the ``'groundtruth'`` source.
+    """
+
+    catalog: Catalog
+    groundtruth: GroundTruthParams = field(default_factory=GroundTruthParams)
+
+    def models(self) -> Collection[str]:
+        """``'groundtruth'`` and every model with detections in the store."""
+        rows = self.catalog.query(
+            "SELECT DISTINCT model FROM detections WHERE model IS NOT NULL ORDER BY model"
+        )
+        return [GROUNDTRUTH, *(m for m in rows["model"].to_pylist() if m != GROUNDTRUTH)]
+
+    def detections(self, model: str, flight_ids: Sequence[str]) -> Detections:
+        """The detections of ``model`` in ``flight_ids``, flight by flight, by frame."""
+        if model == GROUNDTRUTH and not self._stored(model):
+            dirs = [_groundtruth_dir(self.catalog, f) for f in flight_ids]
+            src = GroundTruthSource.from_flight_dirs(dirs, self.groundtruth)
+            return src.detections(GROUNDTRUTH, list(flight_ids))
+        if model not in self.models():
+            raise NotFoundError(
+                f"expected detections of model {model!r} in store {self.catalog.path}, "
+                f"found models {list(self.models())}"
+            )
+        parts = []
+        cols = ", ".join(_DET_COLUMNS)
+        for f in flight_ids:
+            tbl = self.catalog.query(
+                f"SELECT {cols} FROM detections WHERE model = ? AND flight_id = ? "
+                "ORDER BY frame_idx, id",
+                [model, f],
+            )
+            kinds = {"id": int, "frame_idx": int, "flight_id": str, "cls": str, "model": str}
+            cols_np: dict[str, Any] = {
+                c: _column(tbl, c, kinds.get(c, float)) for c in _DET_COLUMNS
+            }
+            parts.append(Detections(**cols_np))
+        return Detections.concat(parts)
+
+    def _stored(self, model: str) -> bool:
+        rows = self.catalog.query("SELECT 1 FROM detections WHERE model = ? LIMIT 1", [model])
+        return rows.num_rows > 0
+
+
+@dataclass
+class StoreFootprints:
+    """A :class:`~skyquery.engine.context.FootprintIndex` over the store's ``frames`` table,
+    falling back to a simulated flight's ``groundtruth/footprints.csv``."""
+
+    catalog: Catalog
+    _cache: dict[str, Footprints] = field(default_factory=dict, init=False, repr=False)
+
+    def footprints(self, flight_ids: Sequence[str]) -> Footprints:
+        """The frames of ``flight_ids`` in that order, each by frame index."""
+        return Footprints.concat([self._flight(f) for f in flight_ids])
+
+    def _flight(self, flight_id: str) -> Footprints:
+        if flight_id in self._cache:
+            return self._cache[flight_id]
+        tbl = self.catalog.query(
+            "SELECT flight_id, frame_idx, t, footprint_wkb FROM frames "
+            "WHERE flight_id = ? AND footprint_wkb IS NOT NULL ORDER BY frame_idx",
+            [flight_id],
+        )
+        if tbl.num_rows:
+            foot = Footprints.from_arrow(tbl)
+        else:
+            d = flight_dir(self.catalog, flight_id)
+            if d is None or not (d / "groundtruth" / "footprints.csv").is_file():
+                raise NotFoundError(
+                    f"expected frames with footprints for flight {flight_id!r} in store "
+                    f"{self.catalog.path} or groundtruth/footprints.csv in {d}, found neither"
+                )
+            _, foot = read_groundtruth(d)
+        self._cache[flight_id] = foot
+        return foot
+
+
+def store_context(
+    catalog: Catalog,
+    *,
+    bounds_m: tuple[float, float, float, float] | None = None,
+    groundtruth: GroundTruthParams | None = None,
+    base_dir: str | Path = ".",
+) -> MemoryContext:
+    """A run context over the store's flights.
+
+    Parameters
+    ----------
+    catalog
+        An open, writable catalog (the state is written to it).
+    bounds_m
+        The grid extent. When None, the extent saved by an earlier run is used, else the
+        bounds of every stored flight's footprints (then saved).
+    groundtruth
+        Noise of the ``'groundtruth'`` source.
+    base_dir
+        Where relative Import paths are looked up when the program gives no folder.
+    """
+    state = StoreState(catalog)
+    foot = StoreFootprints(catalog)
+    flights = [r.id for r in catalog.list_flights()]
+    saved = state.get(BOUNDS_KEY)
+    if bounds_m is None and saved is not None:
+        bounds_m = tuple(json.loads(saved))
+    if bounds_m is None:
+        if not flights:
+            raise ParamError(
+                f"expected flights in store {catalog.path} to size the grid, found none"
+            )
+        bb = shapely.bounds(foot.footprints(flights).polygon)
+        if len(bb) == 0:
+            raise ParamError(f"expected frame footprints in store {catalog.path}, found none")
+        bounds_m = (float(bb[:, 0].min()), float(bb[:, 1].min()),
+                    float(bb[:, 2].max()), float(bb[:, 3].max()))  # fmt: skip
+    state.put(BOUNDS_KEY, json.dumps(list(bounds_m)).encode())
+    if flights:
+        region = catalog.get_region(catalog.get_flight_record(flights[0]).region)
+    else:
+        regions = catalog.list_regions()
+        region = regions[0] if regions else Region("local", 0.0, 0.0)
+    ctx = MemoryContext.from_tables(
+        StoreDetections(catalog, groundtruth or GroundTruthParams()),
+        Footprints.empty(),
+        bounds_m=bounds_m,
+        region=region,
+        state=state,
+        base_dir=base_dir,
+    )
+    ctx.footprints = foot
+    return ctx

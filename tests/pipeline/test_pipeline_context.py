@@ -1,0 +1,159 @@
+"""The engine over the store: `skyquery check/run --store`, state kept in the store."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import av
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import shapely
+
+from skyquery.engine.execute import STATE_PREFIX
+from skyquery.flight.model import Flight, Telemetry
+from skyquery.geo.camera import Intrinsics
+from skyquery.geo.crs import Region
+from skyquery.pipeline.context import StoreDetections, store_context
+from skyquery.store.catalog import Catalog
+from skyquery.store.ingest import ingest_flight
+from skyquery.store.state import StoreState
+
+START_T = 1700000000.0
+N_FRAMES = 20
+PROGRAM = """\
+cars = ObjectDetection(Video, 'car_model')
+tracks = ObjectTracking(cars)
+parked = Merge(Select(tracks, displacement < 3))
+raw = ToMatrix(parked, Count, 10)
+"""
+
+
+@pytest.fixture(scope="module")
+def video(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real 64x48 H.264 video: 20 frames at 10 fps."""
+    path = tmp_path_factory.mktemp("video") / "video.mp4"
+    with av.open(str(path), "w") as c:
+        s = c.add_stream("libx264", rate=10)
+        s.width, s.height, s.pix_fmt = 64, 48, "yuv420p"
+        for i in range(N_FRAMES):
+            img = np.full((48, 64, 3), 10 * i, dtype=np.uint8)
+            for p in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+    return path
+
+
+def add_flight(cat: Catalog, k: int, video: Path) -> None:
+    """Flight ``f{k}`` an hour after the last: a car parked at (15, 15) and one driving
+    east at 5 m/s along y = 30, in 20 frames at 10 fps over a 40 m square."""
+    fid, t0 = f"f{k}", START_T + 3600.0 * k
+    flight = Flight(id=fid, drone="d1", region=Region("lot", 8.68, 50.11),
+                    camera=Intrinsics.from_fov(64, 48, 63.0), start_t=t0, fps=10.0)  # fmt: skip
+    s = np.arange(11, dtype=np.float64)
+    tel = Telemetry.from_columns(t=t0 + 0.2 * s, lon=np.full(11, 8.68), lat=np.full(11, 50.11),
+                                 alt_m=np.full(11, 60.0), yaw_deg=np.zeros(11))  # fmt: skip
+    ingest_flight(cat, flight, tel, video)
+    f = np.arange(N_FRAMES)
+    t = t0 + 0.1 * f
+    cat.put_frames(fid, {"frame_idx": f, "t": t,
+                         "footprint": [shapely.box(0, 0, 40, 40)] * N_FRAMES})  # fmt: skip
+    x = np.concatenate([np.full(N_FRAMES, 15.0), 2.0 + 0.5 * f])
+    y = np.concatenate([np.full(N_FRAMES, 15.0), np.full(N_FRAMES, 30.0)])
+    ff = np.concatenate([f, f])
+    cat.put_detections(fid, {
+        "frame_idx": ff, "t": np.concatenate([t, t]), "cls": np.full(2 * N_FRAMES, "car"),
+        "score": np.ones(2 * N_FRAMES), "xmin_m": x - 2.25, "ymin_m": y - 1.0,
+        "xmax_m": x + 2.25, "ymax_m": y + 1.0, "model": np.full(2 * N_FRAMES, "car_model"),
+    })  # fmt: skip
+
+
+def make_store(path: Path, n: int, video: Path) -> Path:
+    """A store at ``path`` with flights f0..f{n-1}."""
+    with Catalog.open(path) as cat:
+        for k in range(n):
+            add_flight(cat, k, video)
+    return path
+
+
+def test_store_detections_serve_models_and_rows(tmp_path: Path, video: Path) -> None:
+    """The store source lists groundtruth plus stored models and serves rows by frame."""
+    with Catalog.open(make_store(tmp_path / "p.duckdb", 1, video)) as cat:
+        src = StoreDetections(cat)
+        assert list(src.models()) == ["groundtruth", "car_model"]
+        d = src.detections("car_model", ["f0"])
+        assert len(d) == 40 and d.frame_idx.tolist()[:4] == [0, 0, 1, 1]
+        assert d.x_m[d.frame_idx == 0].tolist() == [15.0, 2.0]
+        assert np.isnan(d.xmin_px).all()
+        ctx = store_context(cat)
+        assert ctx.bounds_m == (0.0, 0.0, 40.0, 40.0)
+        assert len(ctx.footprints.footprints(["f0"])) == N_FRAMES
+
+
+def test_store_state_round_trips_bytes(tmp_path: Path) -> None:
+    """StoreState keeps the latest bytes per key in the catalog, across connections."""
+    db = tmp_path / "s.duckdb"
+    with Catalog.open(db) as cat:
+        st = StoreState(cat)
+        st.put("k", b"old")
+        st.put("k", b"\x00new")
+    with Catalog.open(db) as cat:
+        assert StoreState(cat).get("k") == b"\x00new"
+        assert StoreState(cat).get("other") is None
+
+
+def test_run_store_processes_only_the_new_flight(cli, tmp_path: Path, video: Path) -> None:  # type: ignore[no-untyped-def]
+    """A second run after a new ingest processes one flight and equals a fresh run."""
+    prog = tmp_path / "parking.sky"
+    prog.write_text(PROGRAM)
+    db = make_store(tmp_path / "a.duckdb", 2, video)
+    code, out, err = cli("run", prog, "--store", db, "--out", tmp_path / "o1")
+    assert code == 0, err
+    assert "processed 2 new flights (2 in all)" in err
+    assert out.splitlines() == ["cars\tDetections\t80", "tracks\tSequences\t4",
+                                "parked\tSequences\t1", "raw\tMatrix\t32"]  # fmt: skip
+    with Catalog.open(db) as cat:
+        add_flight(cat, 2, video)
+        assert any(k.startswith(STATE_PREFIX) for k in StoreState(cat).keys())  # noqa: SIM118
+    code, out, err = cli("run", prog, "--store", db, "--out", tmp_path / "o2")
+    assert code == 0, err
+    assert "processed 1 new flight (3 in all)" in err
+    # The parked car is one merged sequence over the 3 flights: 3 x 20 detections.
+    parked = pq.read_table(tmp_path / "o2" / "parked.parquet").to_pylist()
+    assert [r["length"] for r in parked] == [60]
+    raw = pq.read_table(tmp_path / "o2" / "raw.parquet")
+    assert raw.num_rows == 48 and sorted(set(raw["value"].to_pylist())) == [0.0, 1.0]
+    fresh = make_store(tmp_path / "b.duckdb", 3, video)
+    code, _, err = cli("run", prog, "--store", fresh, "--out", tmp_path / "o3")
+    assert "processed 3 new flights (3 in all)" in err
+    for name in ("cars", "tracks", "parked", "raw"):
+        a = (tmp_path / "o2" / f"{name}.csv").read_text()
+        assert a == (tmp_path / "o3" / f"{name}.csv").read_text(), name
+    code, _, err = cli("run", prog, "--store", db, "--out", tmp_path / "o4")
+    assert "processed 0 new flights (3 in all)" in err
+
+
+def test_check_store_resolves_models_and_imports(cli, tmp_path: Path, video: Path) -> None:  # type: ignore[no-untyped-def]
+    """check --store accepts stored models, and locates unregistered models and missing files."""
+    db = make_store(tmp_path / "c.duckdb", 1, video)
+    good = tmp_path / "good.sky"
+    good.write_text(PROGRAM)
+    code, out, _ = cli("check", good, "--store", db)
+    assert (code, out.strip()) == (0, "ok: 4 statements in 1 program")
+    bad = tmp_path / "bad.sky"
+    bad.write_text("cars = ObjectDetection(Video, 'car_modle')\n")
+    code, _, err = cli("check", bad, "--store", db)
+    assert code == 2
+    assert err.splitlines()[0] == (
+        f"error: {bad}:1:31: expected a registered detection model, "
+        "got unregistered model 'car_modle'"
+    )
+    assert "car_model" in err
+    imp = tmp_path / "imp.sky"
+    imp.write_text("lanes = Import('cycling-lanes.png')\n")
+    code, _, err = cli("check", imp, "--store", db)
+    assert code == 2
+    assert err.splitlines()[0].startswith(f"error: {imp}:1:16: expected an Import file at ")
+    code, _, err = cli("check", imp)
+    assert code == 0
