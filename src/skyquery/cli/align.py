@@ -19,8 +19,15 @@ def register(app: typer.Typer) -> None:
 
     @app.command("align")
     def align(
-        flight_dir: Path = typer.Argument(
-            ..., help="A flight directory (flight.json, video, telemetry)."
+        flight_dir: Path | None = typer.Argument(
+            None, help="A flight directory (flight.json, video, telemetry)."
+        ),
+        photos: Path | None = typer.Option(
+            None,
+            "--photos",
+            help="Align a folder of overlapping geotagged nadir photos instead "
+            "(writes frames.csv, consistency.json and mosaics to --out, "
+            "default ./<folder name without _photos>-align).",
         ),
         method: str = typer.Option(
             "fast", "--method", help="fast, fast-no-flow, direct or ortho-sift."
@@ -45,10 +52,20 @@ def register(app: typer.Typer) -> None:
         saw. ortho-sift needs a simulated flight (its orthoimage is the world's basemap).
         Prints a summary; writes frames.csv and, with --store, the frames table.
 
+        With --photos DIR, a photo set with EXIF GPS and no heading is aligned: headings
+        from the track and the image matches, then a joint refinement of all poses.
+
         Example:
 
           skyquery align flights/f001 --method fast --scale 0.25 --store project.duckdb
+
+          skyquery align --photos data/toledo_photos --out out/toledo-align
         """
+        if photos is not None:
+            _align_photos(photos, out, scale)
+            return
+        if flight_dir is None:
+            raise ParamError("align expects a FLIGHT_DIR or --photos DIR, got neither")
         from skyquery.align import AlignParams, fixes_for_frames, frames_to_columns
         from skyquery.flight import read_flight_dir
         from skyquery.flight.video import open_frames
@@ -189,3 +206,25 @@ def _write_csv(path: Path, cols: dict) -> None:
                     footprint_wkt(cols["footprint"][k]),
                 ]
             )
+
+
+def _align_photos(photos: Path, out: Path | None, scale: float) -> None:
+    from skyquery.align.mosaic import write_photo_outputs
+    from skyquery.align.photos import PhotoAlignParams, align_loaded, load_photos, match_pairs
+
+    params = PhotoAlignParams(scale=scale)
+    dest = out or Path(f"{photos.resolve().name.removesuffix('_photos')}-align")
+    ps = load_photos(photos, params)  # before the bar: a bad folder is one error line
+    with progress_bar() as bar:
+        task = bar.add_task("align photos", total=3)
+        pairs = match_pairs(ps, params)
+        bar.advance(task)
+        al = align_loaded(ps, pairs, params)
+        bar.advance(task)
+        rep = write_photo_outputs(al, dest)
+        bar.advance(task)
+    typer.echo(f"{len(ps)} photos, {len(pairs)} overlapping pairs; wrote {dest}/frames.csv")
+    typer.echo("consistency (same feature in two photos, world distance):")
+    typer.echo(f"  {'method':<18} {'median_m':>9} {'p90_m':>9} {'matches':>8}")
+    for name, c in rep["consistency"].items():
+        typer.echo(f"  {name:<18} {c['median_m']:9.2f} {c['p90_m']:9.2f} {c['n']:8d}")

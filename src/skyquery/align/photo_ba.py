@@ -1,0 +1,248 @@
+"""The joint refinement of a photo set: landmarks from chained matches, and a bundle adjustment.
+
+The inlier matches of every photo pair are chained into ground landmarks
+(:func:`chain_landmarks`). :func:`bundle_adjust` then solves every photo's
+``(x, y, h, yaw)`` and two radial distortion terms shared by all photos from the
+keypoints' rays (the paper's equations (1)-(2) with the ground at ``h = 0``), with the GPS
+positions and EXIF heights as priors, by a robust (Huber) Levenberg-Marquardt in which the
+landmarks are eliminated analytically. It is hand-written because SciPy's ``least_squares``
+either stalled or took 20-60 s on the Toledo set, against about 5 s here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy import sparse
+from scipy.sparse.csgraph import connected_components
+
+from skyquery.align.photos import PairMatches, PhotoAlignParams, PhotoSet
+from skyquery.geo.crs import wrap_angle_rad
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.intp]
+
+
+@dataclass(frozen=True)
+class Landmarks:
+    """Observations of ground features: photo (M,), landmark (M,), full-res pixel (M, 2)."""
+
+    photo: IntArray
+    landmark: IntArray
+    uv_px: FloatArray
+    n_landmarks: int
+
+
+def chain_landmarks(n_photos: int, pairs: Sequence[PairMatches]) -> Landmarks:
+    """Chain the pair matches into landmarks (connected keypoints across photos).
+
+    A chain that holds two keypoints of one photo is ambiguous and dropped.
+    """
+    if not pairs:
+        return Landmarks(np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros((0, 2)), 0)
+    n_kp = np.zeros(n_photos, dtype=np.intp)
+    for pr in pairs:
+        n_kp[pr.i] = max(n_kp[pr.i], int(pr.kp_i.max()) + 1)
+        n_kp[pr.j] = max(n_kp[pr.j], int(pr.kp_j.max()) + 1)
+    off = np.concatenate([[0], np.cumsum(n_kp)])
+    a = np.concatenate([off[pr.i] + pr.kp_i for pr in pairs])
+    b = np.concatenate([off[pr.j] + pr.kp_j for pr in pairs])
+    uv = np.zeros((int(off[-1]), 2))
+    for pr in pairs:
+        uv[off[pr.i] + pr.kp_i] = pr.uv_i_px
+        uv[off[pr.j] + pr.kp_j] = pr.uv_j_px
+    g = sparse.coo_matrix((np.ones(len(a)), (a, b)), shape=(int(off[-1]),) * 2)
+    _, label = connected_components(g, directed=False)
+    nodes = np.unique(np.concatenate([a, b]))
+    photo = np.searchsorted(off, nodes, side="right") - 1
+    comp = label[nodes]
+    # A component with two keypoints of one photo: two features merged by a bad match.
+    key = comp.astype(np.int64) * n_photos + photo
+    uniq, counts = np.unique(key, return_counts=True)
+    bad = np.unique(uniq[counts > 1] // n_photos)
+    keep = ~np.isin(comp, bad)
+    comp_kept, lm = np.unique(comp[keep], return_inverse=True)
+    return Landmarks(
+        photo[keep].astype(np.intp), lm.astype(np.intp), uv[nodes[keep]], len(comp_kept)
+    )
+
+
+def _undistort_terms(xd: FloatArray, yd: FloatArray) -> tuple[FloatArray, FloatArray]:
+    r2 = xd * xd + yd * yd
+    return r2, r2 * r2
+
+
+def bundle_adjust(
+    photos: PhotoSet,
+    lms: Landmarks,
+    yaw0_rad: FloatArray,
+    params: PhotoAlignParams | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Solve ``(x, y, h, yaw)`` per photo, landmarks ``(x, y)`` and distortion ``(k1, k2)``.
+
+    The undistortion is ``xu = xd (1 + k1 r^2 + k2 r^4)`` on normalised coordinates of the
+    nominal camera. Residuals, in units of their standard deviation: a keypoint's ground
+    point minus its landmark over the photo's height (normalised image units, so a
+    reprojection error; ``pixel_sigma_px``), the GPS position and the EXIF height minus
+    the photo's.
+
+    For given poses the best landmark is the mean of its keypoints' ground points, so
+    the landmarks are eliminated (variable projection): the solver sees only the
+    ``4 N + 2`` pose and lens unknowns, with a dense Jacobian, and converges in a few
+    iterations where the joint sparse problem (thousands of landmarks) stalls.
+
+    Returns ``(poses (N, 4), landmarks (L, 2), k (2,))``.
+    """
+    p = params or PhotoAlignParams()
+    n, L = len(photos), lms.n_landmarks
+    intr = photos.intrinsics
+    xyn = intr.pixel_to_normalized(lms.uv_px)
+    xd, yd = xyn[:, 0], xyn[:, 1]
+    r2 = xd * xd + yd * yd
+    pk, lk = lms.photo, lms.landmark
+    m = len(pk)
+    # A keypoint's standard deviation in normalised image units; a ground residual over
+    # the photo's height is then in those units, so scaling the scene changes nothing.
+    sig_n = p.pixel_sigma_px / float(np.mean(photos.scale_xy)) / intr.fx
+    w = 1.0 / photos.alt_m[pk] ** 2
+    w_lm = np.bincount(lk, weights=w, minlength=L)
+    # Weighted mean of each landmark's observations, broadcast back to them: one sparse
+    # (M x M) product (np.add.at over the dense Jacobian would dominate the run time).
+    A = sparse.csr_matrix((w / w_lm[lk], (lk, np.arange(len(pk)))), shape=(L, len(pk)))
+    B = (
+        sparse.csr_matrix((np.ones(len(pk)), (np.arange(len(pk)), lk)), shape=(len(pk), L)) @ A
+    ).tocsr()
+    gps, alt = photos.gps_xy_m, photos.alt_m
+    nk = 2 if p.fit_distortion else 0
+    n_par = 4 * n + nk
+
+    def unpack(z: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return z[: 4 * n].reshape(n, 4), (z[4 * n :] if nk else np.zeros(2))
+
+    def centred(a: FloatArray) -> FloatArray:
+        # Each observation's row minus its landmark's weighted mean.
+        return np.asarray(a - (B @ a.reshape(len(a), -1)).reshape(a.shape), dtype=np.float64)
+
+    def ground(z: FloatArray) -> FloatArray:
+        pose, k = unpack(z)
+        f = 1.0 + k[0] * r2 + k[1] * r2 * r2
+        return _ground(pose[pk], xd * f, yd * f)
+
+    def fun(z: FloatArray) -> FloatArray:
+        pose, _ = unpack(z)
+        g = ground(z)
+        r_obs = centred(g) / (pose[pk, 2:3] * sig_n)
+        r_gps = (pose[:, :2] - gps) / p.gps_sigma_m
+        r_h = (pose[:, 2] - alt) / p.height_sigma_m
+        return np.concatenate([r_obs.ravel(), r_gps.ravel(), r_h])
+
+    rows = np.arange(m)
+
+    def jac(z: FloatArray) -> FloatArray:
+        pose, k = unpack(z)
+        f = 1.0 + k[0] * r2 + k[1] * r2 * r2
+        xu, yu = xd * f, yd * f
+        h, yaw = pose[pk, 2], pose[pk, 3]
+        s, c = np.sin(yaw), np.cos(yaw)
+        D = np.zeros((m, 2, n_par))
+        cb = 4 * pk
+        D[rows, 0, cb] = 1.0
+        D[rows, 1, cb + 1] = 1.0
+        D[rows, 0, cb + 2] = s * xu - c * yu
+        D[rows, 1, cb + 2] = -c * xu - s * yu
+        D[rows, 0, cb + 3] = h * (c * xu + s * yu)
+        D[rows, 1, cb + 3] = h * (s * xu - c * yu)
+        for j, t in enumerate((r2, r2 * r2)[:nk]):
+            dxu, dyu = xd * t, yd * t
+            D[:, 0, 4 * n + j] = h * (s * dxu - c * dyu)
+            D[:, 1, 4 * n + j] = h * (-c * dxu - s * dyu)
+        e = centred(ground(z))
+        J_obs = centred(D) / (h * sig_n)[:, None, None]
+        J_obs[rows, :, cb + 2] -= e / (h * h * sig_n)[:, None]
+        J_pri = np.zeros((3 * n, n_par))
+        i = np.arange(n)
+        J_pri[2 * i, 4 * i] = 1.0 / p.gps_sigma_m
+        J_pri[2 * i + 1, 4 * i + 1] = 1.0 / p.gps_sigma_m
+        J_pri[2 * n + i, 4 * i + 2] = 1.0 / p.height_sigma_m
+        return np.vstack([J_obs.reshape(2 * m, n_par), J_pri])
+
+    x0 = np.concatenate([np.column_stack([gps, alt, yaw0_rad]).ravel(), np.zeros(nk)])
+    z = _huber_lm(fun, jac, x0, p.huber_sigmas)
+    pose, k = unpack(z)
+    pose = pose.copy()
+    pose[:, 3] = wrap_angle_rad(pose[:, 3])
+    lm = np.asarray((A @ ground(z)), dtype=np.float64)
+    return pose, lm, np.asarray(k, dtype=np.float64)
+
+
+def _huber_lm(
+    fun: Callable[[FloatArray], FloatArray],
+    jac: Callable[[FloatArray], FloatArray],
+    x0: FloatArray,
+    delta: float,
+    max_iter: int = 50,
+) -> FloatArray:
+    """Levenberg-Marquardt on the Huber cost, by reweighted normal equations.
+
+    The unknowns are few (``4 N + 2``) and the residuals many, so the small normal
+    matrix is cheap where SciPy's dense solver factors the whole Jacobian each step.
+    """
+
+    def cost(r: FloatArray) -> float:
+        a = np.abs(r)
+        return float(np.sum(np.where(a <= delta, 0.5 * r * r, delta * (a - 0.5 * delta))))
+
+    z = x0.copy()
+    r = fun(z)
+    c = cost(r)
+    lam = 1e-3
+    for _ in range(max_iter):
+        J = jac(z)
+        w = np.minimum(1.0, delta / np.maximum(np.abs(r), 1e-12))
+        H = J.T @ (J * w[:, None])
+        g = J.T @ (w * r)
+        d = np.maximum(np.diag(H), 1e-12)
+        for _ in range(10):
+            step = np.linalg.solve(H + lam * np.diag(d), -g)
+            r_new = fun(z + step)
+            c_new = cost(r_new)
+            if c_new < c:
+                break
+            lam *= 4.0
+        else:
+            return z
+        z, r = z + step, r_new
+        done = c - c_new < 1e-9 * c
+        c = c_new
+        lam = max(lam / 3.0, 1e-9)
+        if done:
+            break
+    return z
+
+
+def _ground(pose: FloatArray, xu: FloatArray, yu: FloatArray) -> FloatArray:
+    s, c = np.sin(pose[:, 3]), np.cos(pose[:, 3])
+    h = pose[:, 2]
+    return np.column_stack(
+        [pose[:, 0] + h * (s * xu - c * yu), pose[:, 1] + h * (-c * xu - s * yu)]
+    )
+
+
+def distortion_to_opencv(k_undist: FloatArray, r_max: float) -> FloatArray:
+    """OpenCV's forward ``(k1, k2, p1, p2, k3)`` that inverts an undistortion ``(k1, k2)``.
+
+    The undistortion ``xu = xd (1 + k1 rd^2 + k2 rd^4)`` is sampled out to ``r_max``
+    (normalised) and the forward model ``xd = xu (1 + d1 ru^2 + d2 ru^4 + d3 ru^6)``
+    fitted to it by least squares.
+    """
+    rd = np.linspace(1e-3, r_max, 200)
+    ru = rd * (1.0 + k_undist[0] * rd**2 + k_undist[1] * rd**4)
+    A = np.column_stack([ru**2, ru**4, ru**6])
+    d, *_ = np.linalg.lstsq(A, rd / ru - 1.0, rcond=None)
+    return np.array([d[0], d[1], 0.0, 0.0, d[2]])
+
+
+# ----- the pipeline -----------------------------------------------------------------------
