@@ -127,6 +127,11 @@ class BatchContext:
         before any frame).
     start_t : float
         The earliest frame time of any flight so far.
+    cache : dict
+        Scratch values shared by the operators of this batch only.
+    memo : dict
+        Values derived from one flight's frames alone (they never change once the flight is
+        in), which the executor keeps from batch to batch, so that each is computed once.
     """
 
     ctx: RunContext
@@ -135,6 +140,7 @@ class BatchContext:
     now_t: float
     start_t: float
     cache: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    memo: dict[Any, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def region(self) -> Region:

@@ -87,6 +87,8 @@ class Executor:
         self.now_t = float("nan")
         #: Seconds each node took in the last batch, by node id (for benchmarks).
         self.timings: dict[int, float] = {}
+        # Per-flight derived values (BatchContext.memo), kept between batches.
+        self._memo: dict[object, object] = {}
         if persist:
             self._load()
 
@@ -106,7 +108,9 @@ class Executor:
         if len(foot):
             self.start_t = float(np.nanmin([np.nanmin(foot.t), self.start_t]))
             self.now_t = float(np.nanmax([np.nanmax(foot.t), self.now_t]))
-        bctx = BatchContext(self.ctx, tuple(self.flights), new_flights, self.now_t, self.start_t)
+        bctx = BatchContext(
+            self.ctx, tuple(self.flights), new_flights, self.now_t, self.start_t, memo=self._memo
+        )
         new_rows: dict[int, tuple[Frame, ...]] = {}
         appended: dict[int, tuple[bool, ...]] = {}
         for node, op in zip(self.plan.nodes, self.ops, strict=True):

@@ -85,9 +85,11 @@ def kind_of(path: str) -> str | None:
 class Import(Operator[ImportParams]):
     """Read a layer file onto the program's grid as a static matrix (one row per cell).
 
-    PNG (and JPEG) images are masks: a cell is 1 where the resampled image is at least half
-    bright, else 0; the image is placed by its world file (``.pgw``/``.pngw``/``.wld``) or by
-    ``xmin``..``ymax``. GeoTIFFs keep their values (band 1, any CRS). GeoJSON polygons become
+    PNG (and JPEG) images are masks: a cell is 1 where the image is at least half bright at
+    the cell's centre, else 0, the same rule as for GeoJSON (an average over the cell would
+    drop a layer narrower than half a cell, such as a 1.8 m cycle lane on 5 m cells); the
+    image is placed by its world file (``.pgw``/``.pngw``/``.wld``) or by ``xmin``..``ymax``.
+    GeoTIFFs keep their values (band 1, any CRS). GeoJSON polygons become
     a 0/1 mask (a cell is in when its centre is). Where the layer does not reach, 0.
 
     Example: ``crosswalks = Import('crosswalks.png')``.
@@ -108,7 +110,7 @@ class Import(Operator[ImportParams]):
         kind = kind_of(p.path)
         if kind == "png":
             bounds = None if p.xmin is None else (p.xmin, p.ymin, p.xmax, p.ymax)
-            v = read_png(path, grid, bounds_m=bounds, params=ResampleParams("average"))  # type: ignore[arg-type]
+            v = read_png(path, grid, bounds_m=bounds, params=ResampleParams("nearest"))  # type: ignore[arg-type]
             values = (np.nan_to_num(v, nan=0.0) >= 127.5).astype(np.float64)
         elif kind == "geotiff":
             values = np.nan_to_num(read_geotiff(path, grid, ctx.region), nan=0.0)

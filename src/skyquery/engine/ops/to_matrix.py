@@ -10,7 +10,7 @@ gives 0. Cells that no frame covered have no row.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -83,6 +83,31 @@ def observation_runs(foot: Footprints, grid: Grid) -> Runs:
     end = np.append(start[1:], len(fr)) - 1
     first, last = fr[start], fr[end]
     return Runs(cell[start], first, last, 0.5 * (foot.t[first] + foot.t[last]))
+
+
+def flight_runs(foot: Footprints, grid: Grid, memo: dict[Any, Any] | None = None) -> Runs:
+    """:func:`observation_runs` flight by flight, each flight's runs kept in ``memo``.
+
+    A run never spans flights, so the runs of a flight depend on its frames alone and are
+    computed once however many batches follow (``foot``'s flights must be contiguous).
+    """
+    if memo is None or len(foot) == 0:
+        return observation_runs(foot, grid)
+    starts = np.flatnonzero(group_starts(foot.flight_id))
+    ends = np.append(starts[1:], len(foot))
+    parts = []
+    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):  # one step per flight
+        key = ("runs", grid.origin_m, grid.cell_m, grid.shape, str(foot.flight_id[a]), b - a)
+        if key not in memo:
+            memo[key] = observation_runs(foot[a:b], grid)
+        r: Runs = memo[key]
+        parts.append(Runs(r.cell, r.first + a, r.last + a, r.t))
+    return Runs(
+        np.concatenate([r.cell for r in parts]),
+        np.concatenate([r.first for r in parts]),
+        np.concatenate([r.last for r in parts]),
+        np.concatenate([r.t for r in parts]),
+    )
 
 
 def run_members(
@@ -167,7 +192,7 @@ class ToMatrix(Operator[ToMatrixParams]):
         foot = ctx.all_footprints()
         key = f"runs/{grid.cell_m}"
         if key not in ctx.cache:
-            ctx.cache[key] = observation_runs(foot, grid)
+            ctx.cache[key] = flight_runs(foot, grid, getattr(ctx, "memo", None))
         runs: Runs = ctx.cache[key]
         run, seq = run_members(seqs, foot, runs, grid) if len(seqs) else (
             np.zeros(0, np.int64), np.zeros(0, np.int64))  # fmt: skip
