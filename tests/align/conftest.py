@@ -32,8 +32,19 @@ class SimFlight:
     truth: list[Pose]
 
 
-def make_flight(noise: bool, seconds: float = 36.0, fps: float = 5.0) -> SimFlight:
-    """East 120 m along y = 0, then back west: the return leg sees the same ground."""
+def make_flight(
+    noise: bool,
+    seconds: float = 36.0,
+    fps: float = 5.0,
+    seed: int = 7,
+    cam_scale: float = 0.25,
+    t0_s: float = 0.0,
+) -> SimFlight:
+    """East 120 m along y = 0, then back west: the return leg sees the same ground.
+
+    ``seed`` draws the telemetry noise, ``cam_scale`` sizes the frames (of 1920 x 1080)
+    and ``t0_s`` is the start time.
+    """
     world = World(WorldParams(seed=1))
     route = Route(np.array([[-60.0, 0.0], [60.0, 0.0], [-60.0, 0.0]]))
     drone = (
@@ -49,8 +60,8 @@ def make_flight(noise: bool, seconds: float = 36.0, fps: float = 5.0) -> SimFlig
         )
     )
     traj = Trajectory(route, drone)
-    tel, _ = simulate_telemetry(traj, world.region, seconds + 1.0, 0.0, seed=7)
-    intr = paper_camera(0.25)
+    tel, _ = simulate_telemetry(traj, world.region, seconds + 1.0, t0_s, seed=seed)
+    intr = paper_camera(cam_scale)
     t = np.arange(int(seconds * fps)) / fps
     s = traj.sample(t)
     truth = [
@@ -59,7 +70,8 @@ def make_flight(noise: bool, seconds: float = 36.0, fps: float = 5.0) -> SimFlig
     ]
     r = Renderer(world, intr, RenderParams(seed=3))
     images = [r.render(p, t_s=float(t[k]), frame_idx=k).copy() for k, p in enumerate(truth)]
-    return SimFlight(intr, t, images, fixes_for_frames(tel, world.region, t), truth)
+    fixes = fixes_for_frames(tel, world.region, t0_s + t)
+    return SimFlight(intr, t0_s + t, images, fixes, truth)
 
 
 @pytest.fixture(scope="session")
@@ -72,3 +84,9 @@ def noisy_flight() -> SimFlight:
 def clean_flight() -> SimFlight:
     """The flight with perfect telemetry."""
     return make_flight(noise=False)
+
+
+@pytest.fixture(scope="session")
+def flight_factory():  # type: ignore[no-untyped-def]
+    """``make_flight`` itself, for tests that need flights with other seeds or sizes."""
+    return make_flight

@@ -18,6 +18,18 @@ Per frame (:meth:`FastAligner.push`):
    least-squares positions of the frame's stable groups; failing both, the telemetry pose.
 6. Groups that LK loses or that go unmatched are closed and merged into the global groups.
 
+Linking to global groups (step 3) is two passes: a loose one (candidates within
+``link_radius_m`` of the predicted ground point, nearest descriptor below ``T_f``, Lowe's
+ratio test and mutual nearest neighbour), a RANSAC pose from those links, then a tight one
+(``link_refine_radius_m``) from the refined pose. Links that the refined pose rejects
+are dropped, so a wrong link does not vote for a landmark.
+
+Per-flight biases (:mod:`skyquery.align.bias`): the compass bias is estimated from the
+image displacement between key frames against the GPS displacement and added to every
+heading once enough ground has been covered; the GPS offset to the map, measured on the
+frames aligned to global groups, moves the poses of frames that cannot be aligned to the
+map into the map's frame.
+
 Why this beats GPS: a group's position averages the GPS/compass poses of all the frames
 that saw it, and a global group averages its stable groups over every pass and flight.
 White GPS and compass noise average out within a pass; the slowly varying GPS bias (the
@@ -30,10 +42,12 @@ from __future__ import annotations
 import math
 import time
 from collections import defaultdict
+from dataclasses import replace
 
 import numpy as np
 
 from skyquery.align.baselines import fallback_pose
+from skyquery.align.bias import CompassBias, GpsOffset
 from skyquery.align.global_ import GlobalGroups
 from skyquery.align.keypoints import SiftExtractor, prepare, sharpness
 from skyquery.align.params import AlignParams
@@ -45,6 +59,8 @@ from skyquery.geo.camera import Intrinsics, Pose
 
 #: Gray-level standard deviation below which a frame without keypoints is "textureless".
 TEXTURELESS_STD = 6.0
+#: Keypoints closer than this to the image border (processing pixels) are dropped.
+BORDER_PX = 6.0
 
 
 class FastAligner:
@@ -80,6 +96,11 @@ class FastAligner:
         self._n_at_key = 0
         self._shift_px = 0.0
         self._last_pose: Pose | None = None
+        self.compass = CompassBias(self.params.bias_min_baseline_m)
+        self.gps_offset = GpsOffset(self.params.gps_tau_s)
+        # GPS/compass pose (raw compass) at the last key frame: the odometry anchor.
+        self._anchor: tuple[float, float, float, float] | None = None
+        self._t = -math.inf
         #: Seconds spent per stage (a profile), and frame / key-frame counts.
         self.timings: dict[str, float] = defaultdict(float)
         self.n_frames = 0
@@ -91,11 +112,17 @@ class FastAligner:
         p = self.params
         tm = self.timings
         c0 = time.perf_counter()
+        raw = fix
+        self._t = t
+        if p.estimate_bias and self.compass.ready and math.isfinite(fix.yaw_rad):
+            fix = replace(fix, yaw_rad=fix.yaw_rad + self.compass.value_rad)
         prior = self._prior.update(fix)
         self.n_frames += 1
         if image is None:
             self._restart()
-            return fallback_pose(self.intrinsics, frame_idx, t, prior, self.name, ("no image",))
+            return fallback_pose(
+                self.intrinsics, frame_idx, t, self._in_map(prior, t), self.name, ("no image",)
+            )
         gray = prepare(image, p.scale)
         c1 = time.perf_counter()
         tm["prepare"] += c1 - c0
@@ -104,7 +131,12 @@ class FastAligner:
             self._restart()
             self._prev_t = t
             return fallback_pose(
-                self.intrinsics, frame_idx, t, prior, self.name, ("textureless frame",)
+                self.intrinsics,
+                frame_idx,
+                t,
+                self._in_map(prior, t),
+                self.name,
+                ("textureless frame",),
             )
         extra: list[str] = []
         if self._prev_t is not None and t - self._prev_t > p.max_drop_s:
@@ -131,7 +163,7 @@ class FastAligner:
             )
         )
         if key:
-            problem = self._key_frame(gray, prior)
+            problem = self._key_frame(gray, prior, raw, t)
             if problem:
                 extra.append(problem)
         c3 = time.perf_counter()
@@ -142,11 +174,13 @@ class FastAligner:
         return out
 
     def close(self) -> None:
-        """End of the stream: close every stable group into the global groups."""
+        """End of the stream: close every stable group into the global groups, thin them."""
         self._restart()
+        self.groups.prune(self.params.prune_cell_m, self.params.prune_per_cell)
 
     # ----- steps -----------------------------------------------------------------------
     def _restart(self) -> None:
+        self._anchor = None
         self._merge(self.stable.close_all())
         self._prev = None
         self._since_key = 0
@@ -154,52 +188,106 @@ class FastAligner:
 
     def _merge(self, closed: ClosedGroups) -> None:
         c = time.perf_counter()
-        self.groups.merge(closed, self.params.T_d_m, self.params.T_f)
+        self.groups.merge(closed, self.params.T_d_m, self.params.T_f, self._t)
         self.timings["merge"] += time.perf_counter() - c
 
-    def _key_frame(self, gray: Image, prior: Prior) -> str:
+    def _key_frame(self, gray: Image, prior: Prior, raw: TelemetryFix, t: float) -> str:
         p = self.params
         self.n_key_frames += 1
         self._since_key = 0
         self._shift_px = 0.0
         c = time.perf_counter()
-        kps = self._sift(gray)
+        kps = self._sift(gray).inside(gray.shape[1], gray.shape[0], BORDER_PX)
         self.timings["sift"] += time.perf_counter() - c
         if len(kps) < p.min_keypoints:
             self.stable.misses += 1
             self._merge(self.stable.close_stale())
             self._n_at_key = len(self.stable)
             self.stable.seen[:] = False  # LK positions on such a frame are not trusted
+            self._anchor = None
             if sharpness(gray) < p.min_sharpness:
                 return "blurred frame"
             return f"few keypoints ({len(kps)})"
         _, _, unmatched = self.stable.match(kps)
         self._merge(self.stable.close_stale())
+        c = time.perf_counter()
+        self._odometry(prior, raw)
+        self.timings["bias"] += time.perf_counter() - c
         self.stable.add(kps, unmatched)
         self._n_at_key = len(self.stable)
-        # Link the frame's unlinked groups to global groups near their predicted ground spot.
-        seen = np.flatnonzero(self.stable.seen & (self.stable.global_id < 0))
-        if len(seen) and len(self.groups):
-            pose = self._predict(prior)
-            if pose is not None:
-                xn, yn = self._normalized(seen)
-                pred = ground_points(xn, yn, pose)
-                gid = self.groups.link(pred, self.stable.mean_desc(seen), p.link_radius_m, p.T_f)
-                self.stable.global_id[seen] = gid
+        c = time.perf_counter()
+        self._link(prior, self._in_map(prior, t))
+        self.timings["link"] += time.perf_counter() - c
         return ""
 
-    def _predict(self, prior: Prior) -> Pose | None:
-        """The best pose guess before linking: a fit to already linked groups, else prior."""
+    def _odometry(self, prior: Prior, raw: TelemetryFix) -> None:
+        """Compare the image displacement since the last key frame with the GPS one."""
+        p = self.params
+        here = None
+        if prior.usable and prior.pose is not None and math.isfinite(raw.yaw_rad):
+            here = (raw.x_m, raw.y_m, prior.pose.h_m, raw.yaw_rad)
+        a = self._anchor
+        if p.estimate_bias and a is not None and here is not None:
+            idx = np.flatnonzero(self.stable.seen & np.isfinite(self.stable.anchor_xy[:, 0]))
+            if len(idx) >= p.min_inliers:
+                an = self._proc.pixel_to_normalized(self.stable.anchor_xy[idx].astype(np.float64))
+                world = ground_points(an[:, 0], an[:, 1], Pose(0.0, 0.0, a[2], a[3]))
+                xn, yn = self._normalized(idx)
+                r = fit_nadir_pose(xn, yn, world, 0.3, p.min_inliers)
+                if r is not None:
+                    self.compass.add((r[0].x_m, r[0].y_m), (here[0] - a[0], here[1] - a[1]))
+        self._anchor = here
+        self.stable.set_anchor()
+
+    def _link(self, prior: Prior, in_map: Prior) -> None:
+        """Link the frame's unlinked groups to global groups: loose pass, pose, tight pass.
+
+        The first guess is the telemetry moved into the map (``in_map``); fits are checked
+        against the raw telemetry, so a wrong consensus cannot drag the GPS offset along.
+        """
+        p = self.params
+        if len(self.groups) == 0:
+            return
         fit = self._fit_global()
-        if fit is not None:
-            return fit[0]
-        return prior.pose
+        pose = fit[0] if fit is not None and self._plausible(fit[0], prior) else in_map.pose
+        if pose is None:
+            return
+        self._link_pass(pose, p.link_radius_m, p.link_ratio)
+        fit = self._fit_global(drop_outliers=True)
+        if fit is None or not self._plausible(fit[0], prior):
+            return
+        self._link_pass(fit[0], p.link_refine_radius_m, 1.0)
+
+    def _link_pass(self, pose: Pose, radius_m: float, ratio: float) -> None:
+        seen = np.flatnonzero(self.stable.seen & (self.stable.global_id < 0))
+        if len(seen) == 0:
+            return
+        xn, yn = self._normalized(seen)
+        pred = ground_points(xn, yn, pose)
+        taken = self.stable.global_id[self.stable.global_id >= 0]
+        p = self.params
+        gid = self.groups.link(
+            pred, self.stable.mean_desc(seen), radius_m, p.T_f, ratio, self._t - p.relink_after_s
+        )
+        # One stable group per global group: a global group already held stays with its holder.
+        gid[np.isin(gid, taken)] = -1
+        self.stable.global_id[seen] = gid
+
+    def _in_map(self, prior: Prior, t: float) -> Prior:
+        """The prior moved by the GPS offset to the map (the frame the aligned poses are in)."""
+        if prior.pose is None or not self.params.use_gps_offset:
+            return prior
+        dx, dy = self.gps_offset.at(t)
+        pp = prior.pose
+        return Prior(
+            Pose(pp.x_m + dx, pp.y_m + dy, pp.h_m, pp.yaw_rad), prior.problems, prior.usable
+        )
 
     def _normalized(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         xy = self._proc.pixel_to_normalized(self.stable.xy[idx].astype(np.float64))
         return xy[:, 0], xy[:, 1]
 
-    def _fit_global(self) -> tuple[Pose, int, float] | None:
+    def _fit_global(self, drop_outliers: bool = False) -> tuple[Pose, int, float] | None:
         p = self.params
         seen = np.flatnonzero(self.stable.seen & (self.stable.global_id >= 0))
         if len(seen) < p.min_global:
@@ -209,6 +297,9 @@ class FastAligner:
         r = fit_nadir_pose(xn, yn, world, p.ransac_thresh_m, p.min_global)
         if r is None:
             return None
+        if drop_outliers:
+            res = np.hypot(*(ground_points(xn, yn, r[0]) - world).T)
+            self.stable.global_id[seen[res > 3.0 * p.ransac_thresh_m]] = -1
         return r[0], int(r[1].sum()), r[2]
 
     def _fit_stable(self) -> tuple[Pose, int, float] | None:
@@ -247,18 +338,26 @@ class FastAligner:
             xn, yn = self._normalized(seen)
             pp = prior.pose
             self.stable.observe(seen, xn, yn, (pp.x_m, pp.y_m, pp.h_m, pp.yaw_rad))
+        in_map = self._in_map(prior, t)
         fit = self._fit_global()
         weight, source = 1.0, ""
         if fit is not None and not self._plausible(fit[0], prior):
             fit = None
+        if fit is not None and prior.usable and prior.pose is not None:
+            self.gps_offset.update(t, (fit[0].x_m - prior.pose.x_m, fit[0].y_m - prior.pose.y_m))
         if fit is None:
             fit = self._fit_stable()
             weight, source = 0.6, "aligned to this pass's stable groups (ground not seen before)"
+            if fit is not None and p.use_gps_offset:
+                # Stable groups are placed with this moment's GPS: move them into the map.
+                dx, dy = self.gps_offset.at(t)
+                f0 = fit[0]
+                fit = (Pose(f0.x_m + dx, f0.y_m + dy, f0.h_m, f0.yaw_rad), fit[1], fit[2])
         if fit is not None and not self._plausible(fit[0], prior):
             fit = None
         if fit is None:
             return fallback_pose(
-                self.intrinsics, frame_idx, t, prior, self.name, (*extra, "too few matched groups")
+                self.intrinsics, frame_idx, t, in_map, self.name, (*extra, "too few matched groups")
             )
         pose, n_inl, rms = fit
         problems = (*extra, *prior.problems)

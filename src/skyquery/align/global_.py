@@ -11,6 +11,7 @@ against what earlier flights saw. Their number follows the area covered, not the
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -35,6 +36,8 @@ class GlobalGroups:
         # Means kept up to date for the touched rows only (the sums are the truth).
         self._xyz = np.zeros((64, 3))
         self._desc = np.zeros((64, 128), dtype=np.float32)
+        # When each group last took in a stable group (-inf: loaded from the store).
+        self._last_t = np.full(64, -np.inf)
 
     def __len__(self) -> int:
         return self._n
@@ -63,11 +66,15 @@ class GlobalGroups:
         if need <= len(self._count):
             return
         cap = max(need, 2 * len(self._count))
-        self._xyz_sum = np.resize(self._xyz_sum, (cap, 3))
-        self._count = np.resize(self._count, cap)
-        self._desc_sum = np.resize(self._desc_sum, (cap, 128))
-        self._xyz = np.resize(self._xyz, (cap, 3))
-        self._desc = np.resize(self._desc, (cap, 128))
+        # Grow with zeros (np.resize would fill the new rows with copies of the old ones).
+        self._xyz_sum = _grown(self._xyz_sum, cap)
+        self._count = _grown(self._count, cap)
+        self._desc_sum = _grown(self._desc_sum, cap)
+        self._xyz = _grown(self._xyz, cap)
+        self._desc = _grown(self._desc, cap)
+        last = np.full(cap, -np.inf)
+        last[: len(self._last_t)] = self._last_t
+        self._last_t = last
 
     def within(self, bounds_m: tuple[float, float, float, float]) -> IntArray:
         """Indices of the groups inside ``(x0, y0, x1, y1)``."""
@@ -79,12 +86,25 @@ class GlobalGroups:
         return np.flatnonzero(m).astype(np.int64)
 
     def link(
-        self, xy_m: FloatArray, desc: npt.NDArray[np.float32], radius_m: float, T_f: float
+        self,
+        xy_m: FloatArray,
+        desc: npt.NDArray[np.float32],
+        radius_m: float,
+        T_f: float,
+        ratio: float = 1.0,
+        before_t: float = math.inf,
     ) -> IntArray:
-        """For each query (ground point, descriptor), the best global group or -1.
+        """For each query (predicted ground point, descriptor), the matching global group or -1.
 
-        Candidates lie within ``radius_m`` on the ground; the one with the smallest
-        descriptor distance below ``T_f`` wins.
+        Position first, then descriptor: a candidate must lie within ``radius_m`` of the
+        query's predicted ground point; among those the nearest descriptor wins if it is
+        below ``T_f``, beats the second nearest by ``ratio`` (Lowe's test; 1 disables it)
+        and is mutual (the query is also the candidate's nearest position-gated query).
+        Matches are therefore one-to-one. Only groups last updated before ``before_t``
+        are candidates: a place seen moments ago is still held by an active stable group,
+        and what is left of it in the global groups is the edge of a repeated pattern
+        (parking stripes, lane marks) that would link a period away. Vectorised over a
+        query-by-candidate matrix of the candidates inside the queries' bounding box.
         """
         out = np.full(len(xy_m), -1, dtype=np.int64)
         if self._n == 0 or len(xy_m) == 0:
@@ -92,30 +112,69 @@ class GlobalGroups:
         lo = xy_m.min(axis=0) - radius_m
         hi = xy_m.max(axis=0) + radius_m
         cand = self.within((lo[0], lo[1], hi[0], hi[1]))
+        cand = cand[self._last_t[cand] < before_t]
         if len(cand) == 0:
             return out
-        tree = cKDTree(self.xyz_m[cand, :2])
-        k = min(12, len(cand))
-        dist, idx = tree.query(xy_m, k=k, distance_upper_bound=radius_m)
-        dist = dist.reshape(len(xy_m), k)
-        idx = idx.reshape(len(xy_m), k)
-        valid = np.isfinite(dist)
-        q = np.repeat(np.arange(len(xy_m)), k)[valid.ravel()]
-        g = cand[idx.ravel()[valid.ravel()]]
-        dd = np.linalg.norm(self.desc[g] - desc[q], axis=1)
-        good = dd < T_f
-        q, g, dd = q[good], g[good], dd[good]
-        order = np.argsort(dd, kind="stable")
-        q, g = q[order], g[order]
-        _, first = np.unique(q, return_index=True)
-        q, g = q[first], g[first]
-        # Each global group is taken by one query at most (the best).
-        _, first_g = np.unique(g, return_index=True)
-        out[q[first_g]] = g[first_g]
+        # Position gate first (sparse pairs from two k-d trees), then descriptors.
+        pairs = cKDTree(xy_m).sparse_distance_matrix(
+            cKDTree(self._xyz[cand, :2]), radius_m, output_type="ndarray"
+        )
+        if len(pairs) == 0:
+            return out
+        qi = pairs["i"].astype(np.int64)
+        cj = pairs["j"].astype(np.int64)
+        diff = np.asarray(desc, dtype=np.float32)[qi] - self._desc[cand[cj]]
+        dd = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        # Best and second-best candidate of each query: sort pairs by (query, distance).
+        order = np.lexsort((dd, qi))
+        qi, cj, dd = qi[order], cj[order], dd[order]
+        first = np.flatnonzero(np.r_[True, qi[1:] != qi[:-1]])
+        has_second = np.r_[first[1:], len(qi)] - first > 1
+        second = np.full(len(first), np.inf)
+        second[has_second] = dd[first[has_second] + 1]
+        bq, bc, bd = qi[first], cj[first], dd[first]
+        ok = (bd < T_f) & (bd < ratio * second if ratio < 1.0 else True)
+        # Mutual nearest neighbour: the candidate's best gated query must be this one.
+        order_c = np.lexsort((dd, cj))
+        cfirst = np.flatnonzero(np.r_[True, cj[order_c][1:] != cj[order_c][:-1]])
+        best_q_of = np.full(len(cand), -1, dtype=np.int64)
+        best_q_of[cj[order_c][cfirst]] = qi[order_c][cfirst]
+        ok &= best_q_of[bc] == bq
+        out[bq[ok]] = cand[bc[ok]]
         return out
 
-    def merge(self, closed: ClosedGroups, T_d_m: float, T_f: float) -> None:
-        """Fold closed stable groups in: linked ones into their group, the rest by distance."""
+    def prune(self, cell_m: float, per_cell: int) -> int:
+        """Keep at most ``per_cell`` groups per ``cell_m`` square, most often seen first.
+
+        Without it every flight adds the keypoints it could not link and the groups grow
+        with the time flown; with it they follow the area covered. Returns how many
+        groups were dropped.
+        """
+        n = self._n
+        if n == 0:
+            return 0
+        xy = self._xyz[:n, :2]
+        cell = np.floor(xy / cell_m).astype(np.int64)
+        key = cell[:, 0] * 1_000_003 + cell[:, 1]
+        # Within a cell: highest count first, then the most recently seen.
+        order = np.lexsort((-self._last_t[:n], -self._count[:n], key))
+        ks = key[order]
+        start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+        rank = np.arange(n) - np.repeat(start, np.diff(np.r_[start, n]))
+        keep = np.sort(order[rank < per_cell])
+        dropped = n - len(keep)
+        if dropped:
+            for name in ("_xyz_sum", "_count", "_desc_sum", "_xyz", "_desc", "_last_t"):
+                a = getattr(self, name)
+                a[: len(keep)] = a[keep]
+            self._n = len(keep)
+        return dropped
+
+    def merge(self, closed: ClosedGroups, T_d_m: float, T_f: float, t: float = -math.inf) -> None:
+        """Fold closed stable groups in: linked ones into their group, the rest by distance.
+
+        ``t`` (Unix seconds) is recorded as the time the touched groups were last seen.
+        """
         if len(closed) == 0:
             return
         gid = closed.global_id.copy()
@@ -145,6 +204,7 @@ class GlobalGroups:
         np.add.at(self._xyz_sum, gid, closed.xyz_m)
         np.add.at(self._count, gid, 1)
         np.add.at(self._desc_sum, gid, closed.desc)
+        self._last_t[gid] = t
         self._refresh(np.unique(gid))
 
     # ----- persistence ---------------------------------------------------------------
@@ -181,3 +241,10 @@ class GlobalGroups:
         g._desc_sum[: g._n] = desc * count[:, None]
         g._refresh(np.arange(g._n))
         return g
+
+
+def _grown(a: npt.NDArray[Any], rows: int) -> npt.NDArray[Any]:
+    """``a`` with zero rows appended up to ``rows`` rows."""
+    out = np.zeros((rows, *a.shape[1:]), dtype=a.dtype)
+    out[: len(a)] = a
+    return out

@@ -25,6 +25,17 @@ class Keypoints:
     def __len__(self) -> int:
         return len(self.xy_px)
 
+    def inside(self, width_px: int, height_px: int, margin_px: float) -> Keypoints:
+        """The keypoints at least ``margin_px`` from the image border.
+
+        Keypoints on the border itself respond to the image's edge, not to the ground,
+        and slide along it as the camera moves; they must never become landmarks.
+        """
+        x, y = self.xy_px[:, 0], self.xy_px[:, 1]
+        m = (x >= margin_px) & (x <= width_px - margin_px)
+        m &= (y >= margin_px) & (y <= height_px - margin_px)
+        return Keypoints(self.xy_px[m], self.desc[m])
+
 
 def prepare(image: Image, scale: float) -> Image:
     """A grayscale copy of an RGB/BGR or gray frame, resized by ``scale``."""

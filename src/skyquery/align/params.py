@@ -72,6 +72,29 @@ class AlignParams:
         Lowe ratio test of OrthoimageSIFT matching.
     ortho_ransac_px : float
         RANSAC threshold of OrthoimageSIFT's homography, in orthoimage pixels.
+    link_ratio : float
+        Lowe ratio of the first, loose linking pass to global groups: the best descriptor
+        among the position-gated candidates must beat the second best by this ratio.
+    link_refine_radius_m : float
+        Position gate of the second linking pass, made from the refined frame pose.
+    relink_after_s : float
+        A global group updated less than this many seconds ago is not linked to (the
+        place is still held by an active stable group; see ``GlobalGroups.link``).
+    prune_cell_m, prune_per_cell : float, int
+        At the end of a flight the global groups are thinned to at most ``prune_per_cell``
+        per ``prune_cell_m`` square (most often seen first), so they follow the area.
+    estimate_bias : bool
+        Estimate the compass bias (image flow against the GPS course) and the GPS offset
+        to the global groups per flight, and correct the telemetry with them.
+    use_gps_offset : bool
+        Move the poses of frames that cannot be aligned to the map (new ground, fallbacks)
+        by the GPS offset last measured against the map. Off by default: a wrong
+        consensus measured once is carried for ``gps_tau_s`` (bench/align.py shows it).
+    bias_min_baseline_m : float
+        Summed GPS displacement (metres) before the compass-bias estimate is applied.
+    gps_tau_s : float
+        Correlation time of the GPS bias: the GPS offset measured against the global
+        groups is trusted for frames that cannot be aligned, decaying over this time.
     """
 
     T_f: float = 250.0
@@ -100,6 +123,15 @@ class AlignParams:
     max_prior_dev_deg: float = 10.0
     ortho_ratio: float = 0.8
     ortho_ransac_px: float = 4.0
+    link_ratio: float = 0.9
+    link_refine_radius_m: float = 2.0
+    relink_after_s: float = 20.0
+    prune_cell_m: float = 2.0
+    prune_per_cell: int = 3
+    estimate_bias: bool = True
+    use_gps_offset: bool = False
+    bias_min_baseline_m: float = 150.0
+    gps_tau_s: float = 120.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -115,6 +147,11 @@ class AlignParams:
             "max_prior_dev_m",
             "max_prior_dev_deg",
             "ortho_ransac_px",
+            "link_refine_radius_m",
+            "relink_after_s",
+            "prune_cell_m",
+            "bias_min_baseline_m",
+            "gps_tau_s",
         )
         for name in positive:
             v = float(getattr(self, name))
@@ -130,6 +167,7 @@ class AlignParams:
             "min_global",
             "min_group_obs",
             "min_keypoints",
+            "prune_per_cell",
         )
         for name in ints:
             v = getattr(self, name)
@@ -146,7 +184,7 @@ class AlignParams:
             raise ParamError(f"AlignParams.max_misses must be an integer, got {self.max_misses!r}")
         if self.max_misses < 0:
             raise ParamError(f"AlignParams.max_misses must be >= 0, got {self.max_misses!r}")
-        for name in ("key_min_tracked_frac", "key_max_shift_frac", "ortho_ratio"):
+        for name in ("key_min_tracked_frac", "key_max_shift_frac", "ortho_ratio", "link_ratio"):
             v = float(getattr(self, name))
             if not (0.0 < v <= 1.0):
                 raise ParamError(f"AlignParams.{name} must be in (0, 1], got {v!r}")

@@ -60,6 +60,8 @@ class StableGroups:
         self.global_id = np.zeros(0, dtype=np.int64)
         #: Whether each group has a keypoint in the current frame.
         self.seen = np.zeros(0, dtype=bool)
+        #: Each group's position at the odometry anchor (NaN for groups started after it).
+        self.anchor_xy = np.zeros((0, 2), dtype=np.float32)
         #: Median LK displacement (px) of the groups kept by the last :meth:`track`.
         self.last_shift_px = 0.0
 
@@ -148,6 +150,7 @@ class StableGroups:
         self.misses = np.concatenate([self.misses, np.zeros(n_new, dtype=np.int64)])
         self.global_id = np.concatenate([self.global_id, np.full(n_new, -1, dtype=np.int64)])
         self.seen = np.concatenate([self.seen, np.ones(n_new, dtype=bool)])
+        self.anchor_xy = np.vstack([self.anchor_xy, np.full((n_new, 2), np.nan, np.float32)])
         return np.arange(start, start + n_new, dtype=np.intp)
 
     def observe(
@@ -182,6 +185,10 @@ class StableGroups:
         out = self.desc_sum[idx] / self.n_desc[idx, None]
         return np.asarray(out, dtype=np.float32)
 
+    def set_anchor(self) -> None:
+        """Remember every group's current position as the odometry anchor."""
+        self.anchor_xy = self.xy.copy()
+
     def close_stale(self) -> ClosedGroups:
         """Close the groups unmatched for more than ``max_misses`` key frames."""
         return self._close(self.misses > self.params.max_misses)
@@ -210,4 +217,5 @@ class StableGroups:
             self.misses = self.misses[keep]
             self.global_id = self.global_id[keep]
             self.seen = self.seen[keep]
+            self.anchor_xy = self.anchor_xy[keep]
         return out
