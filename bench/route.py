@@ -5,9 +5,11 @@ side by side on the same inputs:
 
 - the 49 Tsiligirides instances against their proven optima (target: every one at it);
 - the Chao–Golden–Wasil TOP sets p1, p2 and p3 against the best-known scores (targets:
-  mean gap <= 0.5 %, no instance worse than 3 %, <= 2 s per instance). p2.3.h is scored
-  against 165, its proven optimum with exact Euclidean distances (the literature's 170
-  uses rounded distances);
+  mean gap <= 0.5 %, no instance worse than 3 %, <= 2 s per instance). Three instances
+  are scored against their proven optimum with exact Euclidean distances, which is below
+  the literature's best-known score (proofs: ``bench/route_exact.py``, the exact flow
+  MIP of ``skyquery.routing.exact``): p1.3.h 70 (listed 75), p1.3.o 205 (listed 215)
+  and p2.3.h 165 (listed 170). Both numbers are in the table and the JSON;
 - re-routing latency on a synthetic city (600 cells on a 200 m grid, Manhattan metric,
   6 drones, half of them in the air, seeded random prizes): target <= 1 s.
 
@@ -43,8 +45,9 @@ from skyquery.routing import (
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "routing"
 SOLVERS = ("ortools", "pyvrp", "best")
-#: p2.3.h: 165 is proven optimal with exact Euclidean distances (see the data README).
-REFERENCE_FIXES = {"p2.3.h.txt": 165.0}
+#: Proven optima with exact Euclidean distances where the literature's best-known score
+#: is unreachable (bench/route_exact.py proves each; p2.3.h is also in the data README).
+REFERENCE_FIXES = {"p1.3.h.txt": 70.0, "p1.3.o.txt": 205.0, "p2.3.h.txt": 165.0}
 
 
 def city_problem(seed: int = 7) -> RoutingProblem:
@@ -88,7 +91,7 @@ def run_set(files: list[Path], refs: dict[str, float], solver: str, limit_s: flo
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a reduced run (under two minutes)")
-    ap.add_argument("--time-limit", type=float, default=1.5, help="solver budget per instance")
+    ap.add_argument("--time-limit", type=float, default=1.2, help="solver budget per instance")
     ap.add_argument("--latency-limit", type=float, default=0.6, help="solver budget, city")
     ap.add_argument("--data", type=Path, default=DATA, help="the shared routing data folder")
     args = ap.parse_args()
@@ -100,10 +103,25 @@ def main() -> None:
     }
     tsi_files = sorted((args.data / "tsiligirides").glob("set-*/*.txt"))
     top_refs = {}
+    caveats = []
     for line in (args.data / "chao_top" / "best_known.txt").read_text().splitlines():
         if line.strip():
             name, val = line.split()
             top_refs[name] = REFERENCE_FIXES.get(name, float(val))
+            if name in REFERENCE_FIXES:
+                caveats.append(
+                    {
+                        "instance": name,
+                        "literature": float(val),
+                        "proven_optimum": REFERENCE_FIXES[name],
+                    }
+                )
+    notes = Table(title="references replaced by proven optima (exact Euclidean distances)")
+    for col in ("instance", "literature best-known", "proven optimum (reference)"):
+        notes.add_column(col)
+    for c in caveats:
+        notes.add_row(c["instance"], f"{c['literature']:g}", f"{c['proven_optimum']:g}")
+    console.print(notes)
     top_files = sorted(
         f
         for d in ("Set_32_234", "Set_21_234", "Set_33_234")
@@ -217,6 +235,7 @@ def main() -> None:
         targets=targets,
         time_limit_s=limit,
         latency_limit_s=args.latency_limit,
+        reference_caveats=caveats,
         results=results,
         machine_info=machine(),
     )

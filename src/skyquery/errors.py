@@ -146,3 +146,7 @@ class ProgramTypeError(ProgramError, TypeError):
 
 class ProgramFileError(ProgramError, FileNotFoundError):
     """A DSL program imports a file that does not exist."""
+
+
+class ParkingDataError(SkyQueryError, ValueError):
+    """Parking occupancy files are missing or not in the expected format."""

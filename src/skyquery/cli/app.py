@@ -44,6 +44,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "simulate",
     "track",
     "align",
+    "schedule_sim",
 )
 
 _state = {"debug": False}

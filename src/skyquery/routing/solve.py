@@ -32,7 +32,7 @@ from skyquery.routing.problem import BATTERY_RTOL, Plan, Route, RoutingProblem
 
 IntArray = npt.NDArray[np.int64]
 
-#: Solver names accepted by :func:`solve`; ``"best"`` runs both and keeps the better plan.
+#: Solver names accepted by :func:`solve`; ``"best"`` chains both and keeps the better plan.
 SOLVERS: tuple[str, ...] = ("ortools", "pyvrp", "best")
 
 #: Integer time units of the largest battery.
@@ -52,7 +52,8 @@ class RouteParams:
     Parameters
     ----------
     solver : {"ortools", "pyvrp", "best"}
-        The back end; ``"best"`` splits the time between both and keeps the higher score.
+        The back end; ``"best"`` runs PyVRP for half the time, then OR-Tools from
+        PyVRP's routes, and keeps the higher score.
     time_limit_s : float
         Wall-clock budget of the search (> 0).
     seed : int
@@ -267,7 +268,8 @@ def solve(
         Depot, drones and cells.
     solver : {"ortools", "pyvrp", "best"}
         OR-Tools (best insertion, then guided local search), PyVRP (prize-collecting
-        iterated local search), or both with the time split and the better plan kept.
+        iterated local search), or both: PyVRP for half the time, then OR-Tools from
+        PyVRP's routes, keeping the better plan.
     time_limit_s : float
         Search budget in seconds.
     seed : int
@@ -312,10 +314,15 @@ def solve(
     if params.solver != "best":
         raw = _backend(params.solver)(scaled, params.time_limit_s, params.seed)
         return _finish(problem, raw, cand, params.solver, t0)
-    plans = []
-    for name in ("ortools", "pyvrp"):
-        raw = _backend(name)(scaled, params.time_limit_s / 2, params.seed)
-        plans.append(_finish(problem, raw, cand, name, t0))
+    # PyVRP first, then OR-Tools' guided local search from PyVRP's routes: OR-Tools
+    # starts from a good solution instead of its own first one.
+    from skyquery.routing.solve_ortools import solve_ortools
+
+    half = params.time_limit_s / 2
+    first = _backend("pyvrp")(scaled, half, params.seed)
+    left = max(params.time_limit_s - (time.perf_counter() - t0), half / 4)
+    raw = solve_ortools(scaled, left, params.seed, initial=first)
+    plans = [_finish(problem, raw, cand, "ortools", t0), _finish(problem, first, cand, "pyvrp", t0)]
     best = max(plans, key=lambda p: p.score)  # ties keep OR-Tools, the paper's solver
     return Plan(
         best.routes, best.score, best.solver, time.perf_counter() - t0, repaired=best.repaired

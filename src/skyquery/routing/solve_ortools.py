@@ -3,9 +3,23 @@ a best-insertion first solution, then guided local search until the time limit.
 
 The time dimension (flight plus dwell, per drone speed) is capped by each battery; the
 arc cost is the scaled distance, which only breaks ties between equal prizes.
+
+Guided local search escapes a local optimum by adding ``lambda * arc cost`` to each arc
+it penalises. With OR-Tools' default ``lambda = 0.1`` and arc costs that are tiny next to
+the prizes (they only break ties), those penalties never outweigh one prize step, so the
+search stalls at its first local optimum. The coefficient is therefore scaled to the
+problem: ``GLS_LAMBDA_REL`` times the mean prize weight over the mean arc cost, so a few
+penalties on an arc are worth about one prize. Measured at 1 s on 22 instances that
+the default missed (every third Tsiligirides and every fourth TOP miss): mean gap 9.7 %
+with the default, 6.2 / 5.7 / 2.8 / 2.8 % with 0.1 / 0.3 / 1 / 3 times the ratio.
+
+Optionally the search starts from given routes (``initial``, e.g. PyVRP's), read with
+``ReadAssignmentFromRoutes``; the ``"best"`` solver uses that.
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 from ortools.constraint_solver import pywrapcp, routing_enums_pb2
@@ -27,12 +41,30 @@ EXTRA_OPERATORS: tuple[str, ...] = (
 )
 
 
-def solve_ortools(sp: ScaledProblem, time_limit_s: float, seed: int = 0) -> list[list[int]]:
+#: Guided local search coefficient relative to (mean prize weight / mean arc cost).
+GLS_LAMBDA_REL = 1.0
+
+
+def gls_lambda(sp: ScaledProblem) -> float:
+    """The guided-local-search coefficient for ``sp`` (see the module docstring)."""
+    positive = sp.cost[sp.cost > 0]
+    arc = float(positive.mean()) if positive.size else 1.0
+    return GLS_LAMBDA_REL * float(sp.prize.mean()) / arc
+
+
+def solve_ortools(
+    sp: ScaledProblem,
+    time_limit_s: float,
+    seed: int = 0,
+    initial: list[list[int]] | None = None,
+) -> list[list[int]]:
     """Solve a scaled problem; returns, per drone, the visited candidate cells in order.
 
     ``seed`` is unused: OR-Tools' search is deterministic for a given time budget.
+    ``initial`` gives per drone the candidate cells of a starting solution.
     """
     del seed
+    t0 = time.perf_counter()
     k, n = sp.n_drones, sp.n_cells
     n_nodes = 1 + k + n
     manager = pywrapcp.RoutingIndexManager(n_nodes, k, list(range(1, k + 1)), [0] * k)
@@ -77,10 +109,22 @@ def solve_ortools(sp: ScaledProblem, time_limit_s: float, seed: int = 0) -> list
     params.local_search_metaheuristic = (
         routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
     )
+    params.guided_local_search_lambda_coefficient = gls_lambda(sp)
     for op in EXTRA_OPERATORS:
         setattr(params.local_search_operators, op, optional_boolean_pb2.BOOL_TRUE)
-    params.time_limit.FromMicroseconds(max(int(time_limit_s * 1e6), 1000))
-    solution = routing.SolveWithParameters(params)
+    # The budget covers the model build too, so that solve() keeps its time limit.
+    left_s = time_limit_s - (time.perf_counter() - t0)
+    params.time_limit.FromMicroseconds(max(int(left_s * 1e6), 1000))
+    start = None
+    if initial is not None and any(initial):
+        routing.CloseModelWithParameters(params)
+        start = routing.ReadAssignmentFromRoutes(
+            [[manager.NodeToIndex(1 + k + c) for c in r] for r in initial], True
+        )
+    if start is not None:
+        solution = routing.SolveFromAssignmentWithParameters(start, params)
+    else:
+        solution = routing.SolveWithParameters(params)
     if solution is None:
         return [[] for _ in range(k)]
     routes = []

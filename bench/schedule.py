@@ -1,0 +1,136 @@
+"""Claim: ForecastRates needs at least 1.7x (aim 3x) fewer drones than TTLRates (paper §6.3).
+
+Simulates 1 to 6 drones monitoring the city's parking under the four policies
+(ForecastRates, TTLRates, PredictOnly, ConstRates), side by side on the same city and the
+same seeds, and scores each objective (parked cars per cell, regions at least half open,
+total cars) by its mean absolute error over the parking cells and time. The drone ratio
+interpolates each policy's error-against-drones curve (see
+``skyquery.pipeline.schedule.experiment``). The city is the real German parking occupancy
+of March and April 2021 when ``skyquery.sim.parking`` and the data are there, else the
+synthetic city (the results say which).
+
+Targets: the ratio per objective >= 1.7 (the issue's goal) and >= 3 (its aim); no flight
+over the battery; a simulated week of the largest fleet (one simulation) in minutes.
+
+Usage: ``python bench/schedule.py [--quick]``. ``--quick`` simulates 1, 2 and 4 drones for
+a day and a half (half a day of warm-up); the full run simulates 1..6 drones for ``--weeks``.
+Writes bench/results/schedule.json and schedule.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from rich.console import Console
+from rich.table import Table
+
+from _common import results_path, target, write_results
+from skyquery.cli.progress import progress_bar
+from skyquery.pipeline.schedule import (
+    ExperimentParams,
+    ScheduleParams,
+    plot,
+    run_experiment,
+    simulate,
+)
+from skyquery.pipeline.schedule.cities import load_city
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data" / "parking" / "germany_2021"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="a reduced run (under two minutes)")
+    ap.add_argument("--weeks", type=float, default=2.0, help="simulated weeks (full run)")
+    ap.add_argument("--warmup-days", type=float, default=2.0, help="unscored days (full run)")
+    ap.add_argument("--city", default="auto", help="parking, synthetic or auto")
+    ap.add_argument("--data", type=Path, default=DATA, help="the parking data folder")
+    ap.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+
+    if args.quick:
+        drones, days, warmup_days = (1, 2, 4), 1.5, 0.5
+    else:
+        drones, days, warmup_days = (1, 2, 3, 4, 5, 6), 7.0 * args.weeks, args.warmup_days
+    data = args.data if args.data.is_dir() else None
+    truth = load_city(args.city, data_dir=data, days=days, seed=args.seed)
+    sim = ScheduleParams(duration_s=days * 86400.0, warmup_s=warmup_days * 86400.0, seed=args.seed)
+    params = ExperimentParams(drones=drones, sim=sim, workers=args.workers)
+
+    t0 = time.perf_counter()
+    with progress_bar() as bar:
+        task = bar.add_task("simulating (days)", total=None)
+
+        def tick(done_s: float, total_s: float) -> None:
+            bar.update(task, completed=round(done_s / 86400, 1), total=round(total_s / 86400, 1))
+
+        result = run_experiment(truth, params, tick)
+    wall_s = time.perf_counter() - t0
+
+    # One simulated day of the largest fleet under ForecastRates, alone, for the speed claim.
+    t1 = time.perf_counter()
+    simulate(
+        truth,
+        ScheduleParams(
+            n_drones=max(drones), rates="ForecastRates", estimates=("forecast",),
+            objectives=("counts",), duration_s=86400.0, warmup_s=0.0, seed=args.seed,
+        ),
+    )  # fmt: skip
+    week_s = (time.perf_counter() - t1) * 7
+
+    console = Console()
+    table = Table(title=f"Scheduling: MAE per policy and fleet ({result.label})")
+    table.add_column("policy")
+    table.add_column("objective")
+    for k in result.drones:
+        table.add_column(f"{k}", justify="right")
+    for pol, per in result.errors.items():
+        for obj, errs in per.items():
+            table.add_row(pol, obj, *(f"{e:.3f}" for e in errs))
+    console.print(table)
+
+    targets = []
+    ratios = {}
+    for obj in params.objectives:
+        r = result.ratio(obj)
+        ratios[obj] = r.to_dict()
+        value = r.ratio if r.ratio == r.ratio else 0.0
+        console.print(
+            f"{obj}: drones TTLRates / ForecastRates = {value:.2f}x "
+            f"(per fleet {', '.join('n/a' if x != x else f'{x:.2f}' for x in r.per_k)})"
+        )
+        targets.append(target(f"drone ratio vs TTLRates, {obj}", value, 1.7, "x", ">="))
+        targets.append(target(f"drone ratio vs TTLRates, {obj} (aim)", value, 3.0, "x", ">="))
+    over = max(f["max_over_battery_s"] for f in result.flights.values())
+    targets.append(target("longest flight over the battery", max(over, 0.0), 0.0, "s", "<="))
+    targets.append(
+        target(f"one simulated week, {max(drones)} drones, ForecastRates", week_s, 600.0, "s")
+    )
+    png = plot(result, results_path("schedule", ".png"))
+    out = write_results(
+        "schedule",
+        quick=args.quick,
+        targets=targets,
+        city=result.label,
+        days=days,
+        warmup_days=warmup_days,
+        wall_s=wall_s,
+        workers=args.workers,
+        results=result.to_dict(),
+        ratios=ratios,
+    )
+    for t in targets:
+        console.print(f"{'met ' if t['met'] else 'MISS'} {t['name']}: {t['value']:.2f} {t['unit']}")
+    console.print(f"wrote {out} and {png} in {wall_s:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

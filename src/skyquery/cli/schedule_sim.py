@@ -1,0 +1,139 @@
+"""``skyquery schedule-sim``: the city-scale scheduling simulation of the paper (§6.3)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import typer
+
+from skyquery.errors import ParamError
+
+
+def parse_drones(text: str) -> tuple[int, ...]:
+    """Fleet sizes from ``"3"``, ``"1..6"`` or ``"1,2,4"``.
+
+    Examples
+    --------
+    >>> parse_drones("1..3"), parse_drones("2,4"), parse_drones("5")
+    ((1, 2, 3), (2, 4), (5,))
+    """
+    s = text.strip()
+    m = re.fullmatch(r"(\d+)\s*\.\.\s*(\d+)", s)
+    if m:
+        lo, hi = int(m.group(1)), int(m.group(2))
+        if lo < 1 or hi < lo:
+            raise ParamError(f"--drones expects a range like 1..6 with 1 <= lo <= hi, got {text!r}")
+        return tuple(range(lo, hi + 1))
+    parts = [p.strip() for p in s.split(",")]
+    if not parts or not all(p.isdigit() and int(p) >= 1 for p in parts):
+        raise ParamError(f"--drones expects N, LO..HI or a list like 1,2,4 (N >= 1), got {text!r}")
+    return tuple(int(p) for p in parts)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``schedule-sim`` command to ``app``."""
+
+    @app.command("schedule-sim")
+    def schedule_sim(
+        drones: str = typer.Option("1..6", "--drones", help="Fleet sizes: N, LO..HI or 1,2,4."),
+        weeks: float = typer.Option(1.0, "--weeks", help="Simulated weeks (at most the data)."),
+        policy: list[str] = typer.Option(
+            [],
+            "--policy",
+            help="ForecastRates, TTLRates, PredictOnly or ConstRates (repeat; default all).",
+        ),
+        city: str = typer.Option(
+            "auto", "--city", help="parking (real occupancy), synthetic, or auto."
+        ),
+        data: Path | None = typer.Option(
+            None, "--data", help="The parking data folder (germany_2021)."
+        ),
+        out: Path = typer.Option(Path("schedule-out"), "--out", help="Folder for JSON + PNG."),
+        warmup_days: float = typer.Option(
+            1.0, "--warmup-days", help="Initial days not scored (the models learn online)."
+        ),
+        workers: int = typer.Option(1, "--workers", help="Processes to run simulations in."),
+        time_limit: float = typer.Option(
+            0.05, "--time-limit", help="Routing search budget per take-off, seconds."
+        ),
+        seed: int = typer.Option(0, "--seed", help="Seed of the city and the routing."),
+    ) -> None:
+        """Simulate 1-6 drones monitoring parking under each scheduling policy.
+
+        Drones fly a 512 m grid at 40 mph with a one-hour battery and a 256 m camera,
+        recharging 30 min at the central depot; each take-off is routed on the current
+        priorities of the policy. Prints the error of each objective (parked cars, open
+        regions, total cars) per policy and fleet size, and the drone ratio of
+        ForecastRates over TTLRates; writes schedule.json and schedule.png to --out.
+
+        Example:
+
+          skyquery schedule-sim --drones 1..6 --weeks 1 --out schedule-out
+
+          skyquery schedule-sim --drones 1,2,4 --weeks 0.5 --policy ForecastRates --policy TTLRates
+        """
+        from rich.console import Console
+        from rich.table import Table
+
+        from skyquery.cli.progress import progress_bar
+        from skyquery.pipeline.schedule import (
+            POLICIES,
+            ExperimentParams,
+            ScheduleParams,
+            plot,
+            run_experiment,
+        )
+        from skyquery.pipeline.schedule.cities import load_city
+
+        fleets = parse_drones(drones)
+        canon = {p.lower(): p for p in POLICIES}
+        chosen = []
+        for item in policy:
+            for name in item.split(","):
+                if name.strip().lower() not in canon:
+                    raise ParamError(f"--policy expects one of {', '.join(POLICIES)}, got {name!r}")
+                chosen.append(canon[name.strip().lower()])
+        if not (weeks > 0):
+            raise ParamError(f"--weeks expects a number > 0, got {weeks!r}")
+        truth = load_city(city, data_dir=data, days=7.0 * weeks, seed=seed)
+        params = ExperimentParams(
+            drones=fleets,
+            policies=tuple(dict.fromkeys(chosen)) or POLICIES,
+            workers=workers,
+            sim=ScheduleParams(
+                duration_s=weeks * 7 * 86400.0,
+                warmup_s=warmup_days * 86400.0,
+                time_limit_s=time_limit,
+                seed=seed,
+            ),
+        )
+        with progress_bar() as bar:
+            task = bar.add_task("simulating (days)", total=None)
+
+            def tick(done_s: float, total_s: float) -> None:
+                bar.update(
+                    task, completed=round(done_s / 86400, 1), total=round(total_s / 86400, 1)
+                )
+
+            result = run_experiment(truth, params, tick)
+        out.mkdir(parents=True, exist_ok=True)
+        doc = {"weeks": weeks, "seed": seed, **result.to_dict()}
+        (out / "schedule.json").write_text(json.dumps(doc, indent=2) + "\n")
+        plot(result, out / "schedule.png")
+
+        console = Console()
+        table = Table(title=f"schedule-sim: mean absolute error ({result.label})")
+        table.add_column("policy")
+        table.add_column("objective")
+        for k in result.drones:
+            table.add_column(f"{k} drone{'s' if k > 1 else ''}", justify="right")
+        for pol, per in result.errors.items():
+            for obj, errs in per.items():
+                table.add_row(pol, obj, *(f"{e:.3f}" for e in errs))
+        console.print(table)
+        for obj, r in doc.get("ratios", {}).items():
+            ratio = "n/a" if r["ratio"] is None else f"{r['ratio']:.2f}x"
+            console.print(f"drones TTLRates / ForecastRates, {obj}: {ratio}")
+        console.print(f"wrote {out / 'schedule.json'} and {out / 'schedule.png'}")

@@ -1,0 +1,81 @@
+"""Which city a scheduling run flies over: the real parking replay, or the synthetic one."""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from typing import Any
+
+from skyquery.errors import NotFoundError, ParamError
+from skyquery.pipeline.schedule.truth import (
+    GroundTruth,
+    SyntheticCityParams,
+    from_parking_city,
+    synthetic_city,
+)
+
+#: The shared data folder beside the project (``../shared/data/parking/germany_2021``).
+DEFAULT_DATA = Path(__file__).resolve().parents[4].parent / "shared/data/parking/germany_2021"
+#: City names :func:`load_city` accepts.
+CITIES: tuple[str, ...] = ("auto", "parking", "synthetic")
+
+
+def parking_available(data_dir: str | Path | None = None) -> bool:
+    """True when ``skyquery.sim.parking`` exists and the parking data folder is there."""
+    try:
+        importlib.import_module("skyquery.sim.parking")
+    except ImportError:
+        return False
+    return Path(data_dir if data_dir is not None else DEFAULT_DATA).is_dir()
+
+
+def _parking_city(data_dir: str | Path | None, seed: int) -> Any:
+    from skyquery.sim.parking import ParkingCity, ParkingCityParams, load_occupancy
+
+    root = Path(data_dir) if data_dir is not None else DEFAULT_DATA
+    if not root.is_dir():
+        raise NotFoundError(f"expected the parking data folder at {root}, found nothing")
+    series = load_occupancy(root)
+    return ParkingCity.from_series(series, ParkingCityParams(seed=seed))
+
+
+def load_city(
+    city: str = "auto",
+    *,
+    data_dir: str | Path | None = None,
+    days: float = 7.0,
+    seed: int = 0,
+) -> GroundTruth:
+    """The ground truth of a run.
+
+    Parameters
+    ----------
+    city : {"auto", "parking", "synthetic"}
+        ``parking``: the real German parking occupancy of March and April 2021 (needs
+        ``skyquery.sim.parking`` and the data folder); ``synthetic``: the synthetic city of
+        :func:`~skyquery.pipeline.schedule.truth.synthetic_city` at the paper's size (24 x 24
+        cells of 512 m, 40 % with parking) lasting ``days``; ``auto``: parking when
+        available, else synthetic.
+    data_dir : path, optional
+        The parking data folder (``germany_2021``).
+    days : float
+        Length of the synthetic city's series.
+    seed : int
+        Seed of the city (which lots go to which cells, or the synthetic series).
+    """
+    if city not in CITIES:
+        raise ParamError(f"city must be one of {list(CITIES)}, got {city!r}")
+    if city == "auto":
+        city = "parking" if parking_available(data_dir) else "synthetic"
+    if city == "synthetic":
+        return synthetic_city(
+            SyntheticCityParams(n_side=24, parking_fraction=0.4, days=days, seed=seed)
+        )
+    if not parking_available():
+        raise NotFoundError(
+            "expected the parking replay module skyquery.sim.parking, found none; "
+            "use --city synthetic"
+        )
+    if data_dir is not None and not Path(data_dir).is_dir():
+        raise NotFoundError(f"expected the parking data folder at {data_dir}, found nothing")
+    return from_parking_city(_parking_city(data_dir, seed))

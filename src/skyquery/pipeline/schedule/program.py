@@ -1,0 +1,273 @@
+"""The scheduling program, run through the engine's operators on injected observations.
+
+The paper's scheduling program (``examples/programs/scheduling.sky``) is::
+
+    parked = Select(Merge(stopped), duration>120)
+    counts = ToMatrix(parked, Count)
+    capacities = Aggregate(counts, Max)
+    open = counts > capacities/2
+    new = ToMatrix(parked, CountNew)
+    total = Aggregate(new, Sum)
+
+Detection and tracking are not part of this experiment, so everything up to the two
+``ToMatrix`` calls is replaced by what a drone sees: each visit of a cell is one row
+``(i, j, t, value)`` of ``counts`` (the true parked cars then) and one of ``new`` (the cars
+not seen at the previous visit, see :mod:`skyquery.pipeline.schedule.sim`). Every operator
+downstream runs as the engine's own operator class on those matrices, in a
+:class:`~skyquery.engine.context.BatchContext` whose ``now_t`` is the simulated time:
+
+* ``Aggregate(counts, Max)``, ``counts > capacities/2`` (two ``Arithmetic`` nodes) and
+  ``Aggregate(new, Sum)``;
+* the policy's rates: ``TTLRates(counts, ttl)``, ``ConstRates()`` or
+  ``ForecastRates(x, model)`` on the objective's matrix ``x``;
+* ``Aggregate(rates, Priority)``, which resets a cell at its latest visit. The visits reach it
+  as frame footprints (:class:`VisitFootprints`).
+
+Two small pieces run outside the engine and are written here: the *running total* that
+``ForecastRates`` watches for the total-cars objective (``Aggregate(new, Sum)`` as of each
+visit: the engine's ``Aggregate`` gives only the current, static total), and the fallback
+rate of a cell that ``ForecastRates`` has no forecast for yet (never visited): the largest
+forecast rate of any cell, so that unknown cells are explored first, and a floor of
+:data:`RATE_FLOOR` times that largest rate on the cells ``TTLRates`` keeps, so that a
+variance of zero fitted from a few visits never retires a parking cell for ever.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from skyquery.engine.context import BatchContext, MemoryContext
+from skyquery.engine.frames import Detections, Footprints, Matrix
+from skyquery.engine.ops.aggregate import Aggregate, AggregateParams
+from skyquery.engine.ops.arith import Arithmetic, ArithmeticParams
+from skyquery.engine.ops.rates import (
+    ConstRates,
+    ConstRatesParams,
+    ForecastRates,
+    ForecastRatesParams,
+    TTLRates,
+    TTLRatesParams,
+)
+from skyquery.errors import ParamError
+from skyquery.geo.grid import Grid
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+#: The three objectives (the program's starred matrices).
+OBJECTIVES: tuple[str, ...] = ("counts", "open", "total")
+#: The rate operators a simulation can route by.
+RATES: tuple[str, ...] = ("ForecastRates", "TTLRates", "ConstRates")
+#: ForecastRates' floor, relative to the largest rate, on cells that TTLRates keeps.
+RATE_FLOOR = 1e-3
+#: The one pseudo-flight that carries every visit footprint.
+VISITS_FLIGHT = "visits"
+
+
+@dataclass
+class VisitFootprints:
+    """A :class:`~skyquery.engine.context.FootprintIndex` over the cells' latest visits.
+
+    Each visited cell is one footprint, the cell's square, at the time of its latest visit
+    whose flight has landed. ``Aggregate(.., Priority)`` only uses each cell's latest
+    covering frame, so this table is equivalent to the flights' full frame footprints and
+    keeps the engine's point-in-polygon test at one polygon per cell.
+    """
+
+    grid: Grid
+    last_t: FloatArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.last_t = np.full(self.grid.n_cells, -np.inf)
+
+    def footprints(self, flight_ids: Sequence[str]) -> Footprints:
+        """One footprint per visited cell (only for the :data:`VISITS_FLIGHT` flight)."""
+        if VISITS_FLIGHT not in flight_ids:
+            return Footprints.empty()
+        cid = np.flatnonzero(np.isfinite(self.last_t)).astype(np.int64)
+        polys = np.asarray(self.grid.cell_polygons(cid), dtype=object).reshape(-1)
+        return Footprints(
+            np.full(len(cid), VISITS_FLIGHT, dtype=object), cid, self.last_t[cid], polys
+        )
+
+
+@dataclass(frozen=True)
+class ProgramOutputs:
+    """The program's matrices at one time (``counts``, ``open``, ``new`` time-varying)."""
+
+    counts: Matrix
+    capacities: Matrix
+    open: Matrix
+    new: Matrix
+    total: Matrix
+    running_total: Matrix
+
+    def operand(self, objective: str) -> Matrix:
+        """The time-varying matrix that ``ForecastRates`` watches for ``objective``."""
+        return {"counts": self.counts, "open": self.open, "total": self.running_total}[objective]
+
+    def latest(self, objective: str) -> FloatArray:
+        """The program's current value of the objective on every cell (0 where unseen)."""
+        m = {"counts": self.counts, "open": self.open, "total": self.total}[objective]
+        return m.to_dense(fill=0.0).reshape(-1)
+
+
+class ScheduleProgram:
+    """The scheduling program over the observations delivered so far.
+
+    Parameters
+    ----------
+    grid : Grid
+        The city grid (the engine's project grid: its bounds are the context's bounds).
+    start_s : float
+        The simulation start (a never-visited cell accumulates priority from here).
+    ttl : int
+        ``TTLRates``' empty observations before a cell is retired.
+    model : str
+        ``ForecastRates``' forecasting model.
+    horizon_s : float
+        ``ForecastRates``' horizon.
+    """
+
+    def __init__(
+        self, grid: Grid, start_s: float, *, ttl: int, model: str, horizon_s: float
+    ) -> None:
+        self.grid = grid
+        self.start_s = float(start_s)
+        self.visits = VisitFootprints(grid)
+        self._ctx = MemoryContext.from_tables(
+            Detections.empty(), Footprints.empty(), bounds_m=grid.bounds_m
+        )
+        self._ctx.footprints = self.visits
+        self._cell: list[IntArray] = []
+        self._t: list[FloatArray] = []
+        self._count: list[FloatArray] = []
+        self._new: list[FloatArray] = []
+        self._outputs: ProgramOutputs | None = None
+        self._ttl = TTLRates(TTLRatesParams(ttl=ttl))
+        self._const = ConstRates(ConstRatesParams(cell=grid.cell_m))
+        self._forecast = ForecastRates(ForecastRatesParams(model=model, horizon_s=horizon_s))
+        self._max = Aggregate(AggregateParams("Max"))
+        self._sum = Aggregate(AggregateParams("Sum"))
+        self._priority = Aggregate(AggregateParams("Priority"))
+        self._half = Arithmetic(ArithmeticParams("/", right=2.0))
+        self._gt = Arithmetic(ArithmeticParams(">"))
+        self._mul = Arithmetic(ArithmeticParams("*"))
+
+    # ------------------------------------------------------------------ input
+    def deliver(
+        self, cell_ids: IntArray, t_s: FloatArray, counts: FloatArray, new: FloatArray
+    ) -> None:
+        """Add one landed flight's observation rows (one per visited cell)."""
+        if not (len(cell_ids) == len(t_s) == len(counts) == len(new)):
+            raise ParamError("a flight's observation columns must have equal lengths")
+        if len(cell_ids) == 0:
+            return
+        self._cell.append(np.asarray(cell_ids, np.int64))
+        self._t.append(np.asarray(t_s, np.float64))
+        self._count.append(np.asarray(counts, np.float64))
+        self._new.append(np.asarray(new, np.float64))
+        np.maximum.at(self.visits.last_t, np.asarray(cell_ids, np.int64), np.asarray(t_s))
+        self._outputs = None
+
+    @property
+    def n_rows(self) -> int:
+        """Observation rows delivered so far."""
+        return int(sum(len(c) for c in self._cell))
+
+    # ------------------------------------------------------------------ engine
+    def context(self, now_s: float) -> BatchContext:
+        """The batch context the operators see at simulated time ``now_s``."""
+        return BatchContext(
+            self._ctx, (VISITS_FLIGHT,), (), now_t=float(now_s), start_t=self.start_s
+        )
+
+    def _matrix(self, values: list[FloatArray]) -> Matrix:
+        if not self._cell:
+            return Matrix.empty(self.grid)
+        cid = np.concatenate(self._cell)
+        i, j = np.divmod(cid, self.grid.n_cols)
+        return Matrix(self.grid, i, j, np.concatenate(self._t), np.concatenate(values))
+
+    def outputs(self) -> ProgramOutputs:
+        """``counts``, ``capacities``, ``open``, ``new``, ``total`` and the running total."""
+        if self._outputs is not None:
+            return self._outputs
+        ctx = self.context(self.start_s)  # these operators do not depend on the time
+        counts = self._matrix(self._count)
+        new = self._matrix(self._new)
+        capacities = self._max.run(ctx, counts)
+        open_ = self._gt.run(ctx, counts, self._half.run(ctx, capacities))
+        total = self._sum.run(ctx, new)
+        self._outputs = ProgramOutputs(counts, capacities, open_, new, total, running_total(new))
+        return self._outputs
+
+    def forecast(self, objective: str, now_s: float) -> tuple[Matrix, Matrix]:
+        """``ForecastRates`` on the objective's matrix at ``now_s``: (rates, predictions)."""
+        if objective not in OBJECTIVES:
+            raise ParamError(f"objective must be one of {list(OBJECTIVES)}, got {objective!r}")
+        return self._forecast.run(self.context(now_s), self.outputs().operand(objective))
+
+    def predicted(self, objective: str, now_s: float) -> FloatArray:
+        """The forecast estimate of the objective on every cell at ``now_s`` (0 where unseen).
+
+        Counts and totals are clipped at 0; ``open`` is the prediction thresholded at 1/2
+        (a median, which is what minimises an absolute error).
+        """
+        _, pred = self.forecast(objective, now_s)
+        out = pred.to_dense(fill=0.0).reshape(-1)
+        if objective == "open":
+            return (out > 0.5).astype(np.float64)
+        clipped: FloatArray = np.maximum(out, 0.0)
+        return clipped
+
+    def rates(self, policy: str, now_s: float, objective: str = "counts") -> Matrix:
+        """The policy's priority rates at ``now_s`` (ForecastRates watches ``objective``)."""
+        ctx = self.context(now_s)
+        if policy == "TTLRates":
+            return self._ttl.run(ctx, self.outputs().counts)
+        if policy == "ConstRates":
+            return self._const.run(ctx)
+        if policy != "ForecastRates":
+            raise ParamError(f"rates policy must be one of {list(RATES)}, got {policy!r}")
+        forecast, _ = self.forecast(objective, now_s)
+        # rates = frates * TTLRates(counts, ttl): cells without parking are retired as TTL
+        # retires them, instead of waiting for enough empty visits to fit a zero variance.
+        rates = self._mul.run(ctx, forecast, self._ttl.run(ctx, self.outputs().counts))
+        dense = np.full(self.grid.n_cells, np.nan)
+        dense[rates.cell_id] = rates.value
+        top = float(np.nanmax(dense)) if np.isfinite(dense).any() else 0.0
+        top = top if top > 0 else 1.0
+        dense[np.isnan(dense)] = top
+        # A floor of RATE_FLOOR x the largest rate on cells TTL keeps: a zero variance fitted
+        # from a few visits (a lot that has not changed yet) must not retire a cell for
+        # ever, and drones must not idle while every variance is still zero.
+        ttl = self._ttl.run(ctx, self.outputs().counts).to_dense(fill=1.0).reshape(-1)
+        dense = np.maximum(dense, RATE_FLOOR * top * ttl)
+        return Matrix.from_dense(self.grid, dense.reshape(self.grid.shape))
+
+    def priorities(self, policy: str, now_s: float, objective: str = "counts") -> FloatArray:
+        """``Aggregate(rates, Priority)`` at ``now_s`` on every cell (0 where none)."""
+        ctx = self.context(now_s)
+        prio = self._priority.run(ctx, self.rates(policy, now_s, objective))
+        return np.maximum(prio.to_dense(fill=0.0).reshape(-1), 0.0)
+
+
+def running_total(new: Matrix) -> Matrix:
+    """Each cell's ``Aggregate(new, Sum)`` as of each of its observations (time-varying)."""
+    if len(new) == 0:
+        return new
+    cid = new.cell_id
+    order = np.lexsort((new.t, cid))
+    c, v = cid[order], new.value[order]
+    csum = np.cumsum(v)
+    first = np.ones(len(c), bool)
+    first[1:] = c[1:] != c[:-1]
+    starts = np.flatnonzero(first)
+    base = np.repeat(csum[starts] - v[starts], np.diff(np.append(starts, len(c))))
+    m = new[order]
+    return Matrix(m.grid, m.i, m.j, m.t, csum - base, False)

@@ -1,0 +1,648 @@
+"""Real parking occupancy: the loader, and the city that the scheduling simulation replays.
+
+The data (``parking/germany_2021``, see ``docs/parking.md``) are daily wide CSV files
+``timestamp,<place_id>,...`` of *free* spaces per car park, and ``meta-data.csv`` with
+each park's capacity (``num_all``). An empty cell means "unchanged since the last
+reading" (or "not recorded"), so values are forward-filled; the set of columns differs
+between days, so days are joined by place id.
+
+:func:`load_occupancy` turns the files into an :class:`OccupancySeries`: occupancy
+(capacity minus free spaces, clipped to ``[0, capacity]``) of every place on a regular
+time axis. :class:`ParkingCity` lays the real series out on the simulated city's grid,
+so that a simulation loop can ask for the true value of any cell at any time in O(1).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from zoneinfo import ZoneInfo
+
+import numpy as np
+import numpy.typing as npt
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.csv as pacsv
+
+from skyquery.errors import ParamError, ParkingDataError
+from skyquery.geo.grid import Grid
+
+FloatArray = npt.NDArray[np.float64]
+F32Array = npt.NDArray[np.float32]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
+#: Default step of the regular time axis: the data's night-time sampling interval.
+DEFAULT_STEP_S = 900.0
+#: The local time zone of the German car parks (time-of-day profiles use local time).
+LOCAL_TZ = "Europe/Berlin"
+#: The three objectives of the paper's scheduling evaluation.
+OBJECTIVES: tuple[str, ...] = ("counts", "open", "total")
+_CACHE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class OccupancySeries:
+    """Occupancy of car parks on a regular time axis (columnar).
+
+    Parameters
+    ----------
+    place_ids : array of str, shape (n,)
+        Upstream place ids, sorted.
+    capacity : array of int, shape (n,)
+        Spaces per place (``num_all``, or the most free spaces ever seen where the
+        metadata gives none; see ``capacity_known``).
+    capacity_known : array of bool, shape (n,)
+        True where the capacity comes from ``meta-data.csv``.
+    t0_s : float
+        Time of the first sample, seconds since the Unix epoch (UTC).
+    step_s : float
+        Sampling step in seconds; sample ``k`` is at ``t0_s + k * step_s``.
+    occupancy : array of float32, shape (n, n_times)
+        Parked cars, forward-filled and clipped to ``[0, capacity]``; NaN before a
+        place's first reading.
+
+    Examples
+    --------
+    >>> s = OccupancySeries(np.array(["a"]), np.array([10]), np.array([True]), 0.0, 60.0,
+    ...                     np.array([[np.nan, 3.0, 5.0]], dtype=np.float32))
+    >>> s.coverage.tolist(), s.arrivals().tolist()
+    ([0.6666666666666666], [[0.0, 0.0, 2.0]])
+    """
+
+    place_ids: npt.NDArray[np.str_]
+    capacity: IntArray
+    capacity_known: BoolArray
+    t0_s: float
+    step_s: float
+    occupancy: F32Array
+
+    def __post_init__(self) -> None:
+        n = len(self.place_ids)
+        if self.occupancy.ndim != 2 or self.occupancy.shape[0] != n:
+            raise ParamError(
+                f"occupancy must have shape ({n}, n_times), got {self.occupancy.shape}"
+            )
+        for name in ("capacity", "capacity_known"):
+            if len(getattr(self, name)) != n:
+                raise ParamError(f"{name} must have {n} values, got {len(getattr(self, name))}")
+        if not self.step_s > 0:
+            raise ParamError(f"step_s must be > 0, got {self.step_s!r}")
+
+    def __len__(self) -> int:
+        return len(self.place_ids)
+
+    @property
+    def n_times(self) -> int:
+        """Number of samples on the time axis."""
+        return int(self.occupancy.shape[1])
+
+    @property
+    def times_s(self) -> FloatArray:
+        """Sample times, seconds since the Unix epoch (UTC)."""
+        return self.t0_s + self.step_s * np.arange(self.n_times, dtype=np.float64)
+
+    @property
+    def coverage(self) -> FloatArray:
+        """Fraction of the time axis at which each place has a (forward-filled) value."""
+        if self.n_times == 0:
+            return np.zeros(len(self))
+        return np.asarray(np.isfinite(self.occupancy).mean(axis=1), dtype=np.float64)
+
+    def index_at(self, t_s: npt.ArrayLike) -> IntArray:
+        """Sample index in effect at time ``t_s`` (the last sample at or before it), clipped."""
+        k = np.floor((np.asarray(t_s, dtype=np.float64) - self.t0_s) / self.step_s)
+        return np.clip(k, 0, self.n_times - 1).astype(np.int64)
+
+    def __getitem__(self, index: npt.ArrayLike) -> OccupancySeries:
+        """Select places by a boolean mask or an index array."""
+        idx = np.asarray(index)
+        return OccupancySeries(
+            self.place_ids[idx],
+            self.capacity[idx],
+            self.capacity_known[idx],
+            self.t0_s,
+            self.step_s,
+            self.occupancy[idx],
+        )
+
+    def window(self, start_s: float, end_s: float) -> OccupancySeries:
+        """The samples with ``start_s <= t < end_s``."""
+        t = self.times_s
+        keep = (t >= start_s) & (t < end_s)
+        first = int(np.argmax(keep)) if keep.any() else 0
+        return OccupancySeries(
+            self.place_ids,
+            self.capacity,
+            self.capacity_known,
+            float(t[first]) if keep.any() else float(start_s),
+            self.step_s,
+            np.ascontiguousarray(self.occupancy[:, keep]),
+        )
+
+    def arrivals(self) -> F32Array:
+        """New cars per sample, estimated as the positive increments of occupancy.
+
+        Counts alone cannot show a car that leaves while another arrives within one
+        step, so this is a **lower bound** on the true arrivals (see docs/parking.md).
+        The first sample and steps next to an unknown value count 0.
+        """
+        occ = self.occupancy
+        inc = np.zeros_like(occ)
+        if occ.shape[1] > 1:
+            d = np.diff(occ, axis=1)
+            inc[:, 1:] = np.where(np.isfinite(d), np.maximum(d, 0.0), 0.0)
+        return inc
+
+    def profile_groups(self, tz: str = LOCAL_TZ) -> tuple[IntArray, int]:
+        """Group of each sample: (weekend?, local time-of-day slot); and the group count."""
+        zone = ZoneInfo(tz)
+        t = self.times_s
+        # One offset per sample: a loop over samples (thousands), not over data rows.
+        offset = (
+            np.array(
+                [
+                    datetime.fromtimestamp(float(x), UTC)
+                    .astimezone(zone)
+                    .utcoffset()
+                    .total_seconds()  # type: ignore[union-attr]
+                    for x in t
+                ]
+            )
+            if len(t)
+            else np.zeros(0)
+        )
+        local = t + offset
+        slots = max(1, round(86400.0 / self.step_s))
+        slot = (np.mod(local, 86400.0) // self.step_s).astype(np.int64) % slots
+        weekday = (np.floor(local / 86400.0).astype(np.int64) + 3) % 7  # 1970-01-01: Thursday
+        weekend = (weekday >= 5).astype(np.int64)
+        return weekend * slots + slot, 2 * slots
+
+    def profile(self, tz: str = LOCAL_TZ) -> tuple[F32Array, IntArray]:
+        """Mean occupancy per (weekday/weekend, local time of day), and each sample's group.
+
+        Returns ``(mean, group)``: ``mean`` has shape (n, n_groups) (NaN where a place
+        has no value in a group) and ``group`` the group of each sample.
+        """
+        group, n_groups = self.profile_groups(tz)
+        occ = self.occupancy.astype(np.float64)
+        ok = np.isfinite(occ)
+        onehot = np.zeros((self.n_times, n_groups))
+        onehot[np.arange(self.n_times), group] = 1.0
+        sums = np.where(ok, occ, 0.0) @ onehot
+        counts = ok.astype(np.float64) @ onehot
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(counts > 0, sums / counts, np.nan)
+        return mean.astype(np.float32), group
+
+    def residual_std(self, tz: str = LOCAL_TZ) -> FloatArray:
+        """Day-to-day unpredictability of each place, as a fraction of its capacity.
+
+        The standard deviation of occupancy / capacity after subtracting the mean at the
+        same local time of day on the same kind of day (weekday or weekend). Small:
+        the place repeats its pattern every day; large: it does not.
+        """
+        mean, group = self.profile(tz)
+        resid = (self.occupancy - mean[:, group]) / np.maximum(self.capacity, 1)[:, None]
+        ok = np.isfinite(resid)
+        n = ok.sum(axis=1)
+        sq = np.where(ok, resid.astype(np.float64) ** 2, 0.0).sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.asarray(np.where(n > 0, np.sqrt(sq / np.maximum(n, 1)), np.nan))
+
+
+def _day_files(root: Path) -> list[Path]:
+    files = sorted(root.glob("csv_*/*.csv"), key=lambda p: p.name)
+    if not files:
+        raise ParkingDataError(f"expected daily CSV files under {root}/csv_*/, found none")
+    return files
+
+
+def read_meta(path: str | Path) -> dict[str, tuple[int | None, float | None, float | None]]:
+    """``meta-data.csv``: place id → (capacity ``num_all`` or None, latitude, longitude)."""
+    p = Path(path)
+    try:
+        fh = p.open(newline="", encoding="utf-8")
+    except FileNotFoundError:
+        raise ParkingDataError(f"expected the metadata file {p}, found nothing") from None
+    out: dict[str, tuple[int | None, float | None, float | None]] = {}
+    with fh:
+        reader = csv.DictReader(fh)
+        need = {"place_id", "num_all"}
+        if reader.fieldnames is None or not need <= set(reader.fieldnames):
+            raise ParkingDataError(
+                f"expected columns place_id and num_all in {p}, got {reader.fieldnames}"
+            )
+        for line, row in enumerate(reader, start=2):
+            cap = _opt_number(row.get("num_all"), p, line, "num_all")
+            if cap is not None and (cap < 0 or cap != int(cap)):
+                raise ParkingDataError(
+                    f"{p}: expected a whole num_all >= 0 for {row['place_id']!r}, got {cap:g}"
+                )
+            out[row["place_id"]] = (
+                None if cap is None else int(cap),
+                _opt_number(row.get("latitude"), p, line, "latitude"),
+                _opt_number(row.get("longitude"), p, line, "longitude"),
+            )
+    return out
+
+
+def _opt_number(text: str | None, path: Path, line: int, what: str) -> float | None:
+    if text is None or not text.strip():
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        raise ParkingDataError(
+            f"{path}: expected a number for {what} in record {line}, got {text!r}"
+        ) from None
+    return v if math.isfinite(v) else None
+
+
+def _read_day(path: Path) -> tuple[npt.NDArray[np.int64], list[str], F32Array]:
+    """One daily file: UTC seconds per row, its place ids, free spaces (NaN = empty)."""
+    try:
+        with path.open(encoding="utf-8") as fh:
+            header = next(csv.reader([fh.readline()]), [])
+    except UnicodeDecodeError:
+        raise ParkingDataError(f"expected a text CSV in {path}, got binary data") from None
+    if not header or header[0] != "timestamp":
+        raise ParkingDataError(
+            f"expected 'timestamp' as the first column of {path}, got {header[:1]}"
+        )
+    # Declaring the types skips pyarrow's type inference, which is most of the time.
+    types = {name: pa.float32() for name in header[1:]}
+    types["timestamp"] = pa.string()
+    try:
+        table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(column_types=types))
+    except pa.ArrowInvalid as e:
+        raise ParkingDataError(_csv_message(path, header, str(e))) from None
+    try:
+        ts = pc.cast(
+            pc.strptime(table.column(0), format="%Y-%m-%dT%H:%M:%S%z", unit="s"),
+            pa.int64(),
+        ).to_numpy()
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError) as e:
+        raise ParkingDataError(
+            f"expected ISO timestamps like 2021-03-01T00:00:01+00:00 in {path}, got: {e}"
+        ) from None
+    values = np.full((len(header) - 1, table.num_rows), np.nan, dtype=np.float32)
+    for i in range(1, table.num_columns):  # one iteration per column of the day
+        values[i - 1] = table.column(i).to_numpy(zero_copy_only=False)
+    return np.asarray(ts, dtype=np.int64), header[1:], values
+
+
+def _csv_message(path: Path, header: list[str], error: str) -> str:
+    """pyarrow's conversion error, said with the column's place id and the bad value."""
+    col = re.search(r"column #(\d+)", error)
+    val = re.search(r"invalid value '([^']*)'", error)
+    if col and val and int(col.group(1)) < len(header):
+        name = header[int(col.group(1))]
+        return f"expected free-space counts in column {name!r} of {path}, got {val.group(1)!r}"
+    return f"expected a CSV of free-space counts in {path}, got: {error}"
+
+
+def _cache_key(files: Sequence[Path], meta: Path, step_s: float) -> str:
+    h = hashlib.sha256(f"v{_CACHE_VERSION} step={step_s!r}".encode())
+    for f in [*files, meta]:
+        st = f.stat()
+        h.update(f"{f.name}:{st.st_size}:{st.st_mtime_ns}".encode())
+    return h.hexdigest()[:16]
+
+
+def load_occupancy(
+    root: str | Path,
+    step_s: float = DEFAULT_STEP_S,
+    *,
+    cache_dir: str | Path | None = None,
+) -> OccupancySeries:
+    """Load the daily free-space CSVs under ``root`` as occupancy on a regular time axis.
+
+    Parameters
+    ----------
+    root : path
+        The ``germany_2021`` folder: ``csv_*/YYYY-MM-DD.csv`` and ``meta-data.csv``.
+    step_s : float
+        Step of the time axis; sample ``k`` holds the value last read at or before
+        ``t0 + k * step_s``, where ``t0`` is midnight UTC of the first day.
+    cache_dir : path, optional
+        Where to keep a compact ``.npz`` of the result, keyed by the file list, sizes
+        and modification times; later loads of the same files read it instead.
+
+    Returns
+    -------
+    OccupancySeries
+        Every place that appears in a daily file and has a capacity (from the
+        metadata, or else the most free spaces it ever reported, if > 0).
+
+    Raises
+    ------
+    ParkingDataError
+        Missing files, unreadable CSVs, non-numeric counts or bad metadata.
+    """
+    if not (isinstance(step_s, int | float) and math.isfinite(step_s) and step_s > 0):
+        raise ParamError(f"step_s must be a finite number > 0, got {step_s!r}")
+    root = Path(root)
+    if not root.is_dir():
+        raise ParkingDataError(f"expected a parking data folder at {root}, found nothing")
+    files = _day_files(root)
+    meta_path = root / "meta-data.csv"
+    meta = read_meta(meta_path)
+    cache = None
+    if cache_dir is not None:
+        cache = Path(cache_dir) / f"parking_{_cache_key(files, meta_path, step_s)}.npz"
+        if cache.is_file():
+            with np.load(cache, allow_pickle=False) as z:
+                return OccupancySeries(
+                    z["place_ids"],
+                    z["capacity"],
+                    z["capacity_known"],
+                    float(z["t0_s"]),
+                    float(z["step_s"]),
+                    z["occupancy"],
+                )
+
+    days = [_read_day(f) for f in files]
+    ids = sorted({name for _, names, _ in days for name in names})
+    pos = {name: i for i, name in enumerate(ids)}
+    t = np.concatenate([ts for ts, _, _ in days])
+    free = np.full((len(ids), len(t)), np.nan, dtype=np.float32)
+    offset = 0
+    for ts, names, vals in days:  # one iteration per day file
+        rows = np.fromiter((pos[n] for n in names), dtype=np.int64, count=len(names))
+        free[rows, offset : offset + len(ts)] = vals
+        offset += len(ts)
+    order = np.argsort(t, kind="stable")
+    t, free = t[order], free[:, order]
+
+    # Forward-fill: the index of the last reading at or before each row.
+    seen = np.isfinite(free)
+    last = np.where(seen, np.arange(len(t))[None, :], -1)
+    np.maximum.accumulate(last, axis=1, out=last)
+
+    day0 = datetime.strptime(files[0].stem, "%Y-%m-%d").replace(tzinfo=UTC)
+    day1 = datetime.strptime(files[-1].stem, "%Y-%m-%d").replace(tzinfo=UTC)
+    t0 = day0.timestamp()
+    n_times = round((day1.timestamp() + 86400.0 - t0) / step_s)
+    grid_t = t0 + step_s * np.arange(n_times)
+    row = np.searchsorted(t, grid_t, side="right") - 1  # last row at or before each sample
+    src = np.where(row[None, :] >= 0, last[:, np.maximum(row, 0)], -1)
+    sampled = np.where(
+        src >= 0, np.take_along_axis(free, np.maximum(src, 0), axis=1), np.nan
+    ).astype(np.float32)
+
+    max_free = np.where(seen.any(axis=1), np.nanmax(np.where(seen, free, -np.inf), axis=1), 0)
+    cap = np.array([meta.get(n, (None, None, None))[0] or 0 for n in ids], dtype=np.int64)
+    known = cap > 0
+    cap = np.where(known, cap, np.maximum(max_free, 0).astype(np.int64))
+    keep = cap > 0
+    occ = np.clip(cap[:, None] - sampled, 0, cap[:, None]).astype(np.float32)
+    series = OccupancySeries(
+        np.asarray(ids, dtype=np.str_)[keep],
+        cap[keep],
+        known[keep],
+        t0,
+        float(step_s),
+        np.ascontiguousarray(occ[keep]),
+    )
+    if cache is not None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cache.with_suffix(".tmp.npz")
+        np.savez(
+            tmp,
+            place_ids=series.place_ids,
+            capacity=series.capacity,
+            capacity_known=series.capacity_known,
+            t0_s=series.t0_s,
+            step_s=series.step_s,
+            occupancy=series.occupancy,
+        )
+        tmp.replace(cache)
+    return series
+
+
+@dataclass(frozen=True)
+class ParkingCityParams:
+    """The simulated city that the real lots are laid out on.
+
+    Parameters
+    ----------
+    cell_m : float
+        Grid cell side (the paper: 512 m).
+    side_cells : int
+        Cells per side; 24 x 512 m covers 151 km², the paper's "about 150 km²".
+    parking_fraction : float
+        Fraction of the cells that hold parking, in (0, 1].
+    bands : int
+        Predictability bands (see :meth:`ParkingCity.from_series`), >= 1.
+    seed : int
+        Seed of the cell choice and the deal of lots to cells.
+    """
+
+    cell_m: float = 512.0
+    side_cells: int = 24
+    parking_fraction: float = 0.5
+    bands: int = 4
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (
+            isinstance(self.cell_m, int | float) and math.isfinite(self.cell_m) and self.cell_m > 0
+        ):
+            raise ParamError(f"cell_m must be a finite number > 0, got {self.cell_m!r}")
+        if not isinstance(self.side_cells, int) or self.side_cells < 1:
+            raise ParamError(f"side_cells must be an integer >= 1, got {self.side_cells!r}")
+        if not (isinstance(self.parking_fraction, int | float) and 0 < self.parking_fraction <= 1):
+            raise ParamError(f"parking_fraction must be in (0, 1], got {self.parking_fraction!r}")
+        if not isinstance(self.bands, int) or self.bands < 1:
+            raise ParamError(f"bands must be an integer >= 1, got {self.bands!r}")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ParamError(f"seed must be a non-negative integer, got {self.seed!r}")
+
+
+@dataclass(frozen=True)
+class ParkingCity:
+    """Ground truth of the scheduling simulation: real lots on the city's grid.
+
+    Every grid cell has a value at every sample time; cells without parking hold 0
+    cars, 0 capacity and are never "open". Arrays are time-major, so the values of all
+    cells at one time are one contiguous row: ``counts_tc[city.index_at(t)]``.
+
+    Parameters
+    ----------
+    grid : Grid
+        The city grid, centred on the depot at (0, 0).
+    capacity : array of int, shape (n_cells,)
+        Spaces per cell (sum over its lots).
+    lot_cell : array of int, shape (n_lots,)
+        Cell id of each lot of ``series``.
+    band : array of int, shape (n_cells,)
+        Predictability band of each parking cell (0 = most predictable), -1 elsewhere.
+    t0_s, step_s : float
+        Time axis, as in :class:`OccupancySeries`.
+    counts_tc : array of float32, shape (n_times, n_cells)
+        Parked cars.
+    total_tc : array of float32, shape (n_times, n_cells)
+        Cars that have arrived since ``t0_s`` (cumulative estimated arrivals).
+    """
+
+    grid: Grid
+    capacity: IntArray
+    lot_cell: IntArray
+    band: IntArray
+    t0_s: float
+    step_s: float
+    counts_tc: F32Array
+    total_tc: F32Array
+
+    @property
+    def depot_xy_m(self) -> tuple[float, float]:
+        """The depot (the centre of the city), local metres."""
+        return (0.0, 0.0)
+
+    @property
+    def parking_cells(self) -> IntArray:
+        """Ids of the cells that hold parking."""
+        return np.flatnonzero(self.capacity > 0).astype(np.int64)
+
+    @property
+    def n_times(self) -> int:
+        """Number of samples."""
+        return int(self.counts_tc.shape[0])
+
+    @property
+    def end_s(self) -> float:
+        """End of the time axis (exclusive)."""
+        return self.t0_s + self.step_s * self.n_times
+
+    def index_at(self, t_s: npt.ArrayLike) -> IntArray:
+        """Sample in effect at ``t_s`` (the last at or before it), clipped to the axis."""
+        k = np.floor((np.asarray(t_s, dtype=np.float64) - self.t0_s) / self.step_s)
+        return np.clip(k, 0, self.n_times - 1).astype(np.int64)
+
+    def counts(self, t_s: float) -> F32Array:
+        """Parked cars in every cell at ``t_s`` (a view; do not modify)."""
+        return self.counts_tc[int(self.index_at(t_s))]
+
+    def open(self, t_s: float) -> BoolArray:
+        """Cells with parking where at least half the spots are free at ``t_s``."""
+        c = self.counts(t_s)
+        return (self.capacity > 0) & (2 * c <= self.capacity)
+
+    def total(self, t_s: float) -> F32Array:
+        """Cars that have arrived in every cell since the start, at ``t_s``."""
+        return self.total_tc[int(self.index_at(t_s))]
+
+    def values(self, objective: str, t_s: float) -> FloatArray:
+        """The true value of ``objective`` ("counts", "open" or "total") in every cell."""
+        if objective == "counts":
+            return self.counts(t_s).astype(np.float64)
+        if objective == "open":
+            return self.open(t_s).astype(np.float64)
+        if objective == "total":
+            return self.total(t_s).astype(np.float64)
+        raise ParamError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
+
+    def value(self, objective: str, cell: int, t_s: float) -> float:
+        """The true value of ``objective`` in one cell at ``t_s``."""
+        if not 0 <= cell < self.grid.n_cells:
+            raise ParamError(f"cell must be in 0..{self.grid.n_cells - 1}, got {cell!r}")
+        return float(self.values(objective, t_s)[cell])
+
+    @classmethod
+    def from_series(
+        cls, series: OccupancySeries, params: ParkingCityParams | None = None
+    ) -> ParkingCity:
+        """Lay the lots of ``series`` out on a city grid.
+
+        The assignment rule (documented in docs/parking.md):
+
+        1. ``round(parking_fraction * n_cells)`` cells are drawn at random (seeded) to
+           hold parking.
+        2. Lots are ranked by :meth:`OccupancySeries.residual_std` and cut into
+           ``bands`` equal bands (band 0 the most predictable).
+        3. The parking cells are sorted by distance from the depot and taken in blocks
+           of ``bands``; each block gets a random permutation of the bands. So every
+           distance from the depot holds predictable and unpredictable cells alike, and
+           a policy cannot win by the geometry alone.
+        4. Each band's lots (in random order) are dealt round-robin to that band's
+           cells; a cell's series is the sum of its lots' series.
+
+        Unknown values of a lot (before its first reading) are filled with its mean at
+        that local time of day and kind of day, rounded, so the truth is defined
+        everywhere. Arrivals are the positive increments of each cell's count.
+        """
+        p = params or ParkingCityParams()
+        side = p.side_cells
+        half = side * p.cell_m / 2
+        grid = Grid(origin_m=(-half, -half), cell_m=float(p.cell_m), shape=(side, side))
+        n_cells = grid.n_cells
+        n_park = max(1, round(p.parking_fraction * n_cells))
+        n_lots = len(series)
+        if n_lots < n_park:
+            raise ParamError(
+                f"expected at least {n_park} lots for {n_park} parking cells, got {n_lots}"
+            )
+        if n_park < p.bands:
+            raise ParamError(f"expected at least bands={p.bands} parking cells, got {n_park}")
+        rng = np.random.default_rng(p.seed)
+        cells = np.sort(rng.choice(n_cells, n_park, replace=False))
+        cx, cy = grid.id_centre_m(cells)
+        by_dist = cells[np.lexsort((cells, np.hypot(cx, cy)))]
+        cell_band = np.empty(n_park, dtype=np.int64)
+        for start in range(0, n_park, p.bands):  # one iteration per block of cells
+            block = min(p.bands, n_park - start)
+            cell_band[start : start + block] = rng.permutation(p.bands)[:block]
+
+        score = series.residual_std()
+        score = np.where(np.isfinite(score), score, np.inf)
+        rank = np.empty(n_lots, dtype=np.int64)
+        rank[np.lexsort((np.arange(n_lots), score))] = np.arange(n_lots)
+        lot_band = rank * p.bands // n_lots
+        lot_cell = np.empty(n_lots, dtype=np.int64)
+        for b in range(p.bands):
+            lots = rng.permutation(np.flatnonzero(lot_band == b))
+            band_cells = by_dist[cell_band == b]
+            if len(band_cells) == 0:
+                raise ParamError(
+                    f"expected every band to get a cell; band {b} got none of {n_park} cells"
+                )
+            lot_cell[lots] = band_cells[np.arange(len(lots)) % len(band_cells)]
+
+        occ = _fill_unknown(series)
+        counts = np.zeros((n_cells, series.n_times), dtype=np.float64)
+        order = np.argsort(lot_cell, kind="stable")
+        used, starts = np.unique(lot_cell[order], return_index=True)
+        counts[used] = np.add.reduceat(occ[order], starts, axis=0)
+        arrivals = np.zeros_like(counts)
+        arrivals[:, 1:] = np.maximum(np.diff(counts, axis=1), 0.0)
+        capacity = np.bincount(lot_cell, weights=series.capacity, minlength=n_cells)
+        band = np.full(n_cells, -1, dtype=np.int64)
+        band[by_dist] = cell_band
+        return cls(
+            grid=grid,
+            capacity=capacity.astype(np.int64),
+            lot_cell=lot_cell,
+            band=band,
+            t0_s=series.t0_s,
+            step_s=series.step_s,
+            counts_tc=np.ascontiguousarray(counts.T, dtype=np.float32),
+            total_tc=np.ascontiguousarray(np.cumsum(arrivals, axis=1).T, dtype=np.float32),
+        )
+
+
+def _fill_unknown(series: OccupancySeries) -> FloatArray:
+    """Occupancy with NaNs replaced by the place's rounded profile mean (or 0)."""
+    occ = series.occupancy.astype(np.float64)
+    if np.isfinite(occ).all():
+        return occ
+    mean, group = series.profile()
+    guess = np.rint(np.nan_to_num(mean[:, group].astype(np.float64), nan=0.0))
+    return np.where(np.isfinite(occ), occ, guess)

@@ -1,0 +1,209 @@
+"""Parking occupancy: loader (forward-fill, join by place id, clipping), arrivals, the city."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skyquery.errors import ParamError, ParkingDataError
+from skyquery.sim.parking import (
+    OccupancySeries,
+    ParkingCity,
+    ParkingCityParams,
+    load_occupancy,
+)
+
+HOUR = 3600.0
+
+
+def _ts(text: str) -> float:
+    return datetime.fromisoformat(text).replace(tzinfo=UTC).timestamp()
+
+
+@pytest.fixture(scope="module")
+def tiny(test_data: Path) -> OccupancySeries:
+    """The two hand-made days, hourly."""
+    return load_occupancy(test_data / "parking_two_days", step_s=HOUR)
+
+
+def test_tiny_axis_ids_and_capacities(tiny: OccupancySeries) -> None:
+    """Two days hourly from midnight UTC; ids joined across days; num_all or max free."""
+    assert tiny.t0_s == _ts("2021-03-01T00:00:00")
+    assert tiny.n_times == 48
+    assert tiny.place_ids.tolist() == ["A", "B", "C"]
+    assert tiny.capacity.tolist() == [10, 20, 7]  # C has no num_all: its most free spaces
+    assert tiny.capacity_known.tolist() == [True, True, False]
+
+
+def test_forward_fill_and_clipping(tiny: OccupancySeries) -> None:
+    """Empty cells and absent columns keep the last reading; occupancy clips to [0, cap]."""
+    a, b, c = tiny.occupancy
+    # A: free 4 at 00:00 -> 6 cars, kept through the empty cell at 00:30 and to 02:00.
+    assert a[:3].tolist() == [6, 6, 6]
+    # 12 free of 10 at 02:10 -> clipped to 0 cars from the 03:00 sample on.
+    assert a[3] == 0 and a[23] == 0
+    # Day 2 has A in another column position; 3 free at 23:50 -> 7 cars, then 8 free -> 2.
+    assert a[24:29].tolist() == [7, 7, 7, 7, 7] and a[29] == 2 and a[47] == 2
+    # B: nothing before 00:30, so unknown at 00:00; 15 free -> 5 cars.
+    assert np.isnan(b[0]) and b[1] == 5
+    # -1 free at 23:50 would be 21 of 20 cars: clipped to 20, and kept through day 2,
+    # where B's column is absent.
+    assert b[24] == 20 and b[47] == 20
+    # C first appears on day 2 at 01:00.
+    assert np.isnan(c[:25]).all() and c[25] == 0 and c[29] == 5
+
+
+def test_coverage_and_arrivals(tiny: OccupancySeries) -> None:
+    """Coverage counts the samples with a value; arrivals are the positive increments."""
+    assert tiny.coverage.tolist() == [1.0, 47 / 48, 23 / 48]
+    arr = tiny.arrivals()
+    assert arr.sum(axis=1).tolist() == [7.0, 15.0, 5.0]
+    assert arr[0, 24] == 7 and arr[1, 24] == 15 and arr[2, 29] == 5
+
+
+def test_index_at_uses_the_last_sample_at_or_before(tiny: OccupancySeries) -> None:
+    """t between samples maps to the earlier one; times off the axis clip to its ends."""
+    t0 = tiny.t0_s
+    assert tiny.index_at([t0 - 10, t0, t0 + 3599, t0 + 3600, t0 + 1e9]).tolist() == [
+        0,
+        0,
+        0,
+        1,
+        47,
+    ]
+
+
+def test_city_sums_lots_into_cells(tiny: OccupancySeries) -> None:
+    """One lot per cell: counts, open flags and totals match the hand-filled series."""
+    city = ParkingCity.from_series(
+        tiny, ParkingCityParams(side_cells=2, parking_fraction=0.75, bands=1, seed=3)
+    )
+    assert city.grid.shape == (2, 2) and city.grid.bounds_m == (-512.0, -512.0, 512.0, 512.0)
+    assert len(city.parking_cells) == 3 and len(set(city.lot_cell.tolist())) == 3
+    a, b, c = city.lot_cell.tolist()
+    assert city.capacity[[a, b, c]].tolist() == [10, 20, 7] and city.capacity.sum() == 37
+    t30 = tiny.t0_s + 30 * HOUR  # day 2, 06:00 UTC: A 2 cars, B 20, C 5
+    assert city.counts(t30)[[a, b, c]].tolist() == [2, 20, 5]
+    assert city.open(t30)[[a, b, c]].tolist() == [True, False, False]
+    empty = ({0, 1, 2, 3} - {a, b, c}).pop()
+    assert city.values("counts", t30)[empty] == 0 and not city.open(t30)[empty]
+    # B's unknown first sample takes its mean at local 01:00 on weekdays (20), so the
+    # drop to 5 is no arrival; C's unknown day-1 hours take day 2's values (0 then 5).
+    assert city.counts(tiny.t0_s)[[a, b, c]].tolist() == [6, 20, 0]
+    assert city.total(tiny.t0_s + 47 * HOUR)[[a, b, c]].tolist() == [7, 15, 10]
+    assert city.value("total", c, tiny.t0_s + 5 * HOUR) == 5
+
+
+def test_city_spreads_bands_over_distances() -> None:
+    """Every block of cells ordered by distance from the depot holds each band once."""
+    rng = np.random.default_rng(0)
+    n, T = 40, 96 * 7
+    # Lots whose day-to-day noise grows with their index: a known predictability order.
+    base = 50 + 40 * np.sin(np.arange(T) * 2 * np.pi / 96)
+    occ = base[None, :] + rng.normal(0, 1, (n, T)) * np.arange(n)[:, None] * 0.5
+    series = OccupancySeries(
+        np.array([f"p{i:02d}" for i in range(n)]),
+        np.full(n, 100),
+        np.ones(n, bool),
+        _ts("2021-03-01T00:00:00"),
+        900.0,
+        np.clip(occ, 0, 100).astype(np.float32),
+    )
+    p = ParkingCityParams(side_cells=6, parking_fraction=16 / 36, bands=4, seed=1)
+    city = ParkingCity.from_series(series, p)
+    cells = city.parking_cells
+    x, y = city.grid.id_centre_m(cells)
+    order = cells[np.lexsort((cells, np.hypot(x, y)))]
+    for block in order.reshape(-1, 4):
+        assert sorted(city.band[block].tolist()) == [0, 1, 2, 3]
+    # Band 0 holds the ten quietest lots, band 3 the ten noisiest.
+    band_of_lot = city.band[city.lot_cell]
+    assert band_of_lot.tolist() == sorted(band_of_lot.tolist())
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"cell_m": 0.0}, "cell_m must be a finite number > 0, got 0.0"),
+        ({"side_cells": 0}, "side_cells must be an integer >= 1, got 0"),
+        ({"parking_fraction": 1.5}, r"parking_fraction must be in \(0, 1\], got 1.5"),
+        ({"bands": 0}, "bands must be an integer >= 1, got 0"),
+        ({"seed": -1}, "seed must be a non-negative integer, got -1"),
+    ],
+)
+def test_city_params_are_checked(kwargs: dict[str, float], match: str) -> None:
+    """Bad city parameters are rejected with what was expected."""
+    with pytest.raises(ParamError, match=match):
+        ParkingCityParams(**kwargs)  # type: ignore[arg-type]
+
+
+def test_city_needs_enough_lots(tiny: OccupancySeries) -> None:
+    """More parking cells than lots is an error naming both numbers."""
+    with pytest.raises(ParamError, match="expected at least 288 lots for 288 parking cells, got 3"):
+        ParkingCity.from_series(tiny)
+
+
+@pytest.mark.parametrize(
+    ("folder", "error", "match"),
+    [
+        ("parking_bad_value", ParkingDataError, r"column 'A' of .*2021-03-01.csv, got 'full'"),
+        (
+            "parking_missing",
+            ParkingDataError,
+            "expected a parking data folder at .*parking_missing",
+        ),
+        ("parking_two_days/csv_2021-03", ParkingDataError, "expected daily CSV files under"),
+    ],
+)
+def test_loader_errors(test_data: Path, folder: str, error: type[Exception], match: str) -> None:
+    """Missing folders, folders without day files and non-numeric counts are clear errors."""
+    with pytest.raises(error, match=match):
+        load_occupancy(test_data / folder)
+
+
+def test_loader_cache_round_trip(test_data: Path, tmp_path: Path) -> None:
+    """A cached load equals a fresh one, and the second load reads the .npz."""
+    fresh = load_occupancy(test_data / "parking_two_days", step_s=HOUR, cache_dir=tmp_path)
+    (npz,) = tmp_path.glob("parking_*.npz")
+    again = load_occupancy(test_data / "parking_two_days", step_s=HOUR, cache_dir=tmp_path)
+    assert again.place_ids.tolist() == fresh.place_ids.tolist()
+    assert np.array_equal(again.occupancy, fresh.occupancy, equal_nan=True)
+    assert npz.stat().st_size > 0
+
+
+@pytest.fixture(scope="module")
+def germany(shared_data: Path) -> OccupancySeries:
+    """All 61 days of the real data, 15-minute steps."""
+    return load_occupancy(shared_data / "parking" / "germany_2021")
+
+
+def test_real_values_read_by_hand(germany: OccupancySeries) -> None:
+    """Adalbertsteinweg (605 spaces), 15 March: 06:55:01 reads 438 free, 07:10:02 411."""
+    i = int(np.flatnonzero(germany.place_ids == "apag-parken-Aachen-Parkhaus-Adalbertsteinweg")[0])
+    assert germany.capacity[i] == 605 and germany.capacity_known[i]
+    k = germany.index_at(_ts("2021-03-15T07:00:00"))
+    # The 07:00 sample holds the 06:55:01 reading (07:00:01 comes a second later).
+    assert germany.occupancy[i, k] == 605 - 438
+    assert germany.occupancy[i, k + 1] == 605 - 411
+
+
+def test_real_march_coverage(germany: OccupancySeries) -> None:
+    """61 days; 518 places with a capacity have over 90 % coverage in March."""
+    assert germany.n_times == 61 * 96
+    march = germany.window(_ts("2021-03-01T00:00:00"), _ts("2021-04-01T00:00:00"))
+    assert march.n_times == 31 * 96
+    assert int((march.coverage > 0.9).sum()) == 518
+
+
+def test_real_city_is_the_papers_size(germany: OccupancySeries) -> None:
+    """24 x 512 m cells (151 km²), 288 parking cells holding all well-covered lots."""
+    lots = germany[germany.coverage > 0.9]
+    city = ParkingCity.from_series(lots)
+    assert city.grid.shape == (24, 24)
+    assert round(city.grid.n_cells * city.grid.cell_area_m2 / 1e6, 1) == 151.0
+    assert len(city.parking_cells) == 288
+    assert city.capacity.sum() == lots.capacity.sum()
+    assert len(np.unique(city.lot_cell)) == 288
