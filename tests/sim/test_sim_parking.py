@@ -9,12 +9,8 @@ import numpy as np
 import pytest
 
 from skyquery.errors import ParamError, ParkingDataError
-from skyquery.sim.parking import (
-    OccupancySeries,
-    ParkingCity,
-    ParkingCityParams,
-    load_occupancy,
-)
+from skyquery.sim.parking import OccupancySeries, load_occupancy
+from skyquery.sim.parking_city import ParkingCity, ParkingCityParams
 
 HOUR = 3600.0
 

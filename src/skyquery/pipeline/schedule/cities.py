@@ -30,7 +30,8 @@ def parking_available(data_dir: str | Path | None = None) -> bool:
 
 
 def _parking_city(data_dir: str | Path | None, seed: int) -> Any:
-    from skyquery.sim.parking import ParkingCity, ParkingCityParams, load_occupancy
+    from skyquery.sim.parking import load_occupancy
+    from skyquery.sim.parking_city import ParkingCity, ParkingCityParams
 
     root = Path(data_dir) if data_dir is not None else DEFAULT_DATA
     if not root.is_dir():
