@@ -15,7 +15,13 @@ Timed, in one process:
 * the per-operator seconds of both (``Executor.timings``);
 * side by side, the tracking step alone on one flight: the reference loop
   (:func:`skyquery.engine.track.track`, per flight, as ObjectTracking ran before) and the
-  batched SORT (``sort_flights``) that ObjectTracking runs now; their tracks must be equal.
+  batched SORT (``sort_flights``) that ObjectTracking runs now; their tracks must be equal
+  (both with the published ``TrackParams()``; ObjectTracking's own world-metre defaults
+  differ, see :class:`~skyquery.engine.ops.tracking.ObjectTrackingParams`).
+
+The incremental batch computes only the new rows of the append operators (ObjectDetection,
+ObjectTracking, Select on appended input) and keeps their full outputs as sorted runs,
+merged when first read; the ``whole == incremental`` row check reads them after timing.
 
 Peak memory is ``resource.getrusage(RUSAGE_SELF).ru_maxrss``. ``--quick`` runs 3 flights
 of 5 minutes. Usage: ``python bench/engine.py [--quick]``; writes bench/results/engine.json

@@ -184,6 +184,9 @@ class MemoryDetections:
 
     table: Detections
     _models: list[str] | None = field(default=None, init=False, repr=False, compare=False)
+    _rows: dict[tuple[str, str], npt.NDArray[np.int64]] | None = field(
+        default=None, init=False, repr=False, compare=False
+    )
 
     def models(self) -> Collection[str]:
         """Every model name in the table (found once)."""
@@ -200,12 +203,39 @@ class MemoryDetections:
                 f"expected detections of model {model!r}, found models {list(self.models())}"
             )
         d = self.table
-        of_model = d.model == model
+        rows = self._index()
+        none = np.zeros(0, np.int64)
         parts = []
         for f in flight_ids:
-            sub = d[of_model & (d.flight_id == f)]
+            sub = d[rows.get((model, f), none)]
             parts.append(sub[np.lexsort((sub.id, sub.frame_idx))])
-        return Detections.concat(parts) if parts else d[np.zeros(len(d), bool)]
+        return Detections.concat(parts) if parts else d[none]
+
+    def _index(self) -> dict[tuple[str, str], npt.NDArray[np.int64]]:
+        """The table's rows of each ``(model, flight)``, in table order (found once).
+
+        Tables come grouped by flight, so the groups are found from the runs of equal
+        ``(model, flight_id)`` (one Python step per run, not per row).
+        """
+        if self._rows is None:
+            d = self.table
+            n = len(d)
+            fid, mod = d.flight_id, d.model
+            head = np.ones(n, bool)
+            head[1:] = (fid[1:] != fid[:-1]) | (mod[1:] != mod[:-1])
+            starts = np.flatnonzero(head)
+            codes: dict[tuple[str, str], int] = {}
+            keys = zip(mod[starts].tolist(), fid[starts].tolist(), strict=True)
+            run_code = np.fromiter(
+                (codes.setdefault((str(m), str(f)), len(codes)) for m, f in keys),
+                np.int64,
+                len(starts),
+            )
+            row_code = np.repeat(run_code, np.diff(np.append(starts, n)))
+            order = np.argsort(row_code, kind="stable").astype(np.int64)
+            cuts = np.searchsorted(row_code[order], np.arange(len(codes) + 1))
+            self._rows = {k: order[cuts[c] : cuts[c + 1]] for k, c in codes.items()}
+        return self._rows
 
 
 @dataclass

@@ -3,8 +3,10 @@
 The executor keeps every node's full output. For each batch it walks the DAG in order and,
 by the operator's ``mode`` (see :mod:`skyquery.engine.registry`):
 
-* ``append`` operators (ObjectDetection, ObjectTracking) run on the new input rows only and
-  their output is appended;
+* ``append`` operators (ObjectDetection, ObjectTracking) run on the new input rows only;
+  those rows, sorted by id, are this batch's new rows as they are (no diff), and the full
+  output is the merge of two sorted runs, the previous output and the new rows (linear
+  time: nothing already there is re-sorted or compared);
 * ``stateful`` operators (Merge) fold the new input rows into their previous output;
 * ``pure`` operators (Select, ToMatrix, Aggregate, ...) are vectorised and recompute their
   output from their full inputs.
@@ -12,9 +14,15 @@ by the operator's ``mode`` (see :mod:`skyquery.engine.registry`):
 When an input of an ``append`` or ``stateful`` operator changed in place this batch (a
 merged sequence grew), the operator recomputes from its full inputs instead, so results never
 depend on how flights were batched. After each batch, every output is sorted by its key
-(detections and sequences by id, matrix rows by cell and time), the rows that are new or
-changed are reported, and every output is saved in the context's state store (Arrow IPC
-bytes), so that a restarted executor carries on where the last one stopped.
+(detections and sequences by id, matrix rows by cell and time), and, except for the
+append path above, the rows that are new or changed are found by comparing with the
+previous output.
+
+State (Arrow IPC bytes in the context's state store) is saved incrementally, so that a
+restarted executor carries on where the last one stopped: an ``append`` node writes only
+this batch's new rows, as one chunk keyed by the batch number, and its full output is the
+merge of its chunks; any other node rewrites its output only when it changed. The meta
+record (flights, times, the chunk list of each node) is written last.
 """
 
 from __future__ import annotations
@@ -23,7 +31,6 @@ import io
 import json
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -41,13 +48,47 @@ from skyquery.errors import ParamError, StoreError
 STATE_PREFIX = "engine/"
 
 
-@dataclass(frozen=True)
 class Output:
-    """A named dataframe after a batch: all its rows, and the rows new in this batch."""
+    """A named dataframe after a batch: all its rows (``frame``), and the rows new in this
+    batch (``new``).
 
-    name: str
-    frame: Frame
-    new: Frame
+    ``frame`` may be built when first read: the full output of an ``append`` node is kept
+    as sorted runs (one per batch) and merged only when someone asks for it.
+    """
+
+    __slots__ = ("_frame", "name", "new")
+
+    def __init__(self, name: str, frame: Frame | _Runs, new: Frame) -> None:
+        self.name = name
+        self._frame = frame
+        self.new = new
+
+    @property
+    def frame(self) -> Frame:
+        """Every row of the dataframe, in key order."""
+        return self._frame.frame() if isinstance(self._frame, _Runs) else self._frame
+
+    def __repr__(self) -> str:
+        return f"Output({self.name!r}, new={len(self.new)} rows)"
+
+
+class _Runs:
+    """One output port kept as canonical runs with distinct keys; merged on first read."""
+
+    __slots__ = ("runs",)
+
+    def __init__(self, runs: list[Frame]) -> None:
+        self.runs = runs
+
+    def add(self, f: Frame) -> _Runs:
+        """These runs and ``f`` (a new object; nothing is copied)."""
+        return _Runs([*self.runs, f]) if len(f) else self
+
+    def frame(self) -> Frame:
+        """The merged rows (cached)."""
+        if len(self.runs) > 1:
+            self.runs = [merge_runs(self.runs)]
+        return self.runs[0]
 
 
 class Executor:
@@ -81,7 +122,8 @@ class Executor:
         self.persist = persist
         registry = operators()
         self.ops: list[Operator[Any]] = [registry[n.op](n.params) for n in plan.nodes]
-        self.outputs: dict[int, tuple[Frame, ...]] = {}
+        # Each node's output ports, as sorted runs (see _Runs).
+        self._acc: dict[int, tuple[_Runs, ...]] = {}
         self.flights: list[str] = []
         self.start_t = float("nan")
         self.now_t = float("nan")
@@ -89,6 +131,12 @@ class Executor:
         self.timings: dict[int, float] = {}
         # Per-flight derived values (BatchContext.memo), kept between batches.
         self._memo: dict[object, object] = {}
+        #: Batches run so far (saved with the state; chunk keys carry it).
+        self.batch = 0
+        # What each node must save after this batch: a new chunk, or its full output.
+        self._dirty: dict[int, tuple[str, tuple[Frame, ...]]] = {}
+        # The state-store keys that hold each node's output, by node id.
+        self._chunks: dict[int, list[str]] = {}
         if persist:
             self._load()
 
@@ -114,44 +162,58 @@ class Executor:
         new_rows: dict[int, tuple[Frame, ...]] = {}
         appended: dict[int, tuple[bool, ...]] = {}
         for node, op in zip(self.plan.nodes, self.ops, strict=True):
-            full_in: list[Any] = []
             new_in: list[Any] = []
             app_in: list[bool] = []
             for r in node.inputs:
                 if r.node < 0:
-                    full_in.append(VideoBatch(tuple(self.flights)))
                     new_in.append(VideoBatch(new_flights))
                     app_in.append(True)
                 else:
-                    full_in.append(self.outputs[r.node][r.port])
                     new_in.append(new_rows[r.node][r.port])
                     app_in.append(appended[r.node][r.port])
-            prev = self.outputs.get(node.id)
+            acc = self._acc.get(node.id)
             t_start = time.perf_counter()
             incremental = all(app_in)
-            if op.mode == "append":
-                if incremental and prev is not None:
-                    delta = _as_tuple(op.run(bctx, *new_in))
-                    out = tuple(_concat(p, d) for p, d in zip(prev, delta, strict=True))
+            if op.mode == "append" and incremental and acc is not None:
+                # Only the new rows are computed; they are appended as one more sorted run.
+                delta = tuple(canonical(d) for d in _as_tuple(op.run(bctx, *new_in)))
+                self._acc[node.id] = tuple(a.add(d) for a, d in zip(acc, delta, strict=True))
+                new_rows[node.id] = delta
+                appended[node.id] = tuple(True for _ in delta)
+                if any(len(d) for d in delta):
+                    self._dirty[node.id] = ("chunk", delta)
+                self.timings[node.id] = time.perf_counter() - t_start
+                continue
+            prev = None if acc is None else tuple(a.frame() for a in acc)
+            if op.mode == "stateful" and incremental and prev is not None:
+                out = _as_tuple(op.update(bctx, prev[0], *new_in))
+            else:
+                # Recompute from the full inputs (merged here, only when needed).
+                full_in = [
+                    VideoBatch(tuple(self.flights))
+                    if r.node < 0
+                    else self._acc[r.node][r.port].frame()
+                    for r in node.inputs
+                ]
+                if op.mode == "stateful":
+                    out = _as_tuple(op.update(bctx, None, *full_in))
                 else:
                     out = _as_tuple(op.run(bctx, *full_in))
-            elif op.mode == "stateful":
-                if incremental and prev is not None:
-                    out = _as_tuple(op.update(bctx, prev[0], *new_in))
-                else:
-                    out = _as_tuple(op.update(bctx, None, *full_in))
-            else:
-                out = _as_tuple(op.run(bctx, *full_in))
             out = tuple(canonical(f) for f in out)
             diffs = [diff(None if prev is None else prev[k], f) for k, f in enumerate(out)]
-            self.outputs[node.id] = out
+            self._acc[node.id] = tuple(_Runs([f]) for f in out)
             new_rows[node.id] = tuple(d[0] for d in diffs)
             appended[node.id] = tuple(d[1] for d in diffs)
+            unchanged = prev is not None and all(len(d[0]) == 0 and d[1] for d in diffs)
+            if not unchanged:
+                self._dirty[node.id] = ("full", out)
             self.timings[node.id] = time.perf_counter() - t_start
+        self.batch += 1
         if self.persist:
             self._save()
+        self._dirty = {}
         return {
-            name: Output(name, self.outputs[ref.node][ref.port], new_rows[ref.node][ref.port])
+            name: Output(name, self._acc[ref.node][ref.port], new_rows[ref.node][ref.port])
             for name, ref in self.plan.names.items()
         }
 
@@ -162,19 +224,34 @@ class Executor:
                 f"expected a dataframe name in {sorted(self.plan.names)}, got {name!r}"
             )
         ref: Ref = self.plan.names[name]
-        if ref.node not in self.outputs:
+        if ref.node not in self._acc:
             raise ParamError(f"no batch has run yet, so {name!r} has no rows")
-        return self.outputs[ref.node][ref.port]
+        return self._acc[ref.node][ref.port].frame()
 
     # ----------------------------------------------------------- persistence
 
     def _save(self) -> None:
+        """Write this batch's chunks and changed outputs, then the meta record."""
         st = self.ctx.state
-        meta = {"flights": self.flights, "start_t": self.start_t, "now_t": self.now_t}
-        st.put(STATE_PREFIX + "meta", json.dumps(meta).encode())
         for node in self.plan.nodes:
-            for port, f in enumerate(self.outputs[node.id]):
-                st.put(f"{STATE_PREFIX}{node.key}/{port}", dump_frame(f))
+            if node.id not in self._dirty:
+                continue
+            how, frames = self._dirty[node.id]
+            key = f"{STATE_PREFIX}{node.key}/b{self.batch}"
+            st.put(key, _pack_frames(frames))
+            # A chunk adds to the node's list; a full output replaces it.
+            self._chunks[node.id] = (
+                [*self._chunks.get(node.id, []), key] if how == "chunk" else [key]
+            )
+        meta = {
+            "version": 2,
+            "flights": self.flights,
+            "start_t": self.start_t,
+            "now_t": self.now_t,
+            "batch": self.batch,
+            "chunks": {self.plan.nodes[k].key: v for k, v in self._chunks.items()},
+        }
+        st.put(STATE_PREFIX + "meta", json.dumps(meta).encode())
 
     def _load(self) -> None:
         st = self.ctx.state
@@ -182,17 +259,25 @@ class Executor:
         if raw is None:
             return
         meta = json.loads(raw)
-        outputs: dict[int, tuple[Frame, ...]] = {}
+        saved: dict[str, list[str]] = meta.get("chunks", {})
+        outputs: dict[int, tuple[_Runs, ...]] = {}
+        chunks: dict[int, list[str]] = {}
         for node in self.plan.nodes:
-            parts = [st.get(f"{STATE_PREFIX}{node.key}/{p}") for p in range(len(node.types))]
-            if any(p is None for p in parts):
+            keys = saved.get(node.key)
+            blobs = [st.get(k) for k in keys] if keys else [None]
+            if any(b is None for b in blobs):
                 # A node this state has never seen (the program changed): start over.
                 return
-            outputs[node.id] = tuple(load_frame(p) for p in parts if p is not None)
-        self.outputs = outputs
+            parts = [_unpack_frames(b, len(node.types)) for b in blobs if b is not None]
+            # Each chunk is one sorted run; they are merged when first read.
+            outputs[node.id] = tuple(_Runs([p[k] for p in parts]) for k in range(len(node.types)))
+            chunks[node.id] = list(keys or [])
+        self._acc = outputs
+        self._chunks = chunks
         self.flights = list(meta["flights"])
         self.start_t = float(meta["start_t"])
         self.now_t = float(meta["now_t"])
+        self.batch = int(meta.get("batch", 0))
 
 
 def run_plan(plan: Plan, ctx: RunContext, batches: Sequence[Sequence[str]]) -> dict[str, Frame]:
@@ -213,14 +298,87 @@ def _as_tuple(x: Any) -> tuple[Frame, ...]:
     return x if isinstance(x, tuple) else (x,)
 
 
-def _concat(a: Frame, b: Frame) -> Frame:
-    if isinstance(a, Detections) and isinstance(b, Detections):
-        return Detections.concat([a, b])
-    if isinstance(a, Sequences) and isinstance(b, Sequences):
-        return Sequences.concat([a, b])
-    if isinstance(a, Matrix) and isinstance(b, Matrix):
-        return Matrix.concat([a, b])
-    raise ParamError(f"cannot append {type(b).__name__} to {type(a).__name__}")
+def _pack_frames(frames: tuple[Frame, ...]) -> bytes:
+    """One state-store value holding a node's output ports."""
+    blobs = [dump_frame(f) for f in frames]
+    return b"".join(len(b).to_bytes(8, "little") + b for b in blobs)
+
+
+def _unpack_frames(data: bytes, n: int) -> tuple[Frame, ...]:
+    """Inverse of :func:`_pack_frames` (``n`` ports)."""
+    out: list[Frame] = []
+    pos = 0
+    for _ in range(n):
+        size = int.from_bytes(data[pos : pos + 8], "little")
+        if size == 0 or pos + 8 + size > len(data):
+            raise StoreError(
+                f"expected {n} saved engine frames in a state-store value, found {len(out)}"
+            )
+        out.append(load_frame(data[pos + 8 : pos + 8 + size]))
+        pos += 8 + size
+    return tuple(out)
+
+
+def merge_sorted(a: Frame, b: Frame) -> Frame:
+    """The rows of two canonical frames with distinct keys, in canonical order."""
+    return merge_runs([a, b])
+
+
+def merge_runs(runs: Sequence[Frame]) -> Frame:
+    """The rows of canonical frames (runs) with distinct keys, in canonical order.
+
+    The runs are already in key order, so a stable sort of their keys is a merge (timsort
+    finds the runs). Detection ids of a flight form one contiguous block, so the merged
+    order is a few contiguous slices of the runs, which are copied as slices rather than
+    gathered row by row. A sequence frame is reordered without copying its pool again.
+    """
+    runs = [r for r in runs if len(r)] or list(runs[:1])
+    if len(runs) == 1:
+        return runs[0]
+    first = runs[0]
+    if isinstance(first, Matrix):
+        return Matrix.concat([r for r in runs if isinstance(r, Matrix)]).sorted()
+    ids = np.concatenate([r.id for r in runs if not isinstance(r, Matrix)])
+    if np.all(ids[1:] > ids[:-1]):
+        return _concat_all(list(runs))
+    order = np.argsort(ids, kind="stable")
+    if isinstance(first, Sequences):
+        both = _concat_all(list(runs))
+        if not isinstance(both, Sequences):
+            raise ParamError(f"cannot merge {type(both).__name__} runs as sequences")
+        return _reorder_sequences(both, order)
+    bounds = np.cumsum([0] + [len(r) for r in runs])
+    is_start = np.zeros(len(ids) + 1, bool)
+    is_start[bounds] = True
+    cut = (np.diff(order) != 1) | is_start[order[1:]]
+    cuts = np.flatnonzero(cut) + 1
+    starts, ends = np.append(0, cuts), np.append(cuts, len(order))
+    pieces: list[Frame] = []
+    for s0, e0 in zip(order[starts].tolist(), (order[ends - 1] + 1).tolist(), strict=True):
+        k = int(np.searchsorted(bounds, s0, "right")) - 1
+        pieces.append(runs[k][s0 - bounds[k] : e0 - bounds[k]])
+    return _concat_all(pieces)
+
+
+def _concat_all(parts: list[Frame]) -> Frame:
+    if len(parts) == 1:
+        return parts[0]
+    if all(isinstance(p, Detections) for p in parts):
+        return Detections.concat([p for p in parts if isinstance(p, Detections)])
+    if all(isinstance(p, Sequences) for p in parts):
+        return Sequences.concat([p for p in parts if isinstance(p, Sequences)])
+    raise ParamError(f"cannot append {type(parts[1]).__name__} to {type(parts[0]).__name__}")
+
+
+def _reorder_sequences(s: Sequences, order: npt.NDArray[np.int64]) -> Sequences:
+    """The sequences in ``order``, over the same pool (nothing is gathered but the CSR)."""
+    lengths = s.length[order]
+    starts = s.offsets[:-1][order]
+    rank = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    members = s.members[np.repeat(starts, lengths) + rank]
+    offsets = np.append(0, np.cumsum(lengths)).astype(np.int64)
+    extra = {k: v[order] for k, v in s.extra.items()}
+    return Sequences(s.id[order], offsets, members, s.detections, extra)
 
 
 def canonical(f: Frame) -> Frame:

@@ -24,7 +24,8 @@ How an operator runs between batches is its ``mode``:
     ``run(ctx, *inputs)`` maps the full inputs to the full output (cheap, vectorised ops);
 ``"append"``
     ``run(ctx, *new_inputs)`` maps the new rows of each input to new output rows, which are
-    appended (ObjectDetection, ObjectTracking: their rows depend only on one flight);
+    appended (ObjectDetection, ObjectTracking: their rows depend only on one flight;
+    Select: each of its rows depends only on one input row);
 ``"stateful"``
     ``update(ctx, previous_output, *new_inputs)`` folds new input rows into the previous output
     (Merge: new sequences merge into old ones).

@@ -60,6 +60,8 @@ class Select(Operator[SelectParams]):
     inputs = (Sequences,)
     output = Sequences
     params_type = SelectParams
+    #: Each row is kept or not on its own: new input rows give the new output rows.
+    mode = "append"
 
     def run(self, ctx: Any, seqs: Sequences) -> Sequences:
         """The rows of ``seqs`` that satisfy the predicate."""

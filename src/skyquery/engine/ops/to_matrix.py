@@ -17,7 +17,7 @@ import numpy.typing as npt
 
 from skyquery.engine.context import BatchContext
 from skyquery.engine.frames import Footprints, Matrix, Sequences
-from skyquery.engine.ops._common import frame_cells, grid_for, group_starts
+from skyquery.engine.ops._common import flight_codes, frame_cells, grid_for, group_starts
 from skyquery.engine.registry import Operator, operator, param
 from skyquery.engine.tables import TOMATRIX_AGGREGATORS
 from skyquery.errors import ParamError
@@ -118,14 +118,20 @@ def run_members(
     mem = seqs.members
     seq_row = seqs.sequence_of_member
     # Frame row of each member detection: match (flight, frame_idx) against the footprints.
-    flights, fcode = np.unique(foot.flight_id.astype(str), return_inverse=True)
+    # Flights as small codes, looked up once per run of equal names (no string sort).
+    fcode, names = flight_codes(foot.flight_id)
+    index = {f: k for k, f in enumerate(names)}
     big = np.int64(max(int(foot.frame_idx.max()) + 1, 1)) if len(foot) else np.int64(1)
-    fkey = fcode.astype(np.int64) * big + foot.frame_idx
+    fkey = fcode * big + foot.frame_idx
     korder = np.argsort(fkey, kind="stable")
-    dflight = d.flight_id[mem].astype(str)
-    dcode = np.searchsorted(flights, dflight)
-    dcode_ok = (dcode < len(flights)) & (flights[np.minimum(dcode, len(flights) - 1)] == dflight)
-    dkey = dcode.astype(np.int64) * big + d.frame_idx[mem]
+    dflight = d.flight_id[mem]
+    dstarts = np.flatnonzero(group_starts(dflight)) if len(dflight) else np.zeros(0, np.int64)
+    run_code = np.fromiter(
+        (index.get(f, -1) for f in dflight[dstarts].tolist()), np.int64, len(dstarts)
+    )
+    dcode = np.repeat(run_code, np.diff(np.append(dstarts, len(dflight))))
+    dcode_ok = dcode >= 0
+    dkey = np.maximum(dcode, 0) * big + d.frame_idx[mem]
     pos = np.searchsorted(fkey[korder], dkey)
     pos_c = np.minimum(pos, len(korder) - 1)
     found = dcode_ok & (pos < len(korder)) & (fkey[korder][pos_c] == dkey)
