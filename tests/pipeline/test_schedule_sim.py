@@ -99,7 +99,9 @@ def test_ttl_visits_parking_cells_every_flight_and_retires_empty_ones() -> None:
 def test_perfectly_predictable_cell_gets_zero_forecast_priority() -> None:
     """A constant cell gets only the 1e-3 floor; a cell alternating 0, 2 gets 9.6 (by hand)."""
     grid = Grid((0.0, 0.0), 512.0, (1, 3))
-    prog = ScheduleProgram(grid, T0, ttl=2, model="SimpleGaussian", horizon_s=3600.0)
+    prog = ScheduleProgram(
+        grid, T0, ttl=2, model="SimpleGaussian", horizon_s=3600.0, rate_power=1.0
+    )
     t = T0 + 3600.0 * np.arange(7)
     prog.deliver(np.zeros(7, np.int64), t, np.full(7, 10.0), np.zeros(7))
     prog.deliver(np.ones(7, np.int64), t, np.array([0, 2, 0, 2, 0, 2, 0.0]), np.zeros(7))
@@ -115,6 +117,37 @@ def test_perfectly_predictable_cell_gets_zero_forecast_priority() -> None:
     assert prio[2] == pytest.approx(9.6 * 7)
     ttl = prog.priorities("TTLRates", now)
     assert ttl.tolist() == pytest.approx([1.0, 1.0, 7.0])
+
+
+def test_forecast_rate_is_cube_root_of_variance_per_hour() -> None:
+    """With rate_power 1/3 the alternating cell's rate is (9.6 / 2 h) ** (1/3) (by hand)."""
+    grid = Grid((0.0, 0.0), 512.0, (1, 3))
+    prog = ScheduleProgram(grid, T0, ttl=2, model="SimpleGaussian", horizon_s=3600.0)
+    t = T0 + 3600.0 * np.arange(7)
+    prog.deliver(np.zeros(7, np.int64), t, np.full(7, 10.0), np.zeros(7))
+    prog.deliver(np.ones(7, np.int64), t, np.array([0, 2, 0, 2, 0, 2, 0.0]), np.zeros(7))
+    now = T0 + 7 * 3600.0
+    prio = prog.priorities("ForecastRates", now, "counts")
+    # Cell 1: variance 9.6 at 1 h after the visit plus the 1 h horizon, i.e. 4.8 per hour;
+    # 4.8 ** (1/3) = 1.68687..., accumulated for 1 h. Cell 2 (never seen) takes that
+    # largest rate for 7 h; cell 0 (variance 0) gets the 1e-3 floor of it.
+    r = 4.8 ** (1.0 / 3.0)
+    assert prio[1] == pytest.approx(r)
+    assert prio[2] == pytest.approx(7 * r)
+    assert prio[0] == pytest.approx(1e-3 * r)
+
+
+@pytest.mark.parametrize(
+    ("power", "match"),
+    [(0.0, "rate_power must be a number in"), (1.5, "rate_power must be a number in")],
+)
+def test_rate_power_out_of_range_is_refused(power: float, match: str) -> None:
+    """A rate power outside (0, 1] is refused by ScheduleParams and ScheduleProgram."""
+    grid = Grid((0.0, 0.0), 512.0, (1, 3))
+    with pytest.raises(ParamError, match=match):
+        ScheduleParams(rate_power=power)
+    with pytest.raises(ParamError, match=match):
+        ScheduleProgram(grid, T0, ttl=2, model="SimpleGaussian", horizon_s=3600.0, rate_power=power)
 
 
 def test_more_drones_give_lower_error() -> None:

@@ -64,6 +64,8 @@ OBJECTIVES: tuple[str, ...] = ("counts", "open", "total")
 RATES: tuple[str, ...] = ("ForecastRates", "TTLRates", "ConstRates")
 #: ForecastRates' floor, relative to the largest rate, on cells that TTLRates keeps.
 RATE_FLOOR = 1e-3
+#: The default power applied to ForecastRates' variance rate (see :meth:`ScheduleProgram.rates`).
+RATE_POWER = 1.0 / 3.0
 #: The one pseudo-flight that carries every visit footprint.
 VISITS_FLIGHT = "visits"
 
@@ -131,11 +133,26 @@ class ScheduleProgram:
         ``ForecastRates``' forecasting model.
     horizon_s : float
         ``ForecastRates``' horizon.
+    rate_power : float
+        The routing rate of a cell is ``(variance per hour) ** rate_power`` (1: the
+        variance itself, as the engine gives it; 1/3, the default: the error-optimal visit
+        rate of a random walk, see :meth:`rates`).
     """
 
     def __init__(
-        self, grid: Grid, start_s: float, *, ttl: int, model: str, horizon_s: float
+        self,
+        grid: Grid,
+        start_s: float,
+        *,
+        ttl: int,
+        model: str,
+        horizon_s: float,
+        rate_power: float = RATE_POWER,
     ) -> None:
+        if not (np.isfinite(rate_power) and 0 < rate_power <= 1):
+            raise ParamError(f"rate_power must be a number in (0, 1], got {rate_power!r}")
+        self.rate_power = float(rate_power)
+        self.horizon_s = float(horizon_s)
         self.grid = grid
         self.start_s = float(start_s)
         self.visits = VisitFootprints(grid)
@@ -240,6 +257,8 @@ class ScheduleProgram:
         rates = self._mul.run(ctx, forecast, self._ttl.run(ctx, self.outputs().counts))
         dense = np.full(self.grid.n_cells, np.nan)
         dense[rates.cell_id] = rates.value
+        if self.rate_power != 1.0:
+            dense[rates.cell_id] = self._shape(rates.cell_id, rates.value, now_s)
         top = float(np.nanmax(dense)) if np.isfinite(dense).any() else 0.0
         top = top if top > 0 else 1.0
         dense[np.isnan(dense)] = top
@@ -249,6 +268,25 @@ class ScheduleProgram:
         ttl = self._ttl.run(ctx, self.outputs().counts).to_dense(fill=1.0).reshape(-1)
         dense = np.maximum(dense, RATE_FLOOR * top * ttl)
         return Matrix.from_dense(self.grid, dense.reshape(self.grid.shape))
+
+    def _shape(self, cells: IntArray, var: FloatArray, now_s: float) -> FloatArray:
+        """Error-optimal rates from ``ForecastRates``' variances (per hour, to a power).
+
+        ``ForecastRates`` gives the variance ``horizon_s`` after now, which for a random
+        walk is ``s^2 (tau + horizon_s)``, ``tau`` the time since the cell's latest
+        delivered visit; ``Priority`` multiplies a rate by ``tau`` again. Used as it is, the
+        prize grows like ``s^2 tau^2``, so a cell is visited at a rate proportional to
+        ``s``. A random walk's mean absolute error over a revisit interval ``T`` is
+        proportional to ``s sqrt(T)``; minimising the sum over cells for a fixed number of
+        visits gives visit rates proportional to ``s^(2/3)`` (the parking data's error,
+        closer to ``s T^0.9``, gives ``s^0.53``). So the rate is the variance per hour,
+        ``var / (tau + horizon_s)``, to the power ``rate_power`` (1/3: ``s^(2/3)``).
+        """
+        last = self.visits.last_t[cells]
+        tau = np.where(np.isfinite(last), np.maximum(now_s - last, 0.0), 0.0)
+        per_h = np.maximum(var, 0.0) / ((tau + self.horizon_s) / 3600.0)
+        out: FloatArray = per_h**self.rate_power
+        return out
 
     def priorities(self, policy: str, now_s: float, objective: str = "counts") -> FloatArray:
         """``Aggregate(rates, Priority)`` at ``now_s`` on every cell (0 where none)."""

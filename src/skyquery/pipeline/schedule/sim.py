@@ -43,7 +43,7 @@ import numpy as np
 import numpy.typing as npt
 
 from skyquery.errors import ParamError
-from skyquery.pipeline.schedule.program import OBJECTIVES, RATES, ScheduleProgram
+from skyquery.pipeline.schedule.program import OBJECTIVES, RATE_POWER, RATES, ScheduleProgram
 from skyquery.pipeline.schedule.truth import GroundTruth
 from skyquery.routing import Cells, Drone, RoutingProblem, solve
 from skyquery.routing.solve import SOLVERS
@@ -93,6 +93,9 @@ class ScheduleParams:
         ``ForecastRates``' model.
     horizon_s : float
         ``ForecastRates``' horizon.
+    rate_power : float
+        ForecastRates' routing rate is its variance per hour to this power, in (0, 1]
+        (1/3: error-optimal for a random walk; 1: the variance as the engine gives it).
     solver : str
         Routing back end.
     time_limit_s : float
@@ -120,6 +123,7 @@ class ScheduleParams:
     ttl: int = 2
     model: str = "SimpleGaussian"
     horizon_s: float = 3600.0
+    rate_power: float = RATE_POWER
     solver: str = "pyvrp"
     time_limit_s: float = 0.05
     max_candidates: int = 150
@@ -159,6 +163,9 @@ class ScheduleParams:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ParamError(f"{name} must be an integer >= 1, got {v!r}")
+        rp = self.rate_power
+        if isinstance(rp, bool) or not (isinstance(rp, int | float) and 0 < rp <= 1):
+            raise ParamError(f"rate_power must be a number in (0, 1], got {rp!r}")
         if self.solver not in SOLVERS:
             raise ParamError(f"solver must be one of {list(SOLVERS)}, got {self.solver!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -264,7 +271,14 @@ def simulate(
     dwell = p.dwell_s(grid.cell_m)
     # The engine's clock starts an hour before the first take-off, so that every cell has
     # an hour of priority then and the drones leave at once instead of idling.
-    program = ScheduleProgram(grid, start - 3600.0, ttl=p.ttl, model=p.model, horizon_s=p.horizon_s)
+    program = ScheduleProgram(
+        grid,
+        start - 3600.0,
+        ttl=p.ttl,
+        model=p.model,
+        horizon_s=p.horizon_s,
+        rate_power=p.rate_power,
+    )
     parking = np.asarray(truth.cell_ids, np.int64)
 
     claimed = np.zeros(grid.n_cells, bool)
