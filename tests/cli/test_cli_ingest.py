@@ -7,27 +7,13 @@ import shutil
 from collections.abc import Callable
 from pathlib import Path
 
-import av
 import numpy as np
 import pytest
 
+from media_helpers import write_test_video as make_video
 from skyquery.store.catalog import Catalog
 
 Cli = Callable[..., tuple[int, str, str]]
-
-
-def make_video(path: Path, n_frames: int = 20, fps: int = 10) -> Path:
-    """A real 64x48 H.264 video of ``n_frames`` grey frames."""
-    with av.open(str(path), "w") as c:
-        s = c.add_stream("libx264", rate=fps)
-        s.width, s.height, s.pix_fmt = 64, 48, "yuv420p"
-        for i in range(n_frames):
-            img = np.full((48, 64, 3), 10 * i, dtype=np.uint8)
-            for p in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
-                c.mux(p)
-        for p in s.encode():
-            c.mux(p)
-    return path
 
 
 @pytest.fixture()

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import av
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import shapely
 
+from media_helpers import write_test_video
 from skyquery.engine.execute import STATE_PREFIX
 from skyquery.flight.model import Flight, Telemetry
 from skyquery.geo.camera import Intrinsics
@@ -32,17 +32,7 @@ raw = ToMatrix(parked, Count, 10)
 @pytest.fixture(scope="module")
 def video(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A real 64x48 H.264 video: 20 frames at 10 fps."""
-    path = tmp_path_factory.mktemp("video") / "video.mp4"
-    with av.open(str(path), "w") as c:
-        s = c.add_stream("libx264", rate=10)
-        s.width, s.height, s.pix_fmt = 64, 48, "yuv420p"
-        for i in range(N_FRAMES):
-            img = np.full((48, 64, 3), 10 * i, dtype=np.uint8)
-            for p in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
-                c.mux(p)
-        for p in s.encode():
-            c.mux(p)
-    return path
+    return write_test_video(tmp_path_factory.mktemp("video") / "video.mp4", N_FRAMES, 10)
 
 
 def add_flight(cat: Catalog, k: int, video: Path) -> None:
