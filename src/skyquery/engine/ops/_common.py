@@ -8,7 +8,7 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
-from skyquery.engine.frames import Footprints
+from skyquery.engine.frames import Footprints, Sequences
 from skyquery.geo.grid import Grid
 
 IntArray = npt.NDArray[np.int64]
@@ -82,3 +82,27 @@ def flight_codes(flight_id: npt.NDArray[Any]) -> tuple[IntArray, list[str]]:
     index = {f: k for k, f in enumerate(names)}
     run_code = np.asarray([index[f] for f in heads], dtype=np.int64)
     return np.repeat(run_code, np.diff(np.append(starts, n))), names
+
+
+#: Least fraction of a pool that selected sequences must hold to keep it uncompacted.
+SHARE_POOL_FRACTION = 0.8
+
+
+def take_rows(seqs: Sequences, rows: IntArray) -> Sequences:
+    """Sequences ``rows`` (row numbers, in the order wanted) of ``seqs``.
+
+    When the kept sequences hold at least :data:`SHARE_POOL_FRACTION` of the pool, they
+    keep the same pool (only the CSR arrays are gathered: copying a pool of a million
+    detections to drop a few percent of it costs more than it saves); otherwise the pool
+    is compacted, as ``seqs[rows]`` does. The rows, as
+    :meth:`~skyquery.engine.frames.Sequences.to_arrow` shows them, are the same either way.
+    """
+    lengths = seqs.length[rows]
+    if int(lengths.sum()) < SHARE_POOL_FRACTION * len(seqs.detections):
+        return seqs[rows]
+    starts = seqs.offsets[:-1][rows]
+    rank = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    members = seqs.members[np.repeat(starts, lengths) + rank]
+    offsets = np.append(0, np.cumsum(lengths)).astype(np.int64)
+    extra = {k: v[rows] for k, v in seqs.extra.items()}
+    return Sequences(seqs.id[rows], offsets, members, seqs.detections, extra)

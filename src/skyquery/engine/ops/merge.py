@@ -95,8 +95,30 @@ class _Visibility:
             self.block = np.zeros((0, 4))
 
     def seen(self, box: FloatArray, t0: float, t1: float) -> bool:
-        """One query (see :meth:`seen_many`)."""
-        return bool(self.seen_many(box[None, :], np.array([t0]), np.array([t1]))[0])
+        """One query (see :meth:`seen_many`), on slices of the sorted frames: the merge
+        loop asks many single queries, so this path avoids the batched gathers."""
+        a = int(np.searchsorted(self.t, t0, side="left"))
+        b = int(np.searchsorted(self.t, t1, side="left"))
+        if b <= a:
+            return False
+        x0, y0, x1, y1 = (float(v) for v in box)
+        B = self.BLOCK
+        k0 = a // B
+        bb = self.block[k0 : (b - 1) // B + 1]
+        ok = (bb[:, 0] <= x0) & (bb[:, 1] <= y0) & (bb[:, 2] >= x1) & (bb[:, 3] >= y1)
+        for k in (np.flatnonzero(ok) + k0).tolist():
+            f0, f1 = max(k * B, a), min(k * B + B, b)
+            fb = self.bounds[f0:f1]
+            okf = (fb[:, 0] <= x0) & (fb[:, 1] <= y0) & (fb[:, 2] >= x1) & (fb[:, 3] >= y1)
+            if not okf.any():
+                continue
+            polys = self.poly[f0:f1][okf]
+            inside = np.ones(len(polys), bool)
+            for xc, yc in ((x0, y0), (x1, y0), (x1, y1), (x0, y1)):
+                inside &= shapely.intersects_xy(polys, xc, yc)
+            if inside.any():
+                return True
+        return False
 
     def seen_many(self, boxes: FloatArray, t0: FloatArray, t1: FloatArray) -> npt.NDArray[np.bool_]:
         """Per query, whether a frame with ``t0 <= t < t1`` holds the box wholly."""
@@ -175,6 +197,38 @@ def _similar(ctx: BatchContext, d: Detections, a: int, b: int, p: MergeParams) -
     return bool(score >= p.ssim_threshold)
 
 
+def _group(labels: IntArray, index: IntArray, pool: Detections) -> Sequences:
+    """``Sequences.from_labels(labels, index, pool)``, without sorting all the members.
+
+    The runs of ``labels`` are mostly sorted already (the previous output, sorted by id,
+    then the new sequences), and each sequence's members are in time order, so a stable
+    sort by label alone (timsort merges the runs) gives from_labels' order except within
+    the few sequences that merged; only those are sorted by ``(t, frame_idx)`` again. Ties
+    keep the order of ``index``, as from_labels' stable sort does.
+    """
+    t_all = pool.t[index]
+    if len(index) == 0 or not np.isfinite(t_all).all():
+        return Sequences.from_labels(labels, index, pool)
+    order = np.argsort(labels, kind="stable")
+    lab, idx, t = labels[order], index[order], t_all[order]
+    fi = pool.frame_idx[idx]
+    same = lab[1:] == lab[:-1]
+    dt = t[1:] - t[:-1]
+    bad = same & ((dt < 0) | ((dt == 0) & (fi[1:] < fi[:-1])))
+    starts = np.flatnonzero(np.append(True, ~same))
+    if bad.any():
+        # Re-sort the members of the groups out of time order (they are contiguous).
+        group = np.cumsum(np.append(True, ~same)) - 1
+        redo = np.zeros(len(starts), bool)
+        redo[group[1:][bad]] = True
+        pos = np.flatnonzero(redo[group])
+        sub = np.lexsort((fi[pos], t[pos], lab[pos]))
+        idx = idx.copy()
+        idx[pos] = idx[pos][sub]
+    offsets = np.append(starts, len(lab)).astype(np.int64)
+    return Sequences(lab[starts], offsets, idx, pool)
+
+
 @operator("Merge")
 class Merge(Operator[MergeParams]):
     """Merge sequences of one stationary object seen at different times into one.
@@ -213,8 +267,15 @@ class Merge(Operator[MergeParams]):
         seg_last = np.concatenate([prev.last, new.last + base])
         seg_rank = np.concatenate([np.full(n_prev, -1, np.int64), rank])
         first_new = new.first + base
-        boxes = np.column_stack([pool.xmin_m, pool.ymin_m, pool.xmax_m, pool.ymax_m])
-        q, c, iou = overlap_pairs_2d(boxes[first_new], boxes[seg_last])
+        # Boxes of the detections the tests look at only (not the whole pool).
+        ends = np.concatenate([first_new, seg_last])
+        pos = np.unique(ends)
+        boxes = np.column_stack(
+            [pool.xmin_m[pos], pool.ymin_m[pos], pool.xmax_m[pos], pool.ymax_m[pos]]
+        )
+        q, c, iou = overlap_pairs_2d(
+            boxes[np.searchsorted(pos, first_new)], boxes[np.searchsorted(pos, seg_last)]
+        )
         d1, d2 = seg_last[c], first_new[q]
         ok = (iou >= p.min_iou) & (iou > 0) & (pool.t[d1] <= pool.t[d2])
         ok &= seg_rank[c] < rank[q]
@@ -224,12 +285,15 @@ class Merge(Operator[MergeParams]):
         q, c, d1, d2 = q[srt], c[srt], d1[srt], d2[srt]
         starts_a = np.searchsorted(rank[q], np.arange(n_new + 1), "left")
         # Visibility is the costly test: run it at once on each query's first candidates
-        # (almost always the one taken) and one by one on the rare others.
+        # (almost always the one taken) and one by one, on the cheap single-query path, on
+        # the others that the loop reaches (testing them all at once costs far more: the
+        # later candidates have long windows, and most are never reached).
         nth = np.arange(len(q)) - np.repeat(starts_a[:-1], np.diff(starts_a))
         vis = _Visibility(ctx.all_footprints())
         early = np.flatnonzero(nth < self.EAGER)
         hidden = np.zeros(len(q), np.int8)  # 0 unknown, 1 hidden, 2 seen
-        seen = vis.seen_many(boxes[d1[early]], pool.t[d1[early]] + p.guard_s,
+        d1_box = boxes[np.searchsorted(pos, d1)]
+        seen = vis.seen_many(d1_box[early], pool.t[d1[early]] + p.guard_s,
                              pool.t[d2[early]] - p.guard_s)  # fmt: skip
         hidden[early] = np.where(seen, 2, 1)
         starts = starts_a.tolist()
@@ -244,7 +308,7 @@ class Merge(Operator[MergeParams]):
                     continue
                 if h_l[k] == 0:
                     a, b = d1_l[k], d2_l[k]
-                    seen_k = vis.seen(boxes[a], t[a] + p.guard_s, t[b] - p.guard_s)
+                    seen_k = vis.seen(d1_box[k], t[a] + p.guard_s, t[b] - p.guard_s)
                     h_l[k] = 2 if seen_k else 1
                 if h_l[k] == 2 or not _similar(ctx, pool, d1_l[k], d2_l[k], p):
                     continue
@@ -255,4 +319,4 @@ class Merge(Operator[MergeParams]):
         labels = np.concatenate([np.repeat(label[:n_prev], prev.length),
                                  np.repeat(label[n_prev:], new.length)])  # fmt: skip
         index = np.concatenate([prev.members, new.members + base])
-        return Sequences.from_labels(labels, index, pool)
+        return _group(labels, index, pool)

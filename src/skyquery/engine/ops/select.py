@@ -11,6 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from skyquery.engine.frames import Sequences
+from skyquery.engine.ops._common import take_rows
 from skyquery.engine.registry import Operator, operator, param
 from skyquery.engine.tables import Comparison, Logical, Negation, Predicate, evaluate
 from skyquery.errors import ParamError
@@ -64,6 +65,8 @@ class Select(Operator[SelectParams]):
     mode = "append"
 
     def run(self, ctx: Any, seqs: Sequences) -> Sequences:
-        """The rows of ``seqs`` that satisfy the predicate."""
+        """The rows of ``seqs`` that satisfy the predicate (over the same pool when they
+        hold most of it, see :func:`~skyquery.engine.ops._common.take_rows`)."""
         cols = {name: f(seqs) for name, f in METRICS.items()}
-        return seqs[evaluate(self.params.predicate, cols)]
+        keep = np.flatnonzero(evaluate(self.params.predicate, cols))
+        return take_rows(seqs, keep)
