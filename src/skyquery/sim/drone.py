@@ -27,9 +27,7 @@ The sensors are what a consumer drone reports, each from published figures:
 
 from __future__ import annotations
 
-import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,6 +39,7 @@ from scipy.signal import lfilter
 from skyquery.errors import ParamError
 from skyquery.flight.model import Telemetry
 from skyquery.geo.crs import Region, wrap_angle_rad, yaw_rad_ccw_east_to_deg_cw_north
+from skyquery.sim.table_file import read_table_file
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -162,30 +161,12 @@ class Route:
     @classmethod
     def from_json(cls, path: str | Path) -> Route:
         """Read a route JSON file."""
-        p = Path(path)
-        try:
-            d = json.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError as e:
-            raise ParamError(f"expected a route file at {p}, found none") from e
-        except json.JSONDecodeError as e:
-            raise ParamError(f"{p}: expected JSON, found an error at line {e.lineno}") from e
-        if not isinstance(d, dict):
-            raise ParamError(f"{p}: expected a JSON object, found {type(d).__name__}")
-        return cls.from_dict(d, source=str(p))
+        return cls.from_dict(read_table_file(path, "route"), source=str(path))
 
     @classmethod
     def from_file(cls, path: str | Path) -> Route:
         """Read a route from a ``.json`` or ``.toml`` file (the same keys in both)."""
-        p = Path(path)
-        if p.suffix.lower() != ".toml":
-            return cls.from_json(p)
-        try:
-            d = tomllib.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError as e:
-            raise ParamError(f"expected a route file at {p}, found none") from e
-        except tomllib.TOMLDecodeError as e:
-            raise ParamError(f"{p}: expected TOML, found an error: {e}") from e
-        return cls.from_dict(d, source=str(p))
+        return cls.from_dict(read_table_file(path, "route"), source=str(path))
 
     @classmethod
     def lawnmower(cls, bounds_m: tuple[float, float, float, float], spacing_m: float) -> Route:

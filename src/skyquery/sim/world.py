@@ -15,9 +15,7 @@ corner is ``(0, 0)`` at world ``(x_min, y_max)``; column ``u`` grows east, row `
 
 from __future__ import annotations
 
-import json
 import math
-import tomllib
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -37,6 +35,7 @@ from skyquery.errors import ParamError
 from skyquery.geo.crs import Region
 from skyquery.sim.layout import CityPlan, build_plan
 from skyquery.sim.ortho import OrthoSource, fine_detail
+from skyquery.sim.table_file import read_table_file
 from skyquery.sim.texture import MATERIAL_ID, paint_wear, shade_materials
 
 Image = npt.NDArray[np.uint8]
@@ -153,30 +152,12 @@ class WorldParams:
 
         :func:`skyquery.sim.worldfile.load_world` reads orthophoto worlds as well.
         """
-        p = Path(path)
-        if p.suffix.lower() != ".toml":
-            return cls.from_json(p)
-        try:
-            d = tomllib.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError as e:
-            raise ParamError(f"expected a world file at {p}, found none") from e
-        except tomllib.TOMLDecodeError as e:
-            raise ParamError(f"{p}: expected TOML, found an error: {e}") from e
-        return cls.from_dict(d, source=str(p))
+        return cls.from_dict(read_table_file(path, "world"), source=str(path))
 
     @classmethod
     def from_json(cls, path: str | Path) -> WorldParams:
         """Read a world JSON file."""
-        p = Path(path)
-        try:
-            d = json.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError as e:
-            raise ParamError(f"expected a world file at {p}, found none") from e
-        except json.JSONDecodeError as e:
-            raise ParamError(f"{p}: expected JSON, found an error at line {e.lineno}") from e
-        if not isinstance(d, dict):
-            raise ParamError(f"{p}: expected a JSON object, found {type(d).__name__}")
-        return cls.from_dict(d, source=str(p))
+        return cls.from_dict(read_table_file(path, "world"), source=str(path))
 
 
 @dataclass(frozen=True)

@@ -23,14 +23,13 @@ there, as the shipped examples assume).
 
 from __future__ import annotations
 
-import json
 import math
-import tomllib
 from pathlib import Path
 from typing import Any
 
 from skyquery.errors import ParamError
 from skyquery.sim.ortho import OrthoParams, OrthoSource, load_orthophoto, plan_from_layers
+from skyquery.sim.table_file import read_table_file
 from skyquery.sim.world import World, WorldParams
 
 #: Keys an orthophoto world file may use besides the OrthoParams fields.
@@ -49,26 +48,7 @@ _MIN_SIZE_M = 500.0
 
 def read_world_file(path: str | Path) -> dict[str, Any]:
     """The table of a ``.json`` or ``.toml`` world (or route) file."""
-    p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except FileNotFoundError as e:
-        raise ParamError(f"expected a world file at {p}, found none") from e
-    if p.suffix.lower() == ".toml":
-        try:
-            d: Any = tomllib.loads(raw.decode("utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-            raise ParamError(f"{p}: expected TOML, found an error: {e}") from e
-    else:
-        try:
-            d = json.loads(raw.decode("utf-8"))
-        except json.JSONDecodeError as e:
-            raise ParamError(f"{p}: expected JSON, found an error at line {e.lineno}") from e
-        except UnicodeDecodeError as e:
-            raise ParamError(f"{p}: expected UTF-8 JSON, found undecodable bytes") from e
-    if not isinstance(d, dict):
-        raise ParamError(f"{p}: expected a JSON object or TOML table, found {type(d).__name__}")
-    return d
+    return read_table_file(path, "world")
 
 
 def load_world(path: str | Path) -> World:
