@@ -1,7 +1,7 @@
 """Claim: the router reaches the orienteering optima and re-routes a city in under a second.
 
-Runs each solver (OR-Tools as in the paper, PyVRP, and "best" = both with the time split)
-side by side on the same inputs:
+Runs each solver (OR-Tools as in the paper, PyVRP, and "best" = PyVRP for 80 % of the
+budget, then OR-Tools from PyVRP's routes) side by side on the same inputs:
 
 - the 49 Tsiligirides instances against their proven optima (target: every one at it);
 - the Chao–Golden–Wasil TOP sets p1, p2 and p3 against the best-known scores (targets:
@@ -13,6 +13,10 @@ side by side on the same inputs:
 - re-routing latency on a synthetic city (600 cells on a 200 m grid, Manhattan metric,
   6 drones, half of them in the air, seeded random prizes): target <= 1 s.
 
+It also lists, per instance, OR-Tools' score in the previous session's run
+(``bench/results/route_before.json``: the plain set-up before the multi-start and the
+ruin-and-recreate operators) beside its score now, and records the load average.
+
 Usage: ``python bench/route.py [--quick]``. Writes bench/results/route.json and route.png.
 Timing on a shared 2-core machine is noisy; the time limit leaves headroom for it.
 """
@@ -21,6 +25,8 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
+import os
 import statistics
 import sys
 import time
@@ -45,6 +51,9 @@ from skyquery.routing import (
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "routing"
 SOLVERS = ("ortools", "pyvrp", "best")
+#: The previous session's full run (plain OR-Tools set-up, "best" = half/half), kept so
+#: that each run lists, per instance, what OR-Tools scored before and scores now.
+BEFORE = Path(__file__).resolve().parent / "results" / "route_before.json"
 #: Proven optima with exact Euclidean distances where the literature's best-known score
 #: is unreachable (bench/route_exact.py proves each; p2.3.h is also in the data README).
 REFERENCE_FIXES = {"p1.3.h.txt": 70.0, "p1.3.o.txt": 205.0, "p2.3.h.txt": 165.0}
@@ -83,7 +92,14 @@ def run_set(files: list[Path], refs: dict[str, float], solver: str, limit_s: flo
         ref = refs[f.name]
         gap = 0.0 if ref == 0 else (ref - plan.score) / ref
         rows.append(
-            {"instance": f.name, "ref": ref, "score": plan.score, "gap": gap, "time_s": wall}
+            {
+                "instance": f.name,
+                "ref": ref,
+                "score": plan.score,
+                "gap": gap,
+                "time_s": wall,
+                "repaired": plan.repaired,
+            }
         )
     return rows
 
@@ -91,7 +107,7 @@ def run_set(files: list[Path], refs: dict[str, float], solver: str, limit_s: flo
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a reduced run (under two minutes)")
-    ap.add_argument("--time-limit", type=float, default=1.2, help="solver budget per instance")
+    ap.add_argument("--time-limit", type=float, default=1.6, help="solver budget per instance")
     ap.add_argument("--latency-limit", type=float, default=0.6, help="solver budget, city")
     ap.add_argument("--data", type=Path, default=DATA, help="the shared routing data folder")
     args = ap.parse_args()
@@ -134,6 +150,7 @@ def main() -> None:
         solvers = ("ortools", "pyvrp")
         limit = min(limit, 1.0)
 
+    load_start = os.getloadavg()
     results: dict[str, dict] = {}
     for s in solvers:
         console.print(f"[bold]{s}[/]: {len(tsi_files)} Tsiligirides, {len(top_files)} TOP")
@@ -228,6 +245,20 @@ def main() -> None:
                 )
     console.print(gaps)
 
+    before_after = compare_before(results)
+    if before_after:
+        ba = Table(title=f"OR-Tools per instance: before ({BEFORE.name}) and now")
+        for col in ("instance", "reference", "before", "now"):
+            ba.add_column(col, justify="right")
+        for row in before_after:
+            ba.add_row(row["instance"], f"{row['ref']:g}", f"{row['before']:g}", f"{row['now']:g}")
+        console.print(ba)
+    repaired = {
+        s: sum(x["repaired"] for x in r["tsiligirides"] + r["top"]) for s, r in results.items()
+    }
+    load = {"start": load_start, "end": os.getloadavg()}
+    console.print(f"cells dropped by the float repair: {repaired}; load average {load}")
+
     plot(results)
     out = write_results(
         "route",
@@ -236,11 +267,33 @@ def main() -> None:
         time_limit_s=limit,
         latency_limit_s=args.latency_limit,
         reference_caveats=caveats,
+        ortools_before_after=before_after,
+        repaired_cells=repaired,
+        load_average=load,
         results=results,
         machine_info=machine(),
     )
     met = sum(t["met"] for t in targets)
     console.print(f"{met}/{len(targets)} targets met; wrote {out}")
+
+
+def compare_before(results: dict[str, dict]) -> list[dict]:
+    """OR-Tools' score per instance in BEFORE and now, where either is below the reference."""
+    if "ortools" not in results or not BEFORE.exists():
+        return []
+    old = json.loads(BEFORE.read_text())["results"].get("ortools", {})
+    was = {x["instance"]: x["score"] for x in old.get("tsiligirides", []) + old.get("top", [])}
+    now = results["ortools"]["tsiligirides"] + results["ortools"]["top"]
+    return [
+        {
+            "instance": x["instance"],
+            "ref": x["ref"],
+            "before": was[x["instance"]],
+            "now": x["score"],
+        }
+        for x in now
+        if x["instance"] in was and min(was[x["instance"]], x["score"]) < x["ref"]
+    ]
 
 
 def plot(results: dict[str, dict]) -> None:

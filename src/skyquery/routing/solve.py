@@ -43,6 +43,8 @@ COST_BUDGET = 100_000
 PRIZE_UNIT = COST_BUDGET + 1
 #: Quantisation steps of the largest prize.
 PRIZE_STEPS = 10_000
+#: Share of the ``"best"`` solver's budget that PyVRP gets; OR-Tools has the rest.
+BEST_PYVRP_SHARE = 0.8
 
 
 @dataclass(frozen=True)
@@ -52,8 +54,8 @@ class RouteParams:
     Parameters
     ----------
     solver : {"ortools", "pyvrp", "best"}
-        The back end; ``"best"`` runs PyVRP for half the time, then OR-Tools from
-        PyVRP's routes, and keeps the higher score.
+        The back end; ``"best"`` runs PyVRP for 80 % of the time, then OR-Tools
+        from PyVRP's routes, and keeps the higher score.
     time_limit_s : float
         Wall-clock budget of the search (> 0).
     seed : int
@@ -268,8 +270,8 @@ def solve(
         Depot, drones and cells.
     solver : {"ortools", "pyvrp", "best"}
         OR-Tools (best insertion, then guided local search), PyVRP (prize-collecting
-        iterated local search), or both: PyVRP for half the time, then OR-Tools from
-        PyVRP's routes, keeping the better plan.
+        iterated local search), or both: PyVRP for 80 % of the time, then
+        OR-Tools from PyVRP's routes, keeping the better plan.
     time_limit_s : float
         Search budget in seconds.
     seed : int
@@ -314,13 +316,15 @@ def solve(
     if params.solver != "best":
         raw = _backend(params.solver)(scaled, params.time_limit_s, params.seed)
         return _finish(problem, raw, cand, params.solver, t0)
-    # PyVRP first, then OR-Tools' guided local search from PyVRP's routes: OR-Tools
-    # starts from a good solution instead of its own first one.
+    # PyVRP first, for most of the budget: alone it reaches every benchmark optimum, but
+    # with half of 1.2 s it missed two Tsiligirides optima and with two thirds of 1.6 s
+    # one (on a loaded machine). Then OR-Tools' guided local search from PyVRP's routes,
+    # a second opinion that starts from a good solution.
     from skyquery.routing.solve_ortools import solve_ortools
 
-    half = params.time_limit_s / 2
-    first = _backend("pyvrp")(scaled, half, params.seed)
-    left = max(params.time_limit_s - (time.perf_counter() - t0), half / 4)
+    first_s = params.time_limit_s * BEST_PYVRP_SHARE
+    first = _backend("pyvrp")(scaled, first_s, params.seed)
+    left = max(params.time_limit_s - (time.perf_counter() - t0), params.time_limit_s / 20)
     raw = solve_ortools(scaled, left, params.seed, initial=first)
     plans = [_finish(problem, raw, cand, "ortools", t0), _finish(problem, first, cand, "pyvrp", t0)]
     best = max(plans, key=lambda p: p.score)  # ties keep OR-Tools, the paper's solver

@@ -1,17 +1,42 @@
 """The OR-Tools back end, as in the paper: one disjunction per cell (penalty = prize),
-a best-insertion first solution, then guided local search until the time limit.
+a first solution, then guided local search until the time limit.
 
 The time dimension (flight plus dwell, per drone speed) is capped by each battery; the
-arc cost is the scaled distance, which only breaks ties between equal prizes.
+arc cost is the scaled distance, which only breaks ties between equal prizes (see
+:mod:`skyquery.routing.solve` for the scaling).
 
-Guided local search escapes a local optimum by adding ``lambda * arc cost`` to each arc
-it penalises. With OR-Tools' default ``lambda = 0.1`` and arc costs that are tiny next to
-the prizes (they only break ties), those penalties never outweigh one prize step, so the
-search stalls at its first local optimum. The coefficient is therefore scaled to the
-problem: ``GLS_LAMBDA_REL`` times the mean prize weight over the mean arc cost, so a few
-penalties on an arc are worth about one prize. Measured at 1 s on 22 instances that
-the default missed (every third Tsiligirides and every fourth TOP miss): mean gap 9.7 %
-with the default, 6.2 / 5.7 / 2.8 / 2.8 % with 0.1 / 0.3 / 1 / 3 times the ratio.
+What it takes to reach the orienteering optima. Measured on the 18 instances that the
+plain set-up missed at 1.2 s in the previous full run (8 Tsiligirides, 10 Chao TOP),
+1.2 s each unless said otherwise, on a 2-core machine at load 6 to 9; the full runs are
+in ``bench/results/route.json`` (and ``route_before.json`` for the plain set-up):
+
+- *Ruin-and-recreate operators.* OR-Tools' cheapest-insertion LNS over close nodes and
+  over expensive chains (off by default) remove a few neighbouring visits and re-insert
+  the best of all cells, the move a full battery needs to trade prizes: optima reached
+  went from 0 to 7 of 18 (close nodes) and 6 (both families) at the old coefficient.
+- *The GLS coefficient.* Guided local search escapes a local optimum by adding
+  ``lambda * arc cost`` to each arc it penalises. With OR-Tools' default ``lambda = 0.1``
+  and arc costs that are tiny next to the prizes, those penalties never outweigh one prize
+  step and the search stalls at its first local optimum. The coefficient is therefore
+  scaled to the problem: ``GLS_LAMBDA_REL`` times the mean prize weight over the mean arc
+  cost. With both LNS families, 1 / 3 / 10 / 30 / 100 times the ratio reached
+  6 / 9 / 8 / 9 / 9 of the 18 (0.1 / 1 / 10 with close nodes only: 2 / 7 / 9); 10 is kept.
+- *The first solution.* Where the deterministic search ends depends most on where it
+  starts. With the above, path-cheapest-arc first reached 14 of 18 and best insertion
+  (the paper's) 8; at 0.4 s each, best insertion 3, path-cheapest-arc 9, savings 7,
+  all-unperformed 7, global-cheapest-arc 7, and each strategy found optima the others
+  missed (all-unperformed alone found p1.2.m and, at 1.5 s, p3.3.n). Small problems
+  therefore split the budget over ``STARTS`` and keep the best plan; large ones
+  (re-routing a city, where best insertion alone overruns the budget) use one start.
+- *A final insertion pass* (:func:`insert_remaining`): any unvisited cell that still fits
+  a route goes in at its cheapest position, in case the time limit stopped the search.
+
+Not helpful here: ``use_full_propagation`` (no change), ``use_cp = False`` (no
+solution at all), simulated annealing, tabu search and greedy descent (worse than GLS),
+resetting GLS penalties on a new best, the multi-armed-bandit operator order, and
+restarting GLS from the best plan with another coefficient. What remains is CPU: at
+load 11 to 13 on 2 cores each 1.6 s run gets a fraction of a core, and PyVRP still
+reaches more optima in the same wall time.
 
 Optionally the search starts from given routes (``initial``, e.g. PyVRP's), read with
 ``ReadAssignmentFromRoutes``; the ``"best"`` solver uses that.
@@ -25,24 +50,39 @@ import numpy as np
 from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 from ortools.util import optional_boolean_pb2
 
-from skyquery.routing.solve import ScaledProblem
+from skyquery.routing.solve import IntArray, ScaledProblem
 
 #: Best insertion costs about n^3 model evaluations: at 600 cells it does not finish in
-#: 3 s, so larger problems start from the cheapest-arc path instead.
-BEST_INSERTION_MAX_CELLS = 150
+#: 3 s, so larger problems use neither it nor a multi-start.
+MULTI_START_MAX_CELLS = 150
 
-#: Operators off by default in OR-Tools that swap a visited cell for a dropped one;
-#: without them a tight battery leaves the search few ways to trade prizes.
+#: First-solution strategies of the multi-start, each followed by guided local search
+#: for an equal share of the budget; the best plan is kept.
+STARTS: tuple[str, ...] = ("PATH_CHEAPEST_ARC", "ALL_UNPERFORMED", "SAVINGS")
+
+#: The single start of problems with more than ``MULTI_START_MAX_CELLS`` cells.
+LARGE_START = "PATH_CHEAPEST_ARC"
+
+#: Least budget per start: a tiny budget runs fewer starts (at least one), so that each
+#: still has time for its local search.
+MIN_START_S = 0.1
+
+#: Operators off by default in OR-Tools that swap a visited cell for a dropped one, or
+#: remove a few visits and re-insert the best cells; without them a tight battery leaves
+#: the search few ways to trade prizes.
 EXTRA_OPERATORS: tuple[str, ...] = (
     "use_extended_swap_active",
     "use_relocate_and_make_active",
     "use_exchange_and_make_active",
     "use_exchange_path_start_ends_and_make_active",
+    "use_global_cheapest_insertion_close_nodes_lns",
+    "use_local_cheapest_insertion_close_nodes_lns",
+    "use_global_cheapest_insertion_expensive_chain_lns",
+    "use_local_cheapest_insertion_expensive_chain_lns",
 )
 
-
 #: Guided local search coefficient relative to (mean prize weight / mean arc cost).
-GLS_LAMBDA_REL = 1.0
+GLS_LAMBDA_REL = 10.0
 
 
 def gls_lambda(sp: ScaledProblem) -> float:
@@ -60,11 +100,50 @@ def solve_ortools(
 ) -> list[list[int]]:
     """Solve a scaled problem; returns, per drone, the visited candidate cells in order.
 
+    Without ``initial``, a problem of at most ``MULTI_START_MAX_CELLS`` cells is solved
+    once per first-solution strategy in ``STARTS`` (an equal share of the budget each,
+    and no more starts than ``MIN_START_S`` allows) and the best plan is kept; a larger
+    one is solved once from ``LARGE_START``. With
+    ``initial`` (per drone, the candidate cells of a starting solution), one guided
+    local search runs from it. Either way :func:`insert_remaining` finishes the plan.
+
     ``seed`` is unused: OR-Tools' search is deterministic for a given time budget.
-    ``initial`` gives per drone the candidate cells of a starting solution.
     """
     del seed
     t0 = time.perf_counter()
+
+    def left_s() -> float:
+        # The budget covers the model builds too, so that solve() keeps its time limit.
+        return time_limit_s - (time.perf_counter() - t0)
+
+    if initial is not None and any(initial):
+        best = _search(sp, LARGE_START, left_s(), initial)
+    else:
+        starts = STARTS if sp.n_cells <= MULTI_START_MAX_CELLS else (LARGE_START,)
+        starts = starts[: max(1, min(len(starts), int(time_limit_s / MIN_START_S)))]
+        best = [[] for _ in range(sp.n_drones)]
+        for i, strategy in enumerate(starts):
+            routes = _search(sp, strategy, left_s() / (len(starts) - i), None)
+            if _value(sp, routes) > _value(sp, best):
+                best = routes
+    return insert_remaining(sp, best)
+
+
+def _value(sp: ScaledProblem, routes: list[list[int]]) -> tuple[int, int]:
+    """(prize weight, -arc cost) of a plan: larger is better."""
+    k = sp.n_drones
+    prize = sum(int(sp.prize[c]) for r in routes for c in r)
+    cost = 0
+    for v, r in enumerate(routes):
+        path = np.array([1 + v, *(1 + k + c for c in r), 0], dtype=np.int64)
+        cost += int(sp.cost[path[:-1], path[1:]].sum())
+    return prize, -cost
+
+
+def _search(
+    sp: ScaledProblem, strategy: str, limit_s: float, initial: list[list[int]] | None
+) -> list[list[int]]:
+    """One model, one first solution (or ``initial``), then guided local search."""
     k, n = sp.n_drones, sp.n_cells
     n_nodes = 1 + k + n
     manager = pywrapcp.RoutingIndexManager(n_nodes, k, list(range(1, k + 1)), [0] * k)
@@ -74,7 +153,7 @@ def solve_ortools(
     routing.SetArcCostEvaluatorOfAllVehicles(cost_cb)
 
     # Drones with the same speed share one time matrix.
-    registered: list[tuple[np.ndarray, int]] = []
+    registered: list[tuple[IntArray, int]] = []
     time_cbs = []
     for v in range(k):
         for mat, cb in registered:
@@ -102,21 +181,16 @@ def solve_ortools(
             )
 
     params = pywrapcp.DefaultRoutingSearchParameters()
-    fss = routing_enums_pb2.FirstSolutionStrategy
-    params.first_solution_strategy = (
-        fss.BEST_INSERTION if n <= BEST_INSERTION_MAX_CELLS else fss.PATH_CHEAPEST_ARC
-    )
+    params.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy, strategy)
     params.local_search_metaheuristic = (
         routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
     )
     params.guided_local_search_lambda_coefficient = gls_lambda(sp)
     for op in EXTRA_OPERATORS:
         setattr(params.local_search_operators, op, optional_boolean_pb2.BOOL_TRUE)
-    # The budget covers the model build too, so that solve() keeps its time limit.
-    left_s = time_limit_s - (time.perf_counter() - t0)
-    params.time_limit.FromMicroseconds(max(int(left_s * 1e6), 1000))
+    params.time_limit.FromMicroseconds(max(int(limit_s * 1e6), 1000))
     start = None
-    if initial is not None and any(initial):
+    if initial is not None:
         routing.CloseModelWithParameters(params)
         start = routing.ReadAssignmentFromRoutes(
             [[manager.NodeToIndex(1 + k + c) for c in r] for r in initial], True
@@ -136,3 +210,63 @@ def solve_ortools(
             index = solution.Value(routing.NextVar(index))
         routes.append(visits)
     return routes
+
+
+def insert_remaining(sp: ScaledProblem, routes: list[list[int]]) -> list[list[int]]:
+    """Insert unvisited cells that still fit a battery, each at its cheapest position.
+
+    Greedy: among the unvisited cells that fit some route (in the integer time of ``sp``),
+    the one with the largest prize goes in first, at the position and drone that add the
+    least time (ties: the lower drone); repeat until none fits. Routes are not reordered.
+
+    Parameters
+    ----------
+    sp : ScaledProblem
+        The integer problem.
+    routes : list of list of int
+        Per drone, the visited candidate cells in order.
+
+    Returns
+    -------
+    list of list of int
+        The routes with the inserted cells (new lists; ``routes`` is not changed).
+
+    Examples
+    --------
+    A drone with room for one more cell on its way gets it (see the tests for numbers).
+    """
+    k = sp.n_drones
+    out = [list(r) for r in routes]
+    free = np.ones(sp.n_cells, dtype=bool)
+    for r in out:
+        free[r] = False
+    while free.any():
+        best: tuple[int, int, int] | None = None  # (prize, -added time, -drone): max
+        where = (0, 0, 0)
+        cells = np.flatnonzero(free)
+        for v in range(k):
+            ok = cells[sp.allowed[v, cells]]
+            if ok.size == 0:
+                continue
+            path = np.array([1 + v, *(1 + k + c for c in out[v]), 0], dtype=np.int64)
+            T = sp.time[v]
+            duration = int(T[path[:-1], path[1:]].sum())
+            a, b, x = path[:-1], path[1:], 1 + k + ok
+            # delta[i, j]: extra time of inserting cell ok[i] between path[j] and path[j+1].
+            delta = T[np.ix_(x, b)] + T[np.ix_(a, x)].T - T[a, b][None, :]
+            pos = delta.argmin(axis=1)
+            dmin = delta[np.arange(len(ok)), pos]
+            fits = np.flatnonzero(duration + dmin <= sp.battery[v])
+            if fits.size == 0:
+                continue
+            # The largest prize first, then the least added time.
+            i = fits[np.lexsort((dmin[fits], -sp.prize[ok[fits]]))[0]]
+            key = (int(sp.prize[ok[i]]), -int(dmin[i]), -v)
+            if best is None or key > best:
+                best, where = key, (v, int(pos[i]), int(ok[i]))
+        if best is None:
+            break
+        v, pos, c = where
+        out[v].insert(pos, c)
+        free[c] = False
+    return out
