@@ -18,13 +18,22 @@ Scores (the matching rules; all one-to-one, maximum matchings):
   one stay, over at least 120 s (the program's ``duration > 120``) from first to last
   sighting. A thinned cell and a spot may match when the spot's polygon comes within one
   cell side of the cell's square. F1 from the maximum one-to-one matching.
-* **ped_road** sequences against the simulated jaywalks (crossings outside crosswalks) that
-  a drone saw (the walker is in ``objects.csv`` during the crossing): a sequence and a
-  jaywalk may match when the sequence's detections come from the walker (majority object
-  id), or pass within 3 m of the crossing line while it happened.
-* **hazards** sequences against the simulated cycle-lane stops that a drone saw for more
-  than 5 s (the program's ``duration > 5``): match when the majority object id is the
-  stopped car, or a detection lies within 3 m of the stop during it.
+* **ped_road** and **hazards** are scored per *sighting*, because the programs, as written,
+  report per sighting: ``ObjectTracking`` links detections within one flight's consecutive
+  frames and neither program has a ``Merge``, so an event that a drone sees on two passes
+  is two rows. A *sighting* is a maximal run of one flight's frames in which the event's
+  object is in view (in ``objects.csv``) during the event, gaps of at most 1 s bridged
+  (what a person labelling the video would mark as one instance, as the paper's
+  hand-labelled ground truth does). A sequence and a sighting may match when the sequence
+  comes from that flight, overlaps the run in time, and its detections come from the
+  event's object (majority object id) or pass within 3 m of the event during the run.
+  The per-event score (one truth row per event with a counted sighting; any sequence may
+  match its event) is reported beside it.
+* **ped_road** sightings count when the walker was in view on the carriageway (kerb to
+  kerb, not the 0.5 m stepped beyond each kerb) in at least 4 frames, the program's
+  ``length > 3``.
+* **hazards** sightings count when they last more than 5 s (the program's
+  ``duration > 5``).
 * **counts MAE**: for each row of ``counts`` (cell, observation time), the true number of
   cars parked (by ``parked_intervals.csv``) with their spot's centre in the cell at that
   time; mean absolute error over rows.
@@ -39,7 +48,7 @@ import argparse
 import csv
 import sys
 import time
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -285,6 +294,61 @@ def score_spots(spots: Matrix, spots_wkt: dict[int, str], true_ids: np.ndarray) 
     }  # fmt: skip
 
 
+@dataclass(frozen=True)
+class Sightings:
+    """The runs in which the drones saw the events: one row per (event, flight, run).
+
+    A run is a maximal stretch of one flight's frames in which the event's object is in
+    view (in ``objects.csv``) during the event, a gap of at most ``gap_s`` bridged.
+    """
+
+    event: np.ndarray  # index into the event table
+    flight: np.ndarray  # flight id
+    t0: FloatArray  # first sighting of the run
+    t1: FloatArray  # last sighting
+    n: np.ndarray  # sightings in the run
+    n_on: np.ndarray  # of those, sightings where the ``on`` test held
+
+    def __len__(self) -> int:
+        return len(self.event)
+
+
+def sighting_runs(
+    truth: Detections,
+    ev_oid: np.ndarray,
+    t0: FloatArray,
+    t1: FloatArray,
+    gap_s: float = 1.0,
+    on: Callable[[np.ndarray, FloatArray, FloatArray], np.ndarray] | None = None,
+) -> Sightings:
+    """The sighting runs of events ``(object id, t0, t1)`` (object ids unique per event).
+
+    ``on(event, x_m, y_m)`` marks the sightings that count towards ``n_on``.
+    """
+    tid = truth.extra["object_id"]
+    order = np.argsort(ev_oid, kind="stable")
+    pos = np.clip(np.searchsorted(ev_oid[order], tid), 0, max(len(ev_oid) - 1, 0))
+    ev = order[pos] if len(ev_oid) else np.zeros(len(tid), np.int64)
+    ok = len(ev_oid) > 0
+    keep = (ev_oid[ev] == tid) & (truth.t >= t0[ev]) & (truth.t <= t1[ev]) if ok else (
+        np.zeros(len(tid), bool))  # fmt: skip
+    ev, t = ev[keep], truth.t[keep]
+    _, fcode = np.unique(truth.flight_id[keep].astype(str), return_inverse=True)
+    hit = on(ev, truth.x_m[keep], truth.y_m[keep]) if on is not None else np.ones(len(ev), bool)
+    o = np.lexsort((t, fcode, ev))
+    ev, fcode, t, hit, fl = ev[o], fcode[o], t[o], hit[o], truth.flight_id[keep][o]
+    if len(ev) == 0:
+        e = np.zeros(0, np.int64)
+        return Sightings(e, np.zeros(0, object), np.zeros(0), np.zeros(0), e, e)
+    new = np.ones(len(ev), bool)
+    new[1:] = (ev[1:] != ev[:-1]) | (fcode[1:] != fcode[:-1]) | (np.diff(t) > gap_s)
+    st = np.flatnonzero(new)
+    en = np.append(st[1:], len(ev)) - 1
+    n = np.diff(np.append(st, len(ev)))
+    n_on = np.add.reduceat(hit.astype(np.int64), st)
+    return Sightings(ev[st], fl[st], t[st], t[en], n, n_on)
+
+
 def score_events(
     seqs: Sequences,
     ev_oid: np.ndarray,
@@ -292,19 +356,30 @@ def score_events(
     t0: np.ndarray,
     t1: np.ndarray,
     radius_m: float = 3.0,
+    flight: np.ndarray | None = None,
 ) -> dict[str, float]:
-    """One-to-one F1 of sequences against events: same object, or near in space and time."""
+    """One-to-one F1 of sequences against events: same object, or near in space and time.
+
+    With ``flight`` (one per event), the "events" are sightings: a sequence must also come
+    from that flight and overlap ``[t0, t1]`` in time.
+    """
     maj = majority_object(seqs)
     d = seqs.detections
     mem = seqs.members
     srow = seqs.sequence_of_member
     pts = shapely.points(d.x_m[mem], d.y_m[mem])
+    first = mem[seqs.offsets[:-1]] if len(seqs) else np.zeros(0, np.int64)
+    s_flight = d.flight_id[first]
+    s_t0, s_t1 = seqs.start_t, seqs.end_t
     rows, cols = [], []
     for k in range(len(ev_oid)):  # one step per event
-        same = np.flatnonzero(maj == ev_oid[k])
+        same_obj = maj == ev_oid[k]
         inside = (d.t[mem] >= t0[k]) & (d.t[mem] <= t1[k])
+        if flight is not None:
+            same_obj &= (s_flight == flight[k]) & (s_t0 <= t1[k]) & (s_t1 >= t0[k])
+            inside &= d.flight_id[mem] == flight[k]
         close = inside & shapely.dwithin(pts, near[k], radius_m)
-        cand = np.union1d(same, srow[close])
+        cand = np.union1d(np.flatnonzero(same_obj), srow[close])
         rows.extend(cand.tolist())
         cols.extend([k] * len(cand))
     match = max_matching(np.asarray(rows, np.int64), np.asarray(cols, np.int64), len(seqs),
@@ -321,6 +396,34 @@ def score_events(
     return {"predicted": len(seqs), "events": len(ev_oid), "tp": tp, "precision": p,
             "recall": r, "f1": f, "lenient_precision": pl, "lenient_recall": rl,
             "lenient_f1": 2 * pl * rl / (pl + rl) if pl + rl else 0.0}  # fmt: skip
+
+
+def score_both(
+    seqs: Sequences,
+    runs: Sightings,
+    counted: np.ndarray,
+    ev_oid: np.ndarray,
+    near: list[shapely.Geometry],
+    t0: FloatArray,
+    t1: FloatArray,
+) -> tuple[dict[str, float], dict[str, float]]:
+    """The per-sighting score (the target) and the per-event score of ``seqs``.
+
+    Per sighting, the truth is each counted run; per event, each event with a counted run.
+    """
+    r = np.flatnonzero(counted)
+    e = runs.event[r]
+    per_sighting = score_events(
+        seqs, ev_oid[e], [near[k] for k in e], runs.t0[r], runs.t1[r], flight=runs.flight[r]
+    )
+    ev = np.unique(e)
+    per_event = score_events(seqs, ev_oid[ev], [near[k] for k in ev], t0[ev], t1[ev])
+    return per_sighting, per_event
+
+
+def _prf(d: dict[str, float]) -> str:
+    """``P / R / F1`` of a score, to 3 places."""
+    return f"{d['precision']:.3f} / {d['recall']:.3f} / {d['f1']:.3f}"
 
 
 def true_counts(
@@ -363,26 +466,34 @@ def main() -> None:
     assert isinstance(spots, Matrix)
     sc = score_spots(spots, wkt, spot_ids)
 
-    jspan = seen_spans(truth, jw["object_id"].astype(np.int64), jw["t_start"], jw["t_end"])
-    jseen = jspan >= 3.0 / s.fps
+    # ped_road: a sighting counts when the walker was in view on the traffic lanes (not the
+    # cycle or parking lanes, nor the kerb margin) in at least 4 frames, the program's
+    # ``length > 3``.
+    roads = world.plan.roads
+    j_oid = jw["object_id"].astype(np.int64)
+    rid = jw["road_id"].astype(np.int64)
+    r_ns = np.asarray([roads[k].axis == "ns" for k in rid], bool)
+    r_c = np.asarray([roads[k].center_m for k in rid])
+    r_half = np.asarray([roads[k].half_carriageway_m for k in rid])
+
+    def on_lanes(ev: np.ndarray, x: FloatArray, y: FloatArray) -> np.ndarray:
+        return np.abs(np.where(r_ns[ev], x, y) - r_c[ev]) < r_half[ev]
+
+    j_runs = sighting_runs(truth, j_oid, jw["t_start"], jw["t_end"], on=on_lanes)
     lines = [shapely.LineString([(a, b), (c, d)]) for a, b, c, d in
              zip(jw["x0_m"], jw["y0_m"], jw["x1_m"], jw["y1_m"], strict=True)]  # fmt: skip
     ped_road = frames["ped_road"]
     assert isinstance(ped_road, Sequences)
-    sj = score_events(
-        ped_road, jw["object_id"][jseen].astype(np.int64),
-        [g for g, k in zip(lines, jseen, strict=True) if k], jw["t_start"][jseen],
-        jw["t_end"][jseen],
-    )  # fmt: skip
-    cspan = seen_spans(truth, cs["object_id"].astype(np.int64), cs["t_start"], cs["t_end"])
-    cseen = cspan > 5.0
+    sj, sj_ev = score_both(ped_road, j_runs, j_runs.n_on >= 4, j_oid, lines, jw["t_start"],
+                           jw["t_end"])  # fmt: skip
+    # hazards: a sighting counts when it lasted more than 5 s (the program's duration > 5).
+    c_oid = cs["object_id"].astype(np.int64)
+    c_runs = sighting_runs(truth, c_oid, cs["t_start"], cs["t_end"])
     hazards = frames["hazards"]
     assert isinstance(hazards, Sequences)
-    sh = score_events(
-        hazards, cs["object_id"][cseen].astype(np.int64),
-        list(shapely.points(cs["x_m"][cseen], cs["y_m"][cseen])), cs["t_start"][cseen],
-        cs["t_end"][cseen],
-    )  # fmt: skip
+    sh, sh_ev = score_both(hazards, c_runs, c_runs.t1 - c_runs.t0 > 5.0, c_oid,
+                           list(shapely.points(cs["x_m"], cs["y_m"])), cs["t_start"],
+                           cs["t_end"])  # fmt: skip
 
     # Counts: the forecast ``counts`` at the last frame time, and each ``raw`` observation.
     centre = np.zeros((int(sp["spot_id"].max()) + 1, 2))
@@ -403,8 +514,8 @@ def main() -> None:
 
     targets = [
         target("spots F1 (one-to-one)", sc["f1"], 0.9, "", ">="),
-        target("ped_road F1", sj["f1"], 0.8, "", ">="),
-        target("hazards F1", sh["f1"], 0.9, "", ">="),
+        target("ped_road F1 (per sighting)", sj["f1"], 0.8, "", ">="),
+        target("hazards F1 (per sighting)", sh["f1"], 0.9, "", ">="),
     ]
     rows = [
         ("simulated hours x drones", f"{s.hours:g} x {s.n_drones}"),
@@ -415,13 +526,20 @@ def main() -> None:
         ("spots P / R / F1", f"{sc['precision']:.3f} / {sc['recall']:.3f} / {sc['f1']:.3f}"),
         ("spots lenient P / R / F1",
          f"{sc['lenient_precision']:.3f} / {sc['lenient_recall']:.3f} / {sc['lenient_f1']:.3f}"),
-        ("ped_road: seqs / seen jaywalks / matched",
-         f"{sj['predicted']} / {sj['events']} (of {len(jw['object_id'])}) / {sj['tp']}"),
-        ("ped_road P / R / F1", f"{sj['precision']:.3f} / {sj['recall']:.3f} / {sj['f1']:.3f}"),
-        ("hazards: seqs / seen stops / matched",
-         f"{sh['predicted']} / {sh['events']} (of {len(cs['object_id'])}) / {sh['tp']}"),
-        ("hazards P / R / F1", f"{sh['precision']:.3f} / {sh['recall']:.3f} / {sh['f1']:.3f}"),
-        ("lenient F1 ped_road / hazards", f"{sj['lenient_f1']:.3f} / {sh['lenient_f1']:.3f}"),
+        ("ped_road: seqs / sightings / matched",
+         f"{sj['predicted']} / {sj['events']} (of {len(jw['object_id'])} jaywalks) / {sj['tp']}"),
+        ("ped_road P / R / F1 (per sighting)",
+         f"{sj['precision']:.3f} / {sj['recall']:.3f} / {sj['f1']:.3f}"),
+        ("ped_road per event: events / P / R / F1",
+         f"{sj_ev['events']} / {_prf(sj_ev)}"),
+        ("hazards: seqs / sightings / matched",
+         f"{sh['predicted']} / {sh['events']} (of {len(cs['object_id'])} stops) / {sh['tp']}"),
+        ("hazards P / R / F1 (per sighting)",
+         f"{sh['precision']:.3f} / {sh['recall']:.3f} / {sh['f1']:.3f}"),
+        ("hazards per event: events / P / R / F1",
+         f"{sh_ev['events']} / {_prf(sh_ev)}"),
+        ("per-event lenient F1 ped_road / hazards",
+         f"{sj_ev['lenient_f1']:.3f} / {sh_ev['lenient_f1']:.3f}"),
         ("counts MAE at the end (seen cells)", f"{mae_counts:.3f} over {int(cm.sum())} cells"),
         ("raw MAE per observation (all / occupied)", f"{mae_raw:.3f} / {mae_raw_occ:.3f}"),
     ]  # fmt: skip
@@ -453,6 +571,7 @@ def main() -> None:
     out = write_results(
         "apps", quick=args.quick, targets=targets, setup=s.__dict__,
         spots={k: v for k, v in sc.items() if k not in drop}, ped_road=sj, hazards=sh,
+        ped_road_per_event=sj_ev, hazards_per_event=sh_ev,
         counts_mae=mae_counts, raw_mae=mae_raw, raw_mae_occupied=mae_raw_occ,
         simulate_s=sim_s, engine_s=run_s, flights=len(dirs),
     )  # fmt: skip

@@ -81,3 +81,35 @@ def test_agents_params_reject_bad_values() -> None:
     """A jaywalk fraction above 1 is refused."""
     with pytest.raises(ParamError, match="jaywalk_fraction must be in"):
         AgentsParams(jaywalk_fraction=1.5)
+
+
+def test_parked_cars_stay_inside_their_stalls_and_out_of_cycle_lanes(agents: Agents) -> None:
+    """Every parked car lies inside its own stall (to 0.01 m²), so none stands in a cycle lane."""
+    pk = agents.parked
+    for t in (T0 + 600.0, T0 + 3600.0):
+        s = agents.states(t)
+        k = np.searchsorted(pk.object_id, s.object_id)
+        k = np.minimum(k, len(pk.object_id) - 1)
+        parked = pk.object_id[k] == s.object_id
+        cars = shapely.polygons(s.corners_m()[parked])
+        stalls = np.asarray(agents.plan.spots, dtype=object)[pk.spot_id[k[parked]]]
+        assert int(parked.sum()) > 500
+        assert float(shapely.area(shapely.difference(cars, stalls)).max()) < 0.01
+        lanes = shapely.union_all(agents.plan.cycle_lanes)
+        assert float(shapely.area(shapely.intersection(cars, lanes)).max()) < 1e-9
+
+
+def test_every_lane_carries_traffic() -> None:
+    """30 cars on the 28 lanes of the seed-7 city: every lane gets one car, two get a second."""
+    w = World(WorldParams(seed=7, size_m=(500.0, 500.0)))
+    a = Agents(w.plan, AgentsParams(seed=1), T0, 600.0)
+    lanes = [(r.id, d, k) for r in w.plan.roads for d in (-1, 1) for k in range(r.lanes_per_dir)]
+    assert len(lanes) == 28
+    road = {(r.axis == "ns", r.center_m): r.id for r in w.plan.roads}
+    # A car's lane from its centre-line offset: -dir * (lane + 0.5) * 3.5 m.
+    key = [
+        (road[(bool(ns), float(c))], int(-np.sign(off)), int(abs(off) // 3.5))
+        for ns, c, off in zip(a._mv_ns, a._mv_c, a._mv_off, strict=True)
+    ]
+    counts = [key.count(k) for k in lanes]
+    assert sorted(counts) == [1] * 26 + [2] * 2

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+from shapely.geometry import Polygon
 
 from skyquery.errors import ParamError
 from skyquery.sim.layout import CityPlan, Road
@@ -248,9 +249,17 @@ class Agents:
         self._parked_rgb = _car_colours(rng, n)
         sp = np.asarray([g.centroid.coords[0] for g in pl.spots]).reshape(-1, 2)
         self._spot_xy = sp
-        self._spot_heading = np.asarray(pl.spot_heading_rad, dtype=np.float64)
-        # A parked car is never perfectly centred or aligned.
-        self._parked_jitter = rng.normal(0.0, [0.15, 0.1, 0.03], size=(n, 3))
+        self._spot_heading = np.asarray(pl.spot_heading_rad, dtype=np.float64).reshape(-1)
+        # A parked car is never perfectly centred or aligned, but it stays inside its stall:
+        # a kerbside stall leaves a car 0.25-0.33 m each side, which an unclipped 0.15 m
+        # draw often exceeds, and a car that far out stands in the cycle lane beside it, a
+        # hazard that the ground truth would not list.
+        jitter = rng.normal(0.0, [0.15, 0.1, 0.03], size=(n, 3))
+        sid = self.parked.spot_id
+        ext = _stall_extents(pl.spots, self._spot_heading)
+        self._parked_jitter = _inside_stall(
+            jitter, self._spot_heading[sid], ext[sid], self._parked_size[0], self._parked_size[1]
+        )
 
     # ----- moving cars --------------------------------------------------------------------
     def _movers(self, rng: np.random.Generator) -> None:
@@ -260,10 +269,26 @@ class Agents:
         n = self.params.n_moving_cars if roads else 0
         x0, y0, x1, y1 = pl.bounds_m
         self._mv_id = self._ids(n)
-        r_idx = rng.integers(len(roads), size=n) if roads else np.zeros(n, dtype=np.int64)
-        self._mv_dir = rng.choice([-1.0, 1.0], size=n)
-        lanes = np.array([roads[i].lanes_per_dir for i in r_idx]) if n else np.zeros(0)
-        lane = np.floor(rng.uniform(0, 1, n) * lanes)
+        r_draw = rng.integers(len(roads), size=n) if roads else np.zeros(n, dtype=np.int64)
+        d_draw = rng.choice([-1.0, 1.0], size=n)
+        u_draw = rng.uniform(0, 1, n)
+        # Every lane of every street carries traffic: the cars are dealt out to the lanes in
+        # turn (a lane gets n // lanes or one more), in an order set by the draws above. A
+        # free draw per car leaves many lanes without a car for the whole window (11 of 28
+        # in the city of seed 7 with 30 cars), and a program that learns the roads from
+        # car tracks never sees those lanes.
+        slots = [
+            (ri, dr, ln)
+            for ri, r in enumerate(roads)
+            for dr in (1.0, -1.0)
+            for ln in range(r.lanes_per_dir)
+        ]
+        rank = np.empty(n, dtype=np.int64)
+        rank[np.lexsort((u_draw, d_draw, r_draw))] = np.arange(n)
+        slot = np.asarray(slots, dtype=np.float64).reshape(-1, 3)[rank % max(len(slots), 1)]
+        r_idx = slot[:, 0].astype(np.int64) if n else np.zeros(0, dtype=np.int64)
+        self._mv_dir = slot[:, 1] if n else np.zeros(0)
+        lane = slot[:, 2] if n else np.zeros(0)
         # Drive on the right: the lane centre is to the right of the centre line.
         self._mv_off = -self._mv_dir * (lane + 0.5) * 3.5
         self._mv_ns = np.array([roads[i].axis == "ns" for i in r_idx], dtype=bool)
@@ -454,6 +479,45 @@ class Agents:
                 )
             )
         return ObjectStates.concat(parts)
+
+
+def _stall_extents(stalls: list[Polygon], heading_rad: FloatArray) -> FloatArray:
+    """``(n, 2)``: each stall's extent along its heading and across it, metres."""
+    ext = np.zeros((len(stalls), 2))
+    for k, g in enumerate(stalls):  # one step per stall, at setup only
+        xy = np.asarray(g.exterior.coords)
+        c, s = math.cos(heading_rad[k]), math.sin(heading_rad[k])
+        ext[k] = np.ptp(xy[:, 0] * c + xy[:, 1] * s), np.ptp(-xy[:, 0] * s + xy[:, 1] * c)
+    return ext
+
+
+def _inside_stall(
+    jitter: FloatArray,
+    heading_rad: FloatArray,
+    extent_m: FloatArray,
+    length_m: FloatArray,
+    width_m: FloatArray,
+) -> FloatArray:
+    """``(n, 3)`` jitter ``(dx, dy, dheading)`` with the shift clipped to keep cars in stalls.
+
+    The shift is taken into the stall's frame (along its heading, and across), each part
+    clipped to the slack between the stall's extent on that axis (``extent_m``, from
+    :func:`_stall_extents`) and the turned car's extent on it, and turned back. A car that
+    does not fit its stall on an axis keeps no shift on that axis.
+    """
+    out = np.array(jitter, dtype=np.float64, copy=True)
+    if len(out) == 0:
+        return out
+    c, s = np.cos(heading_rad), np.sin(heading_rad)
+    # The turned car's extents on the stall's axes (its heading jitter is out[:, 2]).
+    tc, ts = np.abs(np.cos(out[:, 2])), np.abs(np.sin(out[:, 2]))
+    slack_along = np.maximum(extent_m[:, 0] - (length_m * tc + width_m * ts), 0.0) / 2
+    slack_across = np.maximum(extent_m[:, 1] - (width_m * tc + length_m * ts), 0.0) / 2
+    a = np.clip(out[:, 0] * c + out[:, 1] * s, -slack_along, slack_along)
+    b = np.clip(-out[:, 0] * s + out[:, 1] * c, -slack_across, slack_across)
+    out[:, 0] = a * c - b * s
+    out[:, 1] = a * s + b * c
+    return out
 
 
 def _peds(
