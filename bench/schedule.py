@@ -13,7 +13,11 @@ Targets: the ratio per objective >= 1.7 (the issue's goal) and >= 3 (its aim); n
 over the battery; a simulated week of the largest fleet (one simulation) in minutes.
 
 Usage: ``python bench/schedule.py [--quick]``. ``--quick`` simulates 1, 2 and 4 drones for
-a day and a half (half a day of warm-up); the full run simulates 1..6 drones for ``--weeks``.
+a day and a half (half a day of warm-up); the full run simulates ``--drones`` (1, 2, 3, 4, 6)
+for ``--weeks``. ``--deal`` picks how the parking city deals lots to cells (``clustered``,
+the default, or the earlier ``bands``), ``--pooling`` and ``--bins`` SimpleGaussian's
+pooling and time-of-day bins (``fallback`` and 24 are the engine's defaults), and
+``--rate-power`` ForecastRates' prize scaling (default 1/3).
 Writes bench/results/schedule.json and schedule.png.
 """
 
@@ -39,7 +43,8 @@ from skyquery.pipeline.schedule import (
     run_experiment,
     simulate,
 )
-from skyquery.pipeline.schedule.cities import load_city
+from skyquery.pipeline.schedule.cities import forecast_params, load_city
+from skyquery.pipeline.schedule.program import RATE_POWER
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "parking" / "germany_2021"
@@ -54,15 +59,28 @@ def main() -> None:
     ap.add_argument("--data", type=Path, default=DATA, help="the parking data folder")
     ap.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--drones", default="1,2,3,4,6", help="fleet sizes of the full run")
+    ap.add_argument("--deal", default="clustered", help="clustered or bands (parking city)")
+    ap.add_argument("--pooling", default="shrink", help="shrink or fallback (SimpleGaussian)")
+    ap.add_argument("--bins", type=int, default=6, help="SimpleGaussian's bins per day")
+    ap.add_argument("--rate-power", type=float, default=RATE_POWER, help="ForecastRates' power")
     args = ap.parse_args()
 
     if args.quick:
         drones, days, warmup_days = (1, 2, 4), 1.5, 0.5
     else:
-        drones, days, warmup_days = (1, 2, 3, 4, 5, 6), 7.0 * args.weeks, args.warmup_days
+        drones = tuple(int(k) for k in args.drones.split(","))
+        days, warmup_days = 7.0 * args.weeks, args.warmup_days
     data = args.data if args.data.is_dir() else None
-    truth = load_city(args.city, data_dir=data, days=days, seed=args.seed)
-    sim = ScheduleParams(duration_s=days * 86400.0, warmup_s=warmup_days * 86400.0, seed=args.seed)
+    truth = load_city(args.city, data_dir=data, days=days, seed=args.seed, deal=args.deal)
+    model = forecast_params(truth, pooling=args.pooling, bins_per_day=args.bins)
+    sim = ScheduleParams(
+        duration_s=days * 86400.0,
+        warmup_s=warmup_days * 86400.0,
+        seed=args.seed,
+        model_params=model,
+        rate_power=args.rate_power,
+    )
     params = ExperimentParams(drones=drones, sim=sim, workers=args.workers)
 
     t0 = time.perf_counter()
@@ -82,6 +100,7 @@ def main() -> None:
         ScheduleParams(
             n_drones=max(drones), rates="ForecastRates", estimates=("forecast",),
             objectives=("counts",), duration_s=86400.0, warmup_s=0.0, seed=args.seed,
+            model_params=model, rate_power=args.rate_power,
         ),
     )  # fmt: skip
     week_s = (time.perf_counter() - t1) * 7
@@ -96,6 +115,16 @@ def main() -> None:
         for obj, errs in per.items():
             table.add_row(pol, obj, *(f"{e:.3f}" for e in errs))
     console.print(table)
+    bands = Table(title="Visits per parking cell, by predictability band (0: most predictable)")
+    bands.add_column("run")
+    bands.add_column("fleet busy", justify="right")
+    bands.add_column("visits per cell by band", justify="right")
+    for key, f in sorted(result.flights.items()):
+        per = f.get("visits_per_band")
+        bands.add_row(
+            key, f"{f['fly_fraction']:.2f}", " / ".join(f"{v:.1f}" for v in per) if per else "-"
+        )
+    console.print(bands)
 
     targets = []
     ratios = {}
@@ -120,6 +149,10 @@ def main() -> None:
         quick=args.quick,
         targets=targets,
         city=result.label,
+        deal=args.deal,
+        rate_power=args.rate_power,
+        model={"pooling": model.pooling, "bins_per_day": model.bins_per_day, "tz": model.tz},
+        load_average=os.getloadavg(),
         days=days,
         warmup_days=warmup_days,
         wall_s=wall_s,

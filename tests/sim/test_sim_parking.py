@@ -203,3 +203,61 @@ def test_real_city_is_the_papers_size(germany: OccupancySeries) -> None:
     assert len(city.parking_cells) == 288
     assert city.capacity.sum() == lots.capacity.sum()
     assert len(np.unique(city.lot_cell)) == 288
+
+
+def _lots(n: int, seed: int = 0) -> OccupancySeries:
+    """``n`` lots of capacity 10 * (index + 1), a week at 15 min, noise growing with index."""
+    rng = np.random.default_rng(seed)
+    T = 96 * 7
+    cap = 10 * (np.arange(n) + 1)
+    occ = cap[:, None] * (0.5 + 0.4 * np.sin(np.arange(T) * 2 * np.pi / 96))[None, :]
+    occ = occ + rng.normal(0, 1, (n, T)) * np.arange(n)[:, None]
+    return OccupancySeries(
+        np.array([f"p{i:02d}" for i in range(n)]),
+        cap,
+        np.ones(n, bool),
+        _ts("2021-03-01T00:00:00"),
+        900.0,
+        np.clip(occ, 0, cap[:, None]).astype(np.float32),
+    )
+
+
+def test_clustered_deal_puts_the_fullest_cells_downtown() -> None:
+    """Clustered: 1-4 lots per cell, every lot dealt once, lot count falling with distance."""
+    series = _lots(30)
+    city = ParkingCity.from_series(series, ParkingCityParams(side_cells=8, deal="clustered"))
+    cells = city.parking_cells
+    lots = np.bincount(city.lot_cell, minlength=city.grid.n_cells)
+    assert lots.sum() == 30 and set(lots[cells].tolist()) <= {1, 2, 3, 4}
+    assert (lots[cells] >= 1).all() and lots[lots > 0].size == len(cells)
+    # Capacities are the sums of the cells' lots.
+    np.testing.assert_array_equal(city.capacity, np.bincount(city.lot_cell, series.capacity, 64))
+    # The parking cells are the nearest the depot, and a fuller cell is never farther out.
+    r = np.hypot(*city.grid.id_centre_m(np.arange(64)))
+    assert r[cells].max() <= r[lots == 0].min()
+    by_r = cells[np.argsort(r[cells], kind="stable")]
+    rises = np.diff(lots[by_r]) > 0  # more lots farther out: only between equal distances
+    assert np.all(np.diff(r[by_r])[rises] == 0)
+    assert sorted(np.unique(city.band[cells]).tolist()) == [0, 1, 2, 3]
+
+
+def test_clustered_deal_sizes_follow_the_measured_distribution() -> None:
+    """600 lots: about 69 % single-lot cells, as in the measured 39 of 57, mean 1.47 lots."""
+    from skyquery.sim.parking_city import LOTS_PER_CELL
+
+    assert sum(k * v for k, v in LOTS_PER_CELL.items()) == 84  # the 84 geolocated lots
+    assert sum(LOTS_PER_CELL.values()) == 57  # in 57 occupied 512 m cells
+    series = _lots(600)
+    p = ParkingCityParams(side_cells=24, deal="clustered", seed=2)
+    city = ParkingCity.from_series(series, p)
+    lots = np.bincount(city.lot_cell)[city.parking_cells]
+    assert 0.62 <= (lots == 1).mean() <= 0.76
+    assert 600 / 1.62 <= len(city.parking_cells) <= 600 / 1.32
+
+
+def test_clustered_deal_needs_room_and_a_known_name() -> None:
+    """More lots than cells can hold, or an unknown deal, is an error saying so."""
+    with pytest.raises(ParamError, match="expected the 30 lots to fit in 4 cells, they need"):
+        ParkingCity.from_series(_lots(30), ParkingCityParams(side_cells=2, deal="clustered"))
+    with pytest.raises(ParamError, match=r"deal must be one of \['bands', 'clustered'\], got 'x'"):
+        ParkingCityParams(deal="x")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -59,6 +60,16 @@ def register(app: typer.Typer) -> None:
             0.05, "--time-limit", help="Routing search budget per take-off, seconds."
         ),
         seed: int = typer.Option(0, "--seed", help="Seed of the city and the routing."),
+        deal: str = typer.Option(
+            "clustered", "--deal", help="How lots go to cells: clustered or bands."
+        ),
+        pooling: str = typer.Option(
+            "shrink", "--pooling", help="SimpleGaussian's pooling: shrink or fallback."
+        ),
+        bins: int = typer.Option(6, "--bins", help="SimpleGaussian's time-of-day bins per day."),
+        rate_power: float = typer.Option(
+            1.0 / 3.0, "--rate-power", help="ForecastRates' rate is variance/h to this power."
+        ),
     ) -> None:
         """Simulate 1-6 drones monitoring parking under each scheduling policy.
 
@@ -73,6 +84,8 @@ def register(app: typer.Typer) -> None:
           skyquery schedule-sim --drones 1..6 --weeks 1 --out schedule-out
 
           skyquery schedule-sim --drones 1,2,4 --weeks 0.5 --policy ForecastRates --policy TTLRates
+
+          skyquery schedule-sim --drones 1,2 --weeks 1 --deal bands --pooling fallback --bins 24
         """
         from rich.console import Console
         from rich.table import Table
@@ -85,7 +98,7 @@ def register(app: typer.Typer) -> None:
             plot,
             run_experiment,
         )
-        from skyquery.pipeline.schedule.cities import load_city
+        from skyquery.pipeline.schedule.cities import forecast_params, load_city
 
         fleets = parse_drones(drones)
         canon = {p.lower(): p for p in POLICIES}
@@ -97,7 +110,7 @@ def register(app: typer.Typer) -> None:
                 chosen.append(canon[name.strip().lower()])
         if not (weeks > 0):
             raise ParamError(f"--weeks expects a number > 0, got {weeks!r}")
-        truth = load_city(city, data_dir=data, days=7.0 * weeks, seed=seed)
+        truth = load_city(city, data_dir=data, days=7.0 * weeks, seed=seed, deal=deal)
         params = ExperimentParams(
             drones=fleets,
             policies=tuple(dict.fromkeys(chosen)) or POLICIES,
@@ -107,6 +120,8 @@ def register(app: typer.Typer) -> None:
                 warmup_s=warmup_days * 86400.0,
                 time_limit_s=time_limit,
                 seed=seed,
+                model_params=forecast_params(truth, pooling=pooling, bins_per_day=bins),
+                rate_power=rate_power,
             ),
         )
         with progress_bar() as bar:
@@ -119,7 +134,9 @@ def register(app: typer.Typer) -> None:
 
             result = run_experiment(truth, params, tick)
         out.mkdir(parents=True, exist_ok=True)
-        doc = {"weeks": weeks, "seed": seed, **result.to_dict()}
+        doc: dict[str, Any] = {"weeks": weeks, "seed": seed, "deal": deal}
+        doc.update(pooling=pooling, bins=bins, rate_power=rate_power)
+        doc.update(result.to_dict())
         (out / "schedule.json").write_text(json.dumps(doc, indent=2) + "\n")
         plot(result, out / "schedule.png")
 

@@ -27,6 +27,13 @@ F32Array = npt.NDArray[np.float32]
 
 #: The three objectives of the paper's scheduling evaluation.
 OBJECTIVES: tuple[str, ...] = ("counts", "open", "total")
+#: How lots are dealt to cells (see :meth:`ParkingCity.from_series`).
+DEALS: tuple[str, ...] = ("bands", "clustered")
+#: Lots per occupied 512 m cell, measured on the data's own geolocated car parks: the 84
+#: lots of Braunschweig, Bremen, Aachen and Dresden with coordinates in ``meta-data.csv``
+#: fall into 57 occupied cells of a 512 m grid, 39 holding one lot, 11 two, 5 three and 2
+#: four (docs/scheduling.md, "The city").
+LOTS_PER_CELL: dict[int, int] = {1: 39, 2: 11, 3: 5, 4: 2}
 
 
 @dataclass(frozen=True)
@@ -45,6 +52,11 @@ class ParkingCityParams:
         Predictability bands (see :meth:`ParkingCity.from_series`), >= 1.
     seed : int
         Seed of the cell choice and the deal of lots to cells.
+    deal : {"bands", "clustered"}
+        ``bands``: every parking cell gets about the same number of lots of one band, and
+        every distance holds every band; ``clustered``: lots per cell follow the measured
+        :data:`LOTS_PER_CELL`, the fullest cells in the centre (``parking_fraction`` is
+        then what the lots need).
     """
 
     cell_m: float = 512.0
@@ -52,8 +64,11 @@ class ParkingCityParams:
     parking_fraction: float = 0.5
     bands: int = 4
     seed: int = 0
+    deal: str = "bands"
 
     def __post_init__(self) -> None:
+        if self.deal not in DEALS:
+            raise ParamError(f"deal must be one of {list(DEALS)}, got {self.deal!r}")
         if not (
             isinstance(self.cell_m, int | float) and math.isfinite(self.cell_m) and self.cell_m > 0
         ):
@@ -176,6 +191,18 @@ class ParkingCity:
         4. Each band's lots (in random order) are dealt round-robin to that band's
            cells; a cell's series is the sum of its lots' series.
 
+        With ``deal="clustered"`` instead (docs/scheduling.md, "The city"):
+
+        1. Cell sizes (lots per cell) are drawn (seeded) from :data:`LOTS_PER_CELL`, the
+           distribution measured on the data's geolocated car parks, until they hold
+           every lot; that fixes the number of parking cells.
+        2. The parking cells are the ones nearest the depot (ties at random), and the
+           largest sizes go to the nearest: parking concentrates downtown, and the outer
+           cells of the city hold one lot or none.
+        3. Lots are dealt to cells at random, whatever their band (a lot's place in a
+           city says nothing known about its predictability); ``band`` is then the band
+           of the cell's summed series.
+
         Unknown values of a lot (before its first reading) are filled with its mean at
         that local time of day and kind of day, rounded, so the truth is defined
         everywhere. Arrivals are the positive increments of each cell's count.
@@ -187,36 +214,19 @@ class ParkingCity:
         n_cells = grid.n_cells
         n_park = max(1, round(p.parking_fraction * n_cells))
         n_lots = len(series)
-        if n_lots < n_park:
+        if p.deal == "bands" and n_lots < n_park:
             raise ParamError(
                 f"expected at least {n_park} lots for {n_park} parking cells, got {n_lots}"
             )
-        if n_park < p.bands:
+        if p.deal == "bands" and n_park < p.bands:
             raise ParamError(f"expected at least bands={p.bands} parking cells, got {n_park}")
         rng = np.random.default_rng(p.seed)
-        cells = np.sort(rng.choice(n_cells, n_park, replace=False))
-        cx, cy = grid.id_centre_m(cells)
-        by_dist = cells[np.lexsort((cells, np.hypot(cx, cy)))]
-        cell_band = np.empty(n_park, dtype=np.int64)
-        for start in range(0, n_park, p.bands):  # one iteration per block of cells
-            block = min(p.bands, n_park - start)
-            cell_band[start : start + block] = rng.permutation(p.bands)[:block]
-
         score = series.residual_std()
         score = np.where(np.isfinite(score), score, np.inf)
-        rank = np.empty(n_lots, dtype=np.int64)
-        rank[np.lexsort((np.arange(n_lots), score))] = np.arange(n_lots)
-        lot_band = rank * p.bands // n_lots
-        lot_cell = np.empty(n_lots, dtype=np.int64)
-        for b in range(p.bands):
-            lots = rng.permutation(np.flatnonzero(lot_band == b))
-            band_cells = by_dist[cell_band == b]
-            if len(band_cells) == 0:
-                raise ParamError(
-                    f"expected every band to get a cell; band {b} got none of {n_park} cells"
-                )
-            lot_cell[lots] = band_cells[np.arange(len(lots)) % len(band_cells)]
-
+        if p.deal == "clustered":
+            lot_cell, by_dist, cell_band = _clustered(series, grid, p.bands, rng)
+        else:
+            lot_cell, by_dist, cell_band = _by_bands(score, grid, n_park, p.bands, rng)
         occ = _fill_unknown(series)
         counts = np.zeros((n_cells, series.n_times), dtype=np.float64)
         order = np.argsort(lot_cell, kind="stable")
@@ -247,3 +257,67 @@ def _fill_unknown(series: OccupancySeries) -> FloatArray:
     mean, group = series.profile()
     guess = np.rint(np.nan_to_num(mean[:, group].astype(np.float64), nan=0.0))
     return np.where(np.isfinite(occ), occ, guess)
+
+
+def _by_bands(
+    score: FloatArray, grid: Grid, n_park: int, bands: int, rng: np.random.Generator
+) -> tuple[IntArray, IntArray, IntArray]:
+    """The ``bands`` deal: ``(lot_cell, parking cells by distance, their bands)``."""
+    n_lots = len(score)
+    cells = np.sort(rng.choice(grid.n_cells, n_park, replace=False))
+    cx, cy = grid.id_centre_m(cells)
+    by_dist = cells[np.lexsort((cells, np.hypot(cx, cy)))]
+    cell_band = np.empty(n_park, dtype=np.int64)
+    for start in range(0, n_park, bands):  # one iteration per block of cells
+        block = min(bands, n_park - start)
+        cell_band[start : start + block] = rng.permutation(bands)[:block]
+    rank = np.empty(n_lots, dtype=np.int64)
+    rank[np.lexsort((np.arange(n_lots), score))] = np.arange(n_lots)
+    lot_band = rank * bands // n_lots
+    lot_cell = np.empty(n_lots, dtype=np.int64)
+    for b in range(bands):
+        lots = rng.permutation(np.flatnonzero(lot_band == b))
+        band_cells = by_dist[cell_band == b]
+        if len(band_cells) == 0:
+            raise ParamError(
+                f"expected every band to get a cell; band {b} got none of {n_park} cells"
+            )
+        lot_cell[lots] = band_cells[np.arange(len(lots)) % len(band_cells)]
+    return lot_cell, by_dist.astype(np.int64), cell_band
+
+
+def _clustered(
+    series: OccupancySeries, grid: Grid, bands: int, rng: np.random.Generator
+) -> tuple[IntArray, IntArray, IntArray]:
+    """The ``clustered`` deal: ``(lot_cell, parking cells by distance, their bands)``."""
+    n_lots = len(series)
+    sizes_tab = np.asarray(list(LOTS_PER_CELL), dtype=np.int64)
+    freq = np.asarray(list(LOTS_PER_CELL.values()), dtype=np.float64)
+    # Enough draws to hold every lot (each holds at least one), then cut at the lot count.
+    draws = rng.choice(sizes_tab, size=n_lots, p=freq / freq.sum())
+    n_park = int(np.searchsorted(np.cumsum(draws), n_lots) + 1)
+    sizes = draws[:n_park].copy()
+    sizes[-1] -= int(sizes.sum()) - n_lots
+    if n_park > grid.n_cells:
+        raise ParamError(
+            f"expected the {n_lots} lots to fit in {grid.n_cells} cells, they need {n_park}"
+        )
+    ids = np.arange(grid.n_cells)
+    cx, cy = grid.id_centre_m(ids)
+    by_dist = ids[np.lexsort((rng.random(grid.n_cells), np.hypot(cx, cy)))][:n_park]
+    sizes = np.sort(sizes)[::-1]  # the fullest cells nearest the centre
+    lot_cell = np.repeat(by_dist, sizes)[rng.permutation(n_lots)].astype(np.int64)
+    # A cell's band: the rank of its summed series' unpredictability.
+    occ = np.nan_to_num(series.occupancy.astype(np.float64))
+    order = np.argsort(lot_cell, kind="stable")
+    used, starts = np.unique(lot_cell[order], return_index=True)
+    summed = np.add.reduceat(occ[order], starts, axis=0)
+    cap = np.bincount(lot_cell, weights=series.capacity, minlength=grid.n_cells)[used]
+    step = max(1, round(3600.0 / series.step_s))
+    change = np.abs(np.diff(summed[:, ::step], axis=1)).mean(axis=1) / np.maximum(cap, 1.0)
+    rank = np.empty(len(used), dtype=np.int64)
+    rank[np.lexsort((used, change))] = np.arange(len(used))
+    band_of = np.full(grid.n_cells, -1, dtype=np.int64)
+    band_of[used] = rank * bands // len(used)
+    cell_band = band_of[by_dist]
+    return lot_cell, by_dist.astype(np.int64), cell_band

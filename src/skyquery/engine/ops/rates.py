@@ -117,6 +117,10 @@ class ForecastRates(Operator[ForecastRatesParams]):
     second is the predicted value now (the predictive mean), in every observed cell.
     Both are static matrices that describe the latest time of the data.
 
+    Code (not programs) may pass the model's own parameters, e.g.
+    ``ForecastRates(ForecastRatesParams("SimpleGaussian"), SimpleGaussianParams(bins_per_day=6,
+    pooling="shrink", tz="Europe/Berlin"))``; programs get the model's defaults.
+
     Example: ``rates, counts = ForecastRates(raw, SimpleGaussian)``.
     """
 
@@ -125,11 +129,18 @@ class ForecastRates(Operator[ForecastRatesParams]):
     params_type = ForecastRatesParams
     static_output = True
 
+    def __init__(self, params: ForecastRatesParams, model_params: Any = None) -> None:
+        super().__init__(params)
+        #: The model's ``*Params`` (None: its defaults). Kept out of ``ForecastRatesParams``
+        #: so that plans (and their golden text) show only what a program can set.
+        self.model_params = model_params
+
     def run(self, ctx: BatchContext, m: Matrix) -> tuple[Matrix, Matrix]:
         """(rates, predictions) on ``m``'s grid."""
         if m.static:
             raise ParamError("ForecastRates expects a time-varying matrix, got a static one")
-        model = model_class(self.params.model)()
+        cls = model_class(self.params.model)
+        model = cls() if self.model_params is None else cls(self.model_params)  # type: ignore[call-arg]
         if len(m) == 0 or not np.isfinite(ctx.now_t):
             cid = np.zeros(0, np.int64)
             var = mean = np.zeros(0)

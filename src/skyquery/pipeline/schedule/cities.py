@@ -6,6 +6,7 @@ import importlib
 from pathlib import Path
 from typing import Any
 
+from skyquery.engine.forecast import SimpleGaussianParams
 from skyquery.errors import NotFoundError, ParamError
 from skyquery.pipeline.schedule.truth import (
     GroundTruth,
@@ -18,6 +19,8 @@ from skyquery.pipeline.schedule.truth import (
 DEFAULT_DATA = Path(__file__).resolve().parents[4].parent / "shared/data/parking/germany_2021"
 #: City names :func:`load_city` accepts.
 CITIES: tuple[str, ...] = ("auto", "parking", "synthetic")
+#: The local time zone of each city's data (the synthetic city's profiles are in UTC).
+CITY_TZ: dict[str, str | None] = {"parking": "Europe/Berlin", "synthetic": None}
 
 
 def parking_available(data_dir: str | Path | None = None) -> bool:
@@ -29,7 +32,7 @@ def parking_available(data_dir: str | Path | None = None) -> bool:
     return Path(data_dir if data_dir is not None else DEFAULT_DATA).is_dir()
 
 
-def _parking_city(data_dir: str | Path | None, seed: int) -> Any:
+def _parking_city(data_dir: str | Path | None, seed: int, deal: str = "bands") -> Any:
     from skyquery.sim.parking import load_occupancy
     from skyquery.sim.parking_city import ParkingCity, ParkingCityParams
 
@@ -37,7 +40,7 @@ def _parking_city(data_dir: str | Path | None, seed: int) -> Any:
     if not root.is_dir():
         raise NotFoundError(f"expected the parking data folder at {root}, found nothing")
     series = load_occupancy(root)
-    return ParkingCity.from_series(series, ParkingCityParams(seed=seed))
+    return ParkingCity.from_series(series, ParkingCityParams(seed=seed, deal=deal))
 
 
 def load_city(
@@ -46,6 +49,7 @@ def load_city(
     data_dir: str | Path | None = None,
     days: float = 7.0,
     seed: int = 0,
+    deal: str = "bands",
 ) -> GroundTruth:
     """The ground truth of a run.
 
@@ -63,6 +67,9 @@ def load_city(
         Length of the synthetic city's series.
     seed : int
         Seed of the city (which lots go to which cells, or the synthetic series).
+    deal : {"bands", "clustered"}
+        How the parking city deals its lots to cells
+        (:class:`~skyquery.sim.parking_city.ParkingCityParams`).
     """
     if city not in CITIES:
         raise ParamError(f"city must be one of {list(CITIES)}, got {city!r}")
@@ -79,4 +86,17 @@ def load_city(
         )
     if data_dir is not None and not Path(data_dir).is_dir():
         raise NotFoundError(f"expected the parking data folder at {data_dir}, found nothing")
-    return from_parking_city(_parking_city(data_dir, seed))
+    return from_parking_city(_parking_city(data_dir, seed, deal))
+
+
+def forecast_params(
+    truth: GroundTruth, *, pooling: str = "shrink", bins_per_day: int = 6
+) -> SimpleGaussianParams:
+    """``SimpleGaussian``'s settings for a city: its local time zone, bins and pooling.
+
+    The defaults are the ones the scheduling experiment measured best (docs/scheduling.md):
+    four-hour bins of local time with empirical-Bayes shrinkage.
+    """
+    label = str(getattr(truth, "label", ""))
+    tz = CITY_TZ["parking"] if label.startswith("parking") else CITY_TZ["synthetic"]
+    return SimpleGaussianParams(bins_per_day=bins_per_day, pooling=pooling, tz=tz)

@@ -40,6 +40,7 @@ from skyquery.pipeline.schedule.sim import ScheduleParams, SimResult, simulate
 from skyquery.pipeline.schedule.truth import GroundTruth
 
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 
 #: The policies, in plotting order.
 POLICIES: tuple[str, ...] = ("ForecastRates", "TTLRates", "PredictOnly", "ConstRates")
@@ -154,7 +155,7 @@ class ExperimentResult:
 
     drones: tuple[int, ...]
     errors: dict[str, dict[str, list[float]]]
-    flights: dict[str, dict[str, float]]
+    flights: dict[str, dict[str, Any]]
     label: str
 
     def ratio(self, objective: str, baseline: str = "TTLRates") -> RatioResult:
@@ -312,13 +313,30 @@ def run_experiment(
                         progress[key] = per_job
                     if on_progress is not None:
                         on_progress(sum(progress.values()), total)
-    return collect(params, results, getattr(truth, "label", type(truth).__name__))
+    band = getattr(truth, "band", None)
+    return collect(
+        params,
+        results,
+        getattr(truth, "label", type(truth).__name__),
+        np.asarray(truth.cell_ids, np.int64),
+        None if band is None else np.asarray(band, np.int64),
+    )
 
 
 def collect(
-    params: ExperimentParams, results: dict[str, SimResult], label: str
+    params: ExperimentParams,
+    results: dict[str, SimResult],
+    label: str,
+    parking: IntArray | None = None,
+    band: IntArray | None = None,
 ) -> ExperimentResult:
-    """Errors per policy and objective from the runs of :func:`jobs`."""
+    """Errors per policy and objective from the runs of :func:`jobs`.
+
+    Each run's ``flights`` entry also says how busy the fleet was (``fly_fraction``: flight
+    time over drones x simulated time; 2/3 is the most a 1 h battery with a 30 min recharge
+    allows) and, given the parking cells and their ``band``, the mean visits per cell of
+    each band (``visits_per_band``).
+    """
     errors: dict[str, dict[str, list[float]]] = {}
     for pol in params.policies:
         errors[pol] = {}
@@ -332,16 +350,26 @@ def collect(
                 else:
                     row.append(results[f"{pol}/{k}"].mae("latest", o))
             errors[pol][o] = row
-    flights = {
-        key: {
+    flights: dict[str, dict[str, Any]] = {}
+    for key, r in results.items():
+        span = r.params.duration_s or float(r.flight_land_s.max(initial=0.0))
+        entry: dict[str, Any] = {
             "flights": float(len(r.flight_drone)),
             "visits": float(len(r.visit_cell)),
             "max_over_battery_s": float(
                 (r.flight_duration_s - r.params.battery_s).max(initial=-r.params.battery_s)
             ),
+            "fly_fraction": float(r.flight_duration_s.sum() / (r.params.n_drones * span)),
         }
-        for key, r in results.items()
-    }
+        if parking is not None and band is not None and len(parking):
+            pos = np.searchsorted(parking, r.visit_cell)
+            ok = (pos < len(parking)) & (parking[np.minimum(pos, len(parking) - 1)] == r.visit_cell)
+            per_cell = np.bincount(pos[ok], minlength=len(parking)).astype(np.float64)
+            n_band = int(band.max()) + 1
+            sums = np.bincount(band, per_cell, minlength=n_band)
+            counts = np.maximum(np.bincount(band, minlength=n_band), 1)
+            entry["visits_per_band"] = (sums / counts).tolist()
+        flights[key] = entry
     return ExperimentResult(params.drones, errors, flights, label)
 
 

@@ -137,6 +137,9 @@ class ScheduleProgram:
         The routing rate of a cell is ``(variance per hour) ** rate_power`` (1: the
         variance itself, as the engine gives it; 1/3, the default: the error-optimal visit
         rate of a random walk, see :meth:`rates`).
+    model_params : object, optional
+        The forecasting model's ``*Params`` (e.g. ``SimpleGaussianParams``); None: its
+        defaults, as a program gets them.
     """
 
     def __init__(
@@ -148,6 +151,7 @@ class ScheduleProgram:
         model: str,
         horizon_s: float,
         rate_power: float = RATE_POWER,
+        model_params: object | None = None,
     ) -> None:
         if not (np.isfinite(rate_power) and 0 < rate_power <= 1):
             raise ParamError(f"rate_power must be a number in (0, 1], got {rate_power!r}")
@@ -167,7 +171,9 @@ class ScheduleProgram:
         self._outputs: ProgramOutputs | None = None
         self._ttl = TTLRates(TTLRatesParams(ttl=ttl))
         self._const = ConstRates(ConstRatesParams(cell=grid.cell_m))
-        self._forecast = ForecastRates(ForecastRatesParams(model=model, horizon_s=horizon_s))
+        self._forecast = ForecastRates(
+            ForecastRatesParams(model=model, horizon_s=horizon_s), model_params
+        )
         self._max = Aggregate(AggregateParams("Max"))
         self._sum = Aggregate(AggregateParams("Sum"))
         self._priority = Aggregate(AggregateParams("Priority"))

@@ -91,6 +91,9 @@ class ScheduleParams:
         ``TTLRates``' empty observations before a cell is retired.
     model : str
         ``ForecastRates``' model.
+    model_params : object or None
+        The model's ``*Params`` (``SimpleGaussianParams``: time-of-day bins, pooling, time
+        zone); None: the defaults a program gets.
     horizon_s : float
         ``ForecastRates``' horizon.
     rate_power : float
@@ -122,6 +125,7 @@ class ScheduleParams:
     fov_m: float = 256.0
     ttl: int = 2
     model: str = "SimpleGaussian"
+    model_params: object | None = None
     horizon_s: float = 3600.0
     rate_power: float = RATE_POWER
     solver: str = "pyvrp"
@@ -278,6 +282,7 @@ def simulate(
         model=p.model,
         horizon_s=p.horizon_s,
         rate_power=p.rate_power,
+        model_params=p.model_params,
     )
     parking = np.asarray(truth.cell_ids, np.int64)
 

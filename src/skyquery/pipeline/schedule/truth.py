@@ -114,6 +114,8 @@ class SeriesTruth:
         Parked cars per sample and cell (>= 0).
     label : str
         Where the data came from (shown in results).
+    band : (n,) int, optional
+        A predictability band per parking cell (0: the most predictable), for reports.
 
     Examples
     --------
@@ -131,6 +133,7 @@ class SeriesTruth:
     times_s: FloatArray
     occupancy: FloatArray
     label: str = "series"
+    band: IntArray | None = None
     _arrivals: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -158,6 +161,13 @@ class SeriesTruth:
         arrivals = np.vstack([np.zeros((1, len(ids))), np.cumsum(gain, axis=0)])
         for name, val in (("cell_ids", ids), ("times_s", t), ("occupancy", occ), ("capacity", cap)):
             object.__setattr__(self, name, val)
+        if self.band is not None:
+            band = np.asarray(self.band, dtype=np.int64)
+            if band.shape != ids.shape:
+                raise ParamError(
+                    f"band must have one value per cell ({len(ids)}), got {band.shape}"
+                )
+            object.__setattr__(self, "band", band)
         object.__setattr__(
             self, "depot_xy_m", (float(self.depot_xy_m[0]), float(self.depot_xy_m[1]))
         )
@@ -308,6 +318,7 @@ def from_parking_city(city: Any) -> GroundTruth:
         counts = np.asarray(city.counts_tc)
         times = float(city.t0_s) + float(city.step_s) * np.arange(counts.shape[0], dtype=np.float64)
         occ = counts[:, cells].astype(np.float64)
+        band = getattr(city, "band", None)
         return SeriesTruth(
             grid,
             depot,
@@ -316,6 +327,7 @@ def from_parking_city(city: Any) -> GroundTruth:
             np.asarray(times, np.float64),
             occ,
             "parking:germany_2021",
+            None if band is None else np.asarray(band, np.int64)[cells],
         )
     needed = ("cell_ids", "capacity", "times_s", "occupancy")
     missing = [n for n in needed if not hasattr(city, n)]
