@@ -1,22 +1,37 @@
-"""Claim: the paper's fast alignment beats GPS, converges over flights, and runs in real time.
+"""Claim: the paper's fast alignment beats GPS, co-registers flights, and runs in real time.
 
 Simulated flights over the procedural city (world seed 1) with the simulator's default
-GPS/compass/baro noise; the error of a pose is the ground-position error (metres) of a
-5 x 5 grid of image points projected with it against the true pose
-(:func:`skyquery.align.ground_error_m`), per frame the grid mean, then median and p90.
+GPS/compass/baro noise (GPS: Gauss-Markov bias 1.5 m per axis, 120 s, plus 0.3 m white
+noise; compass: 2.5 degree bias plus 0.5 degree noise). The error of a pose is the
+ground-position error (metres) of a 5 x 5 grid of image points projected with it against
+the true pose (:func:`skyquery.align.ground_error_m`), per frame the grid mean, then
+median and p90.
 
 1. **Speed-accuracy curves** (the paper's alignment figure): all four methods (``direct``,
    ``fast``, ``fast-no-flow``, ``ortho-sift``) on three flights -- a survey of area A, the
    same survey of A again by another flight (aligned against A's global groups) and a
-   survey of area B -- at several processing resolutions. Frames are rendered in memory
-   (960 x 540); the scales are quoted relative to 1920 x 1080.
+   survey of area B -- with frames rendered directly at several resolutions (quoted as a
+   scale of 1920 x 1080) and processed at scale 1.
 2. **Speed at 1080p**: a 1920 x 1080, 30 fps clip is encoded to H.264 and decoded with
    PyAV; only the aligners' ``push`` calls are timed, on decoded frames, side by side in
-   one run. A cProfile of the fast method goes to ``bench/results/align_profile.txt``.
-3. **Error over a 20-minute flight** (repeated survey loops), in one-minute bins.
-4. **Error against the number of earlier flights over the same region**: flights with
-   independent GPS and compass errors survey the same area; the global groups persist
-   from flight to flight, so each flight is aligned to what all earlier ones saw.
+   one run, at several processing scales. The fast / ortho-sift speed ratio is judged at
+   the highest resolution (the paper's "highest accuracy levels"). OrthoimageSIFT's
+   orthoimage is rendered from the simulator's error-free basemap, so its error is only
+   its matching error; the fast method's floor is the averaged GPS bias (section 3).
+   A cProfile of the fast method goes to ``bench/results/align_profile.txt``.
+3. **Co-registration over flights** (a second process, beside 1 and 2): K flights
+   with independent GPS/compass seeds survey the same area; flight k is aligned against
+   the global groups built by flights 1..k-1 (and adds its own). Afterwards every flight
+   is re-aligned (its first minutes) against a frozen copy of the final map. Next to
+   each median is the floor set by the GPS bias, ``1.5 * sqrt(2 tau / T) * 1.18`` m for
+   T seconds of earlier flight time (the variance of a T-second mean of a Gauss-Markov
+   process is about sigma^2 2 tau / T; 1.18 turns a per-axis std into a radial median).
+4. **The long flight** (a third process): one 20-minute flight from an empty map,
+   per-minute median error (fast and direct) and the process's peak RSS minute by minute.
+
+Sizes: ``--flights``, ``--flight-min``, ``--first-min``, ``--long-min`` and ``--fps``
+override the full run's 8 x 20 min, 20-min long flight and 2 fps (recorded under
+``"settings"`` in the JSON).
 
 Usage: ``python bench/align.py [--quick]``. Writes bench/results/align.json and align.png.
 """
@@ -24,10 +39,14 @@ Usage: ``python bench/align.py [--quick]``. Writes bench/results/align.json and 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures as cf
+import copy
 import cProfile
 import io
 import math
+import multiprocessing as mp
 import pstats
+import resource
 import sys
 import tempfile
 import time
@@ -65,8 +84,10 @@ WORLD_SEED = 1
 START_T = 1715695200.0
 AREA_A = (-100.0, -60.0, 100.0, 60.0)
 AREA_B = (150.0, -200.0, 330.0, -90.0)
-AREA_C = (-90.0, 90.0, 90.0, 190.0)
+AREA_R = (-60.0, -40.0, 60.0, 40.0)
 METHODS = ("direct", "fast", "fast-no-flow", "ortho-sift")
+GPS_SIGMA_M, GPS_TAU_S = 1.5, 120.0
+RADIAL_MEDIAN = math.sqrt(2.0 * math.log(2.0))  # 1.177: per-axis std -> radial median
 
 _WORLD: World | None = None
 
@@ -77,6 +98,44 @@ def world() -> World:
     if _WORLD is None:
         _WORLD = World(WorldParams(seed=WORLD_SEED))
     return _WORLD
+
+
+def gps_floor_m(seconds: float) -> float:
+    """The issue's floor: radial median of a map averaged over ``seconds`` of flight time.
+
+    ``1.5 * sqrt(2 tau / T) * 1.18`` (valid for T >> tau), capped at one GPS draw.
+    """
+    if seconds <= 0:
+        return GPS_SIGMA_M * RADIAL_MEDIAN
+    return GPS_SIGMA_M * RADIAL_MEDIAN * min(1.0, math.sqrt(2.0 * GPS_TAU_S / seconds))
+
+
+def gps_floor_exact_m(seconds: list[float]) -> float:
+    """The same floor for independent flights of the given lengths, exactly.
+
+    The variance of the mean of a stationary Gauss-Markov process over T seconds is
+    ``v(T) = sigma^2 (2 tau / T) (1 - (tau / T)(1 - exp(-T / tau)))``. A flight's weight
+    in the map is its share of the passes, i.e. of the time flown, so the map's variance
+    is ``sum(T_i^2 v(T_i)) / (sum T_i)^2``.
+    """
+    if not seconds:
+        return GPS_SIGMA_M * RADIAL_MEDIAN
+    T = np.asarray(seconds, dtype=np.float64)
+    r = GPS_TAU_S / T
+    v = 2.0 * r * (1.0 - r * (1.0 - np.exp(-1.0 / r)))
+    var = float(np.sum(T**2 * v) / np.sum(T) ** 2)
+    return GPS_SIGMA_M * RADIAL_MEDIAN * math.sqrt(var)
+
+
+def mean_gps_bias_m(fl: SimFlight) -> tuple[float, float]:
+    """The flight's GPS error averaged over its frames (telemetry minus truth)."""
+    e = np.array([[f.x_m - p.x_m, f.y_m - p.y_m] for f, p in zip(fl.fixes, fl.truth, strict=True)])
+    return float(e[:, 0].mean()), float(e[:, 1].mean())
+
+
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process so far (MiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 @dataclass
@@ -90,11 +149,16 @@ class SimFlight:
     fixes: list[TelemetryFix]
     seed: int
 
-    def frames(self) -> Iterator[tuple[int, float, np.ndarray, TelemetryFix]]:
-        """Render the frames in memory, in order (the renderer reuses its buffer)."""
+    def frames(self, n: int | None = None) -> Iterator[tuple[int, float, Any, TelemetryFix]]:
+        """Render the first ``n`` frames in memory, in order (the renderer reuses its buffer)."""
         r = Renderer(world(), self.intr, RenderParams(seed=self.seed))
-        for k, p in enumerate(self.truth):
+        for k, p in enumerate(self.truth[:n]):
             yield k, float(self.t[k]), r.render(p, t_s=float(self.t[k]), frame_idx=k), self.fixes[k]
+
+    def no_images(self) -> Iterator[tuple[int, float, Any, TelemetryFix]]:
+        """The frames without images (for DirectGeoRef, which never looks at them)."""
+        for k in range(len(self.truth)):
+            yield k, float(self.t[k]), None, self.fixes[k]
 
     def bounds_m(self, margin_m: float = 60.0) -> tuple[float, float, float, float]:
         """The area the flight sees, with a margin."""
@@ -149,8 +213,9 @@ def make_aligner(
 def run(
     aligner: Any,
     flight: SimFlight,
-    frames: Iterator[tuple[int, float, np.ndarray, TelemetryFix]] | None = None,
+    frames: Iterator[tuple[int, float, Any, TelemetryFix]] | None = None,
     hook: Callable[[bool], None] | None = None,
+    tick: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Push every frame, timing only ``push``/``close``; errors against the truth."""
     out = []
@@ -163,6 +228,8 @@ def run(
         busy += time.perf_counter() - c
         if hook:
             hook(False)
+        if tick:
+            tick(k)
     c = time.perf_counter()
     aligner.close()
     busy += time.perf_counter() - c
@@ -176,6 +243,7 @@ def run(
         "p90_m": float(np.nanpercentile(err, 90)),
         "fps": len(out) / busy,
         "ms_per_frame": 1000.0 * busy / len(out),
+        "busy_s": busy,
         "ok_frac": float(np.mean([f.reason == "ok" for f in out])),
         "n": len(out),
     }
@@ -187,39 +255,64 @@ def _summary(r: dict[str, Any]) -> dict[str, Any]:
 
 # ----- 1. speed-accuracy curves --------------------------------------------------------
 def curves(quick: bool) -> list[dict[str, Any]]:
-    """All methods, three flights, several processing scales."""
-    intr = paper_camera(0.5)
-    secs = 12.0 if quick else 120.0
-    scales = (0.5, 1.0) if quick else (0.25, 0.5, 1.0)
-    fa1 = make_flight("A", AREA_A, secs, 5.0, 201, intr, START_T)
-    fa2 = make_flight("A again", AREA_A, secs, 5.0, 202, intr, START_T + 86400.0)
-    fb = make_flight("B", AREA_B, secs, 5.0, 203, intr, START_T + 2 * 86400.0)
+    """All methods, three flights, frames rendered at several resolutions."""
+    secs = 6.0 if quick else 12.0
+    res = (0.125, 0.25) if quick else (0.125, 0.25, 0.5)
     rows = []
-    for scale in scales:
+    for r1080 in res:
+        intr = paper_camera(r1080)
+        fa1 = make_flight("A", AREA_A, secs, 5.0, 201, intr, START_T)
+        fa2 = make_flight("A again", AREA_A, secs, 5.0, 202, intr, START_T + 86400.0)
+        fb = make_flight("B", AREA_B, secs, 5.0, 203, intr, START_T + 2 * 86400.0)
         for method in METHODS:
             groups = GlobalGroups() if method.startswith("fast") else None
             for fl in (fa1, fa2, fb):
                 if fl is fb and groups is not None:
                     groups = GlobalGroups()
-                a = make_aligner(method, fl, scale, groups)
+                a = make_aligner(method, fl, 1.0, groups)
                 r = run(a, fl)
                 rows.append(
                     {
                         "method": method,
                         "flight": fl.name,
-                        "scale": scale,
-                        "scale_1080p": 0.5 * scale,
+                        "width_px": intr.width_px,
+                        "scale_1080p": r1080,
                         **_summary(r),
                     }
                 )
     return rows
 
 
+def curve_ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per resolution: pooled fps of each method over the three flights, and the ratios."""
+    out = []
+    for r1080 in sorted({r["scale_1080p"] for r in rows}):
+        sel = [r for r in rows if r["scale_1080p"] == r1080]
+        fps = {}
+        med = {}
+        for m in METHODS:
+            mr = [r for r in sel if r["method"] == m]
+            fps[m] = sum(r["n"] for r in mr) / sum(r["busy_s"] for r in mr)
+            med[m] = float(np.median([r["median_m"] for r in mr]))
+        out.append(
+            {
+                "scale_1080p": r1080,
+                "fps": fps,
+                "median_m": med,
+                "fast_over_ortho": fps["fast"] / fps["ortho-sift"],
+                "fast_over_no_flow": fps["fast"] / fps["fast-no-flow"],
+                "no_flow_over_ortho": fps["fast-no-flow"] / fps["ortho-sift"],
+            }
+        )
+    return out
+
+
 # ----- 2. speed at 1080p on decoded frames ---------------------------------------------
 def speed_1080p(quick: bool) -> tuple[list[dict[str, Any]], str, dict[str, float]]:
-    """Encode a 1080p 30 fps clip, decode it, time each method's push on the frames."""
+    """Encode a 1080p 30 fps clip, decode it, time each method's push at several scales."""
     intr = paper_camera(1.0)
-    secs = 4.0 if quick else 30.0
+    secs = 3.0 if quick else 10.0
+    scales = (0.25, 0.5) if quick else (0.25, 0.5, 1.0)
     fl = make_flight("A 1080p", AREA_A, secs, 30.0, 211, intr, START_T)
     rows: list[dict[str, Any]] = []
     prof_text = ""
@@ -229,247 +322,470 @@ def speed_1080p(quick: bool) -> tuple[list[dict[str, Any]], str, dict[str, float
         with VideoWriter(path, intr.width_px, intr.height_px, 30.0) as w:
             for _, _, img, _ in fl.frames():
                 w.write(img)
-        limit = {"fast": None, "direct": None, "fast-no-flow": 30, "ortho-sift": 30}
-        for method in ("fast", "direct", "fast-no-flow", "ortho-sift"):
-            n = limit[method] if quick else None
-            a = make_aligner(method, fl, 0.25)
-            prof = cProfile.Profile() if method == "fast" else None
+        # The slow methods have no temporal shortcut: a prefix of the clip times them.
+        limit = {"fast": None, "direct": None, "fast-no-flow": 20, "ortho-sift": 20}
+        if not quick:
+            limit.update({"fast-no-flow": 60, "ortho-sift": 60})
+        for scale in scales:
+            for method in METHODS:
+                if method == "direct" and scale != scales[0]:
+                    continue
+                n = limit[method]
+                a = make_aligner(method, fl, scale)
+                prof = cProfile.Profile() if method == "fast" and scale == 0.25 else None
 
-            def hook(on: bool, prof: cProfile.Profile | None = prof) -> None:
+                def hook(on: bool, prof: cProfile.Profile | None = prof) -> None:
+                    if prof is not None:
+                        (prof.enable if on else prof.disable)()
+
+                def decoded(n: int | None = n) -> Iterator[tuple[int, float, np.ndarray, Any]]:
+                    with open_frames(path) as src:
+                        for fr in src.iter_frames():
+                            if n is not None and fr.frame_idx >= n:
+                                return
+                            k = fr.frame_idx
+                            yield k, float(fl.t[k]), fr.image, fl.fixes[k]
+
+                r = run(a, fl, decoded(), hook)
+                rows.append({"method": method, "scale_1080p": scale, **_summary(r)})
                 if prof is not None:
-                    (prof.enable if on else prof.disable)()
-
-            def decoded(n: int | None = n) -> Iterator[tuple[int, float, np.ndarray, Any]]:
-                with open_frames(path) as src:
-                    for fr in src.iter_frames():
-                        if n is not None and fr.frame_idx >= n:
-                            return
-                        k = fr.frame_idx
-                        yield k, float(fl.t[k]), fr.image, fl.fixes[k]
-
-            r = run(a, fl, decoded(), hook)
-            rows.append({"method": method, "scale_1080p": 0.25, **_summary(r)})
-            if prof is not None:
-                s = io.StringIO()
-                pstats.Stats(prof, stream=s).sort_stats("cumulative").print_stats(25)
-                prof_text = s.getvalue()
-                timings = {k: float(v) for k, v in a.timings.items()}
-                timings["frames"] = float(a.n_frames)
-                timings["key_frames"] = float(a.n_key_frames)
+                    s = io.StringIO()
+                    pstats.Stats(prof, stream=s).sort_stats("cumulative").print_stats(25)
+                    prof_text = s.getvalue()
+                    timings = {k: float(v) for k, v in a.timings.items()}
+                    timings["frames"] = float(a.n_frames)
+                    timings["key_frames"] = float(a.n_key_frames)
     return rows, prof_text, timings
 
 
-# ----- 3. error over a 20-minute flight ------------------------------------------------
-def long_flight(quick: bool) -> dict[str, Any]:
-    """Fast and direct over a long repeated survey, error in one-minute bins."""
-    intr = paper_camera(0.25)
-    secs = 90.0 if quick else 1200.0
-    fl = make_flight("C long", AREA_C, secs, 3.0, 221, intr, START_T)
-    out: dict[str, Any] = {"seconds": secs}
-    for method in ("direct", "fast"):
-        r = run(make_aligner(method, fl, 1.0), fl)
-        minute = ((r["t"] - fl.t[0]) // 60.0).astype(int)
-        bins = [float(np.nanmedian(r["err"][minute == m])) for m in range(int(minute.max()) + 1)]
-        out[method] = {"per_minute_median_m": bins, **_summary(r)}
-        q = max(len(r["err"]) // 4, 1)
-        out[method]["first_quarter_median_m"] = float(np.nanmedian(r["err"][:q]))
-        out[method]["last_quarter_median_m"] = float(np.nanmedian(r["err"][-q:]))
-    return out
+# ----- 3. co-registration over flights (and the long flight) ---------------------------
+def _per_minute(r: dict[str, Any], t0: float) -> list[float]:
+    minute = ((r["t"] - t0) // 60.0).astype(int)
+    return [float(np.nanmedian(r["err"][minute == m])) for m in range(int(minute.max()) + 1)]
 
 
-# ----- 4. error against the number of earlier flights ----------------------------------
-def over_flights(quick: bool) -> dict[str, Any]:
-    """Independent flights over one area; the fast method keeps the global groups."""
+def _quarters(err: np.ndarray) -> tuple[float, float]:
+    q = max(len(err) // 4, 1)
+    return float(np.nanmedian(err[:q])), float(np.nanmedian(err[-q:]))
+
+
+def long_flight(quick: bool, minutes: float | None = None, fps: float = 2.0) -> dict[str, Any]:
+    """One long flight from an empty map: per-minute error and the peak RSS minute by minute."""
+    secs = 60.0 * minutes if minutes else (60.0 if quick else 1200.0)
     intr = paper_camera(0.25)
-    n_flights = 3 if quick else 8
-    secs = 30.0 if quick else 300.0
-    area = (-60.0, -40.0, 60.0, 40.0)
+    fl = make_flight("L", AREA_R, secs, fps, 400, intr, START_T - 86400.0)
+    d = run(make_aligner("direct", fl, 1.0), fl, fl.no_images())
+    a = make_aligner("fast", fl, 1.0, GlobalGroups())
+    mon: list[dict[str, float]] = []
+    per_min = int(60 * fps)
+
+    def tick(i: int) -> None:
+        if (i + 1) % per_min == 0:
+            mon.append(
+                {
+                    "minute": (i + 1) / per_min,
+                    "peak_rss_mb": peak_rss_mb(),
+                    "global_groups": float(len(a.groups)),
+                    "stable_groups": float(len(a.stable)),
+                }
+            )
+            print(f"[long] {mon[-1]}", flush=True)
+
+    f = run(a, fl, tick=tick)
+    fq, lq = _quarters(f["err"])
+    dfq, dlq = _quarters(d["err"])
+    return {
+        "seconds": secs,
+        "frame_rate_fps": fps,
+        "render": f"{intr.width_px}x{intr.height_px}, processed at scale 1",
+        "gps_mean_bias_m": list(mean_gps_bias_m(fl)),
+        "fast_per_minute_median_m": _per_minute(f, fl.t[0]),
+        "direct_per_minute_median_m": _per_minute(d, fl.t[0]),
+        "fast_first_quarter_median_m": fq,
+        "fast_last_quarter_median_m": lq,
+        "direct_first_quarter_median_m": dfq,
+        "direct_last_quarter_median_m": dlq,
+        "fast_median_m": f["median_m"],
+        "fast_p90_m": f["p90_m"],
+        "fast_ms_per_frame": f["ms_per_frame"],
+        "direct_median_m": d["median_m"],
+        "monitor": mon,
+        "peak_rss_mb": peak_rss_mb(),
+    }
+
+
+def coregistration(
+    quick: bool,
+    n_flights: int | None = None,
+    flight_min: float | None = None,
+    first_min: float | None = None,
+    fps: float = 2.0,
+) -> dict[str, Any]:
+    """K flights over one area, each aligned against the map of the earlier ones.
+
+    Flight 1 (the long flight) lasts ``first_min`` minutes, the others ``flight_min``
+    (both 20 in the full run, the paper's setting).
+    """
+    n_flights = n_flights or (3 if quick else 8)
+    secs = 60.0 * flight_min if flight_min else (45.0 if quick else 1200.0)
+    first_s = 60.0 * first_min if first_min else secs
+    durations = [first_s] + [secs] * (n_flights - 1)
+    realign_s = 20.0 if quick else 60.0
+    intr = paper_camera(0.25)
     groups = GlobalGroups()
-    res: dict[str, Any] = {"seconds_per_flight": secs, "area_m": area, "flights": []}
+    res: dict[str, Any] = {
+        "flights": n_flights,
+        "seconds_per_flight": secs,
+        "seconds_first_flight": first_s,
+        "frame_rate_fps": fps,
+        "render": f"{intr.width_px}x{intr.height_px} rendered directly, processed at scale 1 "
+        "(= 1080p at scale 0.25)",
+        "area_m": AREA_R,
+        "realign_seconds": realign_s,
+        "gps_sigma_m": GPS_SIGMA_M,
+        "gps_tau_s": GPS_TAU_S,
+        "per_flight": [],
+        "realigned": [],
+    }
+    flights = []
+    biases: list[tuple[float, float]] = []
     for k in range(n_flights):
-        fl = make_flight(f"R{k}", area, secs, 5.0, 301 + k, intr, START_T + k * 86400.0)
-        d = run(make_aligner("direct", fl, 1.0), fl)
+        fl = make_flight(
+            f"F{k + 1}", AREA_R, durations[k], fps, 401 + k, intr, START_T + k * 86400.0
+        )
+        flights.append(fl)
+        d = run(make_aligner("direct", fl, 1.0), fl, fl.no_images())
         a = make_aligner("fast", fl, 1.0, groups)
         f = run(a, fl)
-        res["flights"].append(
-            {
-                "earlier_flights": k,
-                "direct_median_m": d["median_m"],
-                "direct_p90_m": d["p90_m"],
-                "fast_median_m": f["median_m"],
-                "fast_p90_m": f["p90_m"],
-                "fast_ok_frac": f["ok_frac"],
-                "compass_bias_est_deg": math.degrees(a.compass.value_rad),
-                "global_groups": len(groups),
-            }
+        est = math.degrees(a.compass.value_rad)
+        yaw_err = [
+            math.remainder(x.yaw_rad - p.yaw_rad, 2 * math.pi)
+            for x, p in zip(fl.fixes, fl.truth, strict=True)
+        ]
+        true = -math.degrees(float(np.median(yaw_err)))
+        biases.append(mean_gps_bias_m(fl))
+        w = np.asarray(durations[: max(k, 1)])
+        map_bias = np.average(np.asarray(biases[: max(k, 1)]), axis=0, weights=w)
+        row = {
+            "flight": k + 1,
+            "earlier_flights": k,
+            "seconds": durations[k],
+            "map_seconds": sum(durations[:k]),
+            "floor_m": gps_floor_m(sum(durations[:k])) if k else None,
+            "floor_exact_m": gps_floor_exact_m(durations[:k]) if k else None,
+            "gps_mean_bias_m": list(biases[-1]),
+            # This draw's floor: how far the mean bias of the map's flights is from 0.
+            "map_mean_bias_norm_m": float(np.hypot(*map_bias)),
+            "fast_median_m": f["median_m"],
+            "fast_p90_m": f["p90_m"],
+            "fast_ok_frac": f["ok_frac"],
+            "fast_ms_per_frame": f["ms_per_frame"],
+            "direct_median_m": d["median_m"],
+            "direct_p90_m": d["p90_m"],
+            "compass_bias_est_deg": est,
+            "compass_bias_true_deg": true,
+            "global_groups": len(groups),
+        }
+        res["per_flight"].append(row)
+        print(f"[coreg] {row}", flush=True)
+    final = groups
+    n_re = int(realign_s * fps)
+    for fl in flights:
+        a = make_aligner("fast", fl, 1.0, copy.deepcopy(final))
+        f = run(a, fl, fl.frames(n_re))
+        res["realigned"].append(
+            {"flight": fl.name, "median_m": f["median_m"], "p90_m": f["p90_m"], "n": f["n"]}
         )
+    errs = [r["median_m"] for r in res["realigned"]]
+    res["realigned_median_m"] = float(np.median(errs))
+    res["realigned_floor_m"] = gps_floor_m(sum(durations))
+    res["realigned_floor_exact_m"] = gps_floor_exact_m(durations)
+    res["realigned_map_mean_bias_norm_m"] = float(
+        np.hypot(*np.average(np.asarray(biases), axis=0, weights=durations))
+    )
     return res
 
 
 def plot(doc: dict[str, Any], path: Path) -> None:
-    """Four panels: curves, per-minute error, error vs earlier flights, profile stages."""
+    """Six panels: curves, speed ratios, co-registration, long flight, RSS, profile."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(2, 2, figsize=(12, 9))
+    fig, ax = plt.subplots(2, 3, figsize=(17, 9.5))
     a = ax[0, 0]
     for m in METHODS:
         pts = [r for r in doc["curves"] if r["method"] == m and r["flight"] == "A again"]
-        pts.sort(key=lambda r: r["scale"])
+        pts.sort(key=lambda r: r["scale_1080p"])
         a.plot([r["fps"] for r in pts], [r["median_m"] for r in pts], "o-", label=m)
         for r in pts:
-            a.annotate(f"{r['scale_1080p']:g}", (r["fps"], r["median_m"]), fontsize=7)
+            a.annotate(f"{r['width_px']}px", (r["fps"], r["median_m"]), fontsize=7)
     a.set_xscale("log")
-    a.set_xlabel("frames/s (960x540 frames; label: scale rel. 1080p)")
+    a.set_yscale("log")
+    a.set_xlabel("frames/s (label: rendered width)")
     a.set_ylabel("median ground error (m)")
-    a.set_title("speed-accuracy, flight 'A again'")
-    a.legend()
+    a.set_title("speed-accuracy, flight 'A again' (ortho-sift: error-free orthoimage)")
+    a.legend(fontsize=8)
     a = ax[0, 1]
-    lf = doc["long_flight"]
-    for m in ("direct", "fast"):
-        a.plot(lf[m]["per_minute_median_m"], "o-", label=m)
-    a.set_xlabel("minute of flight")
+    sp = doc["speed_1080p"]
+    scales = sorted({r["scale_1080p"] for r in sp})
+    fps = {(r["method"], r["scale_1080p"]): r["fps"] for r in sp}
+    a.plot(
+        scales,
+        [fps[("fast", s)] / fps[("ortho-sift", s)] for s in scales],
+        "o-",
+        label="1080p decoded: fast / ortho-sift",
+    )
+    a.plot(
+        scales,
+        [fps[("fast-no-flow", s)] / fps[("ortho-sift", s)] for s in scales],
+        "s--",
+        label="1080p decoded: fast-no-flow / ortho-sift",
+    )
+    cr = doc["curve_ratios"]
+    a.plot(
+        [r["scale_1080p"] for r in cr],
+        [r["fast_over_ortho"] for r in cr],
+        "^:",
+        label="rendered: fast / ortho-sift",
+    )
+    a.axhline(10.0, color="grey", lw=0.8, ls=":")
+    a.set_xscale("log", base=2)
+    a.set_xlabel("processing resolution (scale of 1920x1080)")
+    a.set_ylabel("speed ratio")
+    a.set_title("speed ratio against resolution")
+    a.legend(fontsize=8)
+    a = ax[0, 2]
+    co = doc["coregistration"]
+    pf = co["per_flight"]
+    k = [r["flight"] for r in pf]
+    a.plot(k, [r["fast_median_m"] for r in pf], "o-", label="fast median (vs map of 1..k-1)")
+    a.plot(k, [r["fast_p90_m"] for r in pf], "o:", label="fast p90")
+    a.plot(k, [r["direct_median_m"] for r in pf], "s--", label="direct median")
+    a.plot(
+        [r["flight"] for r in pf if r["floor_m"] is not None],
+        [r["floor_m"] for r in pf if r["floor_m"] is not None],
+        "k-",
+        lw=0.8,
+        label="GPS-bias floor 1.5 sqrt(2 tau/T) 1.18",
+    )
+    a.plot(
+        [r["flight"] for r in pf if r["floor_exact_m"] is not None],
+        [r["floor_exact_m"] for r in pf if r["floor_exact_m"] is not None],
+        "k--",
+        lw=0.8,
+        label="floor, exact Gauss-Markov mean",
+    )
+    a.plot(
+        [r["flight"] for r in pf],
+        [r["map_mean_bias_norm_m"] for r in pf],
+        "x",
+        color="k",
+        label="|mean GPS bias of the map's flights| (this draw)",
+    )
+    a.plot(
+        range(1, len(co["realigned"]) + 1),
+        [r["median_m"] for r in co["realigned"]],
+        "d-",
+        label="re-aligned against final map",
+    )
+    a.axhline(0.3, color="grey", lw=0.8, ls=":")
+    a.set_xlabel(
+        f"flight k (flight 1: {co['seconds_first_flight'] / 60:.0f} min, "
+        f"others {co['seconds_per_flight'] / 60:.0f} min)"
+    )
+    a.set_ylabel("ground error (m)")
+    a.set_title("co-registration over flights")
+    a.legend(fontsize=7)
+    a = ax[1, 0]
+    lf = co["long_flight"]
+    a.plot(lf["fast_per_minute_median_m"], "o-", label="fast")
+    a.plot(lf["direct_per_minute_median_m"], "s--", label="direct")
+    a.set_xlabel("minute of the long flight")
     a.set_ylabel("median ground error (m)")
     a.set_title(f"error over a {lf['seconds'] / 60:.0f}-minute flight")
     a.legend()
-    a = ax[1, 0]
-    fl = doc["over_flights"]["flights"]
-    a.plot([f["earlier_flights"] for f in fl], [f["fast_median_m"] for f in fl], "o-", label="fast")
-    a.plot(
-        [f["earlier_flights"] for f in fl],
-        [f["direct_median_m"] for f in fl],
-        "s--",
-        label="direct",
-    )
-    a.axhline(0.3, color="grey", lw=0.8, ls=":")
-    a.set_xlabel("earlier flights over the same region")
-    a.set_ylabel("median ground error (m)")
-    a.set_title("co-registration over flights")
-    a.legend()
     a = ax[1, 1]
-    st = {k: v for k, v in doc["fast_timings_s"].items() if k not in ("frames", "key_frames")}
+    mon = lf["monitor"]
+    if mon:
+        a.plot([m["minute"] for m in mon], [m["peak_rss_mb"] for m in mon], "o-", color="C3")
+        a.set_ylabel("peak RSS (MiB)", color="C3")
+        b = a.twinx()
+        b.plot([m["minute"] for m in mon], [m["global_groups"] for m in mon], "s--", color="C0")
+        b.set_ylabel("global groups", color="C0")
+    a.set_xlabel("minute of the long flight")
+    a.set_title("memory over the long flight")
+    a = ax[1, 2]
+    # "keyframe" is the whole key-frame step; "sift", "bias" and "link" are parts of it.
+    names = {"keyframe": "keyframe (all)", "sift": "  sift", "bias": "  bias", "link": "  link"}
+    st = {
+        names.get(k, k): v
+        for k, v in doc["fast_timings_s"].items()
+        if k not in ("frames", "key_frames")
+    }
     a.barh(list(st), [1000 * v / max(doc["fast_timings_s"]["frames"], 1) for v in st.values()])
-    a.set_xlabel("ms per frame (1080p, scale 0.25)")
+    a.set_xlabel("ms per frame (1080p decoded, scale 0.25)")
     a.set_title("where the fast method's time goes")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="A reduced run (under two minutes).")
+    ap.add_argument("--flights", type=int, default=None, help="Co-registration flights (8).")
+    ap.add_argument("--flight-min", type=float, default=None, help="Minutes per flight (20).")
+    ap.add_argument("--first-min", type=float, default=None, help="Minutes of flight 1 (20).")
+    ap.add_argument("--long-min", type=float, default=None, help="Long flight minutes (20).")
+    ap.add_argument("--fps", type=float, default=2.0, help="Co-registration frame rate (2).")
     args = ap.parse_args()
     q = args.quick
     c0 = time.perf_counter()
-    cur = curves(q)
-    speed, prof_text, timings = speed_1080p(q)
-    lf = long_flight(q)
-    of = over_flights(q)
+    # The co-registration flights are the longest part: a second process runs them
+    # beside the timing sections (2 cores).
+    with cf.ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as pool:
+        fut = pool.submit(
+            coregistration, q, args.flights, args.flight_min, args.first_min, args.fps
+        )
+        fut_long = pool.submit(long_flight, q, args.long_min, args.fps)
+        cur = curves(q)
+        speed, prof_text, timings = speed_1080p(q)
+        co = fut.result()
+        co["long_flight"] = fut_long.result()
+    ratios = curve_ratios(cur)
     con = Console()
-    t = Table(title="speed-accuracy (960x540 frames)")
-    for col in ("method", "flight", "scale 1080p", "median m", "p90 m", "fps", "ok"):
+    t = Table(title="speed-accuracy (rendered at each resolution, processed at scale 1)")
+    for col in ("method", "flight", "width", "median m", "p90 m", "fps", "ok"):
         t.add_column(col)
     for r in cur:
         t.add_row(
             r["method"],
             r["flight"],
-            f"{r['scale_1080p']:g}",
+            str(r["width_px"]),
             f"{r['median_m']:.2f}",
             f"{r['p90_m']:.2f}",
             f"{r['fps']:.1f}",
             f"{r['ok_frac']:.2f}",
         )
     con.print(t)
-    t = Table(title="1920x1080 decoded frames, scale 0.25")
-    for col in ("method", "frames", "fps", "ms/frame", "median m"):
+    t = Table(title="1920x1080 decoded frames")
+    for col in ("method", "scale", "frames", "fps", "ms/frame", "median m"):
         t.add_column(col)
     for r in speed:
         t.add_row(
             r["method"],
+            f"{r['scale_1080p']:g}",
             str(r["n"]),
             f"{r['fps']:.1f}",
             f"{r['ms_per_frame']:.1f}",
             f"{r['median_m']:.2f}",
         )
     con.print(t)
-    t = Table(title="error against earlier flights over the same region")
-    for col in ("earlier", "direct median", "fast median", "fast p90", "compass est deg"):
+    t = Table(title="co-registration: flight k against the map of flights 1..k-1")
+    cols = ("k", "direct med", "fast med", "fast p90", "floor", "exact", "|map bias|", "compass")
+    for col in cols:
         t.add_column(col)
-    for f in of["flights"]:
+    for f in co["per_flight"]:
         t.add_row(
-            str(f["earlier_flights"]),
+            str(f["flight"]),
             f"{f['direct_median_m']:.2f}",
             f"{f['fast_median_m']:.2f}",
             f"{f['fast_p90_m']:.2f}",
-            f"{f['compass_bias_est_deg']:+.2f}",
+            "-" if f["floor_m"] is None else f"{f['floor_m']:.2f}",
+            "-" if f["floor_exact_m"] is None else f"{f['floor_exact_m']:.2f}",
+            f"{f['map_mean_bias_norm_m']:.2f}",
+            f"{f['compass_bias_est_deg']:+.2f} / {f['compass_bias_true_deg']:+.2f}",
         )
     con.print(t)
+    lf = co["long_flight"]
     con.print(
         f"long flight ({lf['seconds']:.0f} s) per-minute median, fast: "
-        + ", ".join(f"{v:.2f}" for v in lf["fast"]["per_minute_median_m"])
+        + ", ".join(f"{v:.2f}" for v in lf["fast_per_minute_median_m"])
         + "; direct: "
-        + ", ".join(f"{v:.2f}" for v in lf["direct"]["per_minute_median_m"])
+        + ", ".join(f"{v:.2f}" for v in lf["direct_per_minute_median_m"])
+    )
+    con.print(
+        "re-aligned against the final map: "
+        + ", ".join(f"{r['median_m']:.2f}" for r in co["realigned"])
+        + f" (floor {co['realigned_floor_m']:.2f})"
     )
 
-    sp = {r["method"]: r for r in speed}
-    last = of["flights"][-1]
-    first = of["flights"][0]
-    repeat = {(r["method"], r["scale"]): r for r in cur if r["flight"] == "A again"}
-    fast_q = repeat[("fast", 1.0)]["median_m"]
-    ortho_q = repeat[("ortho-sift", 1.0)]["median_m"]
+    sp = {(r["method"], r["scale_1080p"]): r for r in speed}
+    top = max(r["scale_1080p"] for r in speed)
+    last = co["per_flight"][-1]
+    mon = lf["monitor"]
+    rss_growth = mon[-1]["peak_rss_mb"] - mon[min(4, len(mon) - 1)]["peak_rss_mb"] if mon else 0.0
     targets = [
         target(
-            f"fast median error after {last['earlier_flights']} earlier flights (60 m)",
+            f"fast median error, flight {last['flight']} against the map of "
+            f"{last['earlier_flights']} earlier flights ({last['map_seconds'] / 60:.0f} min)",
             last["fast_median_m"],
             0.3,
             "m",
             "<=",
         ),
         target(
-            "fast error after the last flight / after the first",
-            last["fast_median_m"] / first["fast_median_m"],
+            f"fast median error, all {co['flights']} flights re-aligned against the final map",
+            co["realigned_median_m"],
+            0.3,
+            "m",
+            "<=",
+        ),
+        target(
+            f"long flight ({lf['seconds'] / 60:.0f} min): last-quarter / first-quarter "
+            "median error (fast)",
+            lf["fast_last_quarter_median_m"] / lf["fast_first_quarter_median_m"],
             1.0,
             "ratio",
             "<=",
         ),
         target(
-            "long flight: last-quarter / first-quarter median error (fast)",
-            lf["fast"]["last_quarter_median_m"] / lf["fast"]["first_quarter_median_m"],
-            1.0,
-            "ratio",
+            "long flight: peak RSS growth after minute 5",
+            rss_growth,
+            64.0,
+            "MiB",
             "<=",
         ),
         target(
             "fast fps at 1920x1080 after decode (scale 0.25)",
-            sp["fast"]["fps"],
+            sp[("fast", 0.25)]["fps"],
             30.0,
             "fps",
             ">=",
         ),
         target(
-            "fast / ortho-sift speed at 1080p, scale 0.25",
-            sp["fast"]["fps"] / sp["ortho-sift"]["fps"],
+            f"fast / ortho-sift speed at 1080p, scale {top:g} (highest resolution run)",
+            sp[("fast", top)]["fps"] / sp[("ortho-sift", top)]["fps"],
             10.0,
             "x",
             ">=",
         ),
-        target(
-            "fast median / ortho-sift median, repeat flight, scale 0.5 of 1080p",
-            fast_q / ortho_q,
-            1.0,
-            "ratio",
-            "<=",
-        ),
     ]
     doc_extra = {
+        "settings": {
+            "flights": args.flights,
+            "flight_min": args.flight_min,
+            "first_min": args.first_min,
+            "long_min": args.long_min,
+            "fps": args.fps,
+        },
+        "notes": [
+            "ortho-sift's orthoimage is rendered from the simulator's error-free basemap, "
+            "so its error is matching error only; fast's error is bounded below by the "
+            "averaged GPS bias (coregistration.per_flight[].floor_m), so the accuracies "
+            "are never equal in simulation; the speed ratio is judged at the highest "
+            "resolution, as the paper does ('at the highest accuracy levels').",
+            "coregistration: frames rendered directly at 480x270 (= 1080p at scale 0.25) "
+            "and aligned at 2 fps to keep 8 x 20 min affordable.",
+        ],
         "curves": cur,
+        "curve_ratios": ratios,
         "speed_1080p": speed,
         "fast_timings_s": timings,
-        "long_flight": lf,
-        "over_flights": of,
+        "coregistration": co,
         "wall_s": time.perf_counter() - c0,
+        "load_avg_end": list(__import__("os").getloadavg()),
         "profile_file": "align_profile.txt",
     }
     results_path("align_profile", ".txt").write_text(

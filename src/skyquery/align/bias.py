@@ -113,6 +113,10 @@ class GpsOffset:
             self._off = (1 - a) * self.at(t) + a * m
         self._t = t
 
+    def age_s(self, t: float) -> float:
+        """Seconds since the last measurement (infinite before any)."""
+        return math.inf if self._t is None else abs(t - self._t)
+
     def at(self, t: float) -> FloatArray:
         """The offset to apply at time ``t`` (0 before any measurement)."""
         if self._t is None:

@@ -101,6 +101,7 @@ class FastAligner:
         # GPS/compass pose (raw compass) at the last key frame: the odometry anchor.
         self._anchor: tuple[float, float, float, float] | None = None
         self._t = -math.inf
+        self._last_prune_t = math.inf  # set by the first frame
         #: Seconds spent per stage (a profile), and frame / key-frame counts.
         self.timings: dict[str, float] = defaultdict(float)
         self.n_frames = 0
@@ -114,6 +115,8 @@ class FastAligner:
         c0 = time.perf_counter()
         raw = fix
         self._t = t
+        if not math.isfinite(self._last_prune_t):
+            self._last_prune_t = t
         if p.estimate_bias and self.compass.ready and math.isfinite(fix.yaw_rad):
             fix = replace(fix, yaw_rad=fix.yaw_rad + self.compass.value_rad)
         prior = self._prior.update(fix)
@@ -169,6 +172,9 @@ class FastAligner:
         c3 = time.perf_counter()
         tm["keyframe"] += c3 - c2
         self._prev, self._prev_t = gray, t
+        if key and t - self._last_prune_t >= p.prune_every_s:
+            # Thin during the flight too: memory and link cost follow the area, not time.
+            self._prune()
         out = self._pose(frame_idx, t, prior, tuple(extra))
         tm["pose"] += time.perf_counter() - c3
         return out
@@ -176,7 +182,18 @@ class FastAligner:
     def close(self) -> None:
         """End of the stream: close every stable group into the global groups, thin them."""
         self._restart()
-        self.groups.prune(self.params.prune_cell_m, self.params.prune_per_cell)
+        self._prune()
+
+    def _prune(self) -> None:
+        """Thin the global groups, keeping the ones the active stable groups hold."""
+        c = time.perf_counter()
+        gid = self.stable.global_id
+        held = gid[gid >= 0]
+        remap = self.groups.prune_map(self.params.prune_cell_m, self.params.prune_per_cell, held)
+        if len(held):
+            self.stable.global_id = np.where(gid >= 0, remap[np.maximum(gid, 0)], -1)
+        self._last_prune_t = self._t
+        self.timings["prune"] += time.perf_counter() - c
 
     # ----- steps -----------------------------------------------------------------------
     def _restart(self) -> None:
@@ -188,7 +205,10 @@ class FastAligner:
 
     def _merge(self, closed: ClosedGroups) -> None:
         c = time.perf_counter()
-        self.groups.merge(closed, self.params.T_d_m, self.params.T_f, self._t)
+        off = self._fresh_offset(self._t) if self.params.merge_with_offset else np.zeros(2)
+        self.groups.merge(
+            closed, self.params.T_d_m, self.params.T_f, self._t, (float(off[0]), float(off[1]))
+        )
         self.timings["merge"] += time.perf_counter() - c
 
     def _key_frame(self, gray: Image, prior: Prior, raw: TelemetryFix, t: float) -> str:
@@ -267,17 +287,29 @@ class FastAligner:
         taken = self.stable.global_id[self.stable.global_id >= 0]
         p = self.params
         gid = self.groups.link(
-            pred, self.stable.mean_desc(seen), radius_m, p.T_f, ratio, self._t - p.relink_after_s
+            pred,
+            self.stable.mean_desc(seen),
+            radius_m,
+            p.T_f,
+            ratio,
+            self._t - p.relink_after_s,
+            self._t,
         )
         # One stable group per global group: a global group already held stays with its holder.
         gid[np.isin(gid, taken)] = -1
         self.stable.global_id[seen] = gid
 
+    def _fresh_offset(self, t: float) -> np.ndarray:
+        """The GPS offset to the map when it was measured recently, else 0."""
+        if self.gps_offset.age_s(t) > self.params.gps_offset_max_age_s:
+            return np.zeros(2)
+        return self.gps_offset.at(t)
+
     def _in_map(self, prior: Prior, t: float) -> Prior:
         """The prior moved by the GPS offset to the map (the frame the aligned poses are in)."""
         if prior.pose is None or not self.params.use_gps_offset:
             return prior
-        dx, dy = self.gps_offset.at(t)
+        dx, dy = self._fresh_offset(t)
         pp = prior.pose
         return Prior(
             Pose(pp.x_m + dx, pp.y_m + dy, pp.h_m, pp.yaw_rad), prior.problems, prior.usable
@@ -350,7 +382,7 @@ class FastAligner:
             weight, source = 0.6, "aligned to this pass's stable groups (ground not seen before)"
             if fit is not None and p.use_gps_offset:
                 # Stable groups are placed with this moment's GPS: move them into the map.
-                dx, dy = self.gps_offset.at(t)
+                dx, dy = self._fresh_offset(t)
                 f0 = fit[0]
                 fit = (Pose(f0.x_m + dx, f0.y_m + dy, f0.h_m, f0.yaw_rad), fit[1], fit[2])
         if fit is not None and not self._plausible(fit[0], prior):

@@ -93,6 +93,7 @@ class GlobalGroups:
         T_f: float,
         ratio: float = 1.0,
         before_t: float = math.inf,
+        after_t: float = math.inf,
     ) -> IntArray:
         """For each query (predicted ground point, descriptor), the matching global group or -1.
 
@@ -100,11 +101,12 @@ class GlobalGroups:
         query's predicted ground point; among those the nearest descriptor wins if it is
         below ``T_f``, beats the second nearest by ``ratio`` (Lowe's test; 1 disables it)
         and is mutual (the query is also the candidate's nearest position-gated query).
-        Matches are therefore one-to-one. Only groups last updated before ``before_t``
-        are candidates: a place seen moments ago is still held by an active stable group,
-        and what is left of it in the global groups is the edge of a repeated pattern
-        (parking stripes, lane marks) that would link a period away. Vectorised over a
-        query-by-candidate matrix of the candidates inside the queries' bounding box.
+        Matches are therefore one-to-one. Groups last updated between ``before_t`` and
+        ``after_t`` (the recent past of the flight being aligned) are not candidates: a
+        place seen moments ago is still held by an active stable group, and what is left
+        of it in the global groups is the edge of a repeated pattern (parking stripes,
+        lane marks) that would link a period away. Vectorised over a query-by-candidate
+        matrix of the candidates inside the queries' bounding box.
         """
         out = np.full(len(xy_m), -1, dtype=np.int64)
         if self._n == 0 or len(xy_m) == 0:
@@ -112,7 +114,10 @@ class GlobalGroups:
         lo = xy_m.min(axis=0) - radius_m
         hi = xy_m.max(axis=0) + radius_m
         cand = self.within((lo[0], lo[1], hi[0], hi[1]))
-        cand = cand[self._last_t[cand] < before_t]
+        # Groups touched "later" belong to another flight (a flight re-aligned against a
+        # newer map): they are not held by this flight's stable groups.
+        last = self._last_t[cand]
+        cand = cand[(last < before_t) | (last > after_t)]
         if len(cand) == 0:
             return out
         # Position gate first (sparse pairs from two k-d trees), then descriptors.
@@ -151,8 +156,17 @@ class GlobalGroups:
         groups were dropped.
         """
         n = self._n
+        return n - int(np.count_nonzero(self.prune_map(cell_m, per_cell) >= 0))
+
+    def prune_map(self, cell_m: float, per_cell: int, protect: IntArray | None = None) -> IntArray:
+        """:meth:`prune`, returning the old-to-new index of every group (-1: dropped).
+
+        Groups in ``protect`` (e.g. those held by active stable groups) are always kept,
+        so links made before the pruning stay valid after remapping them.
+        """
+        n = self._n
         if n == 0:
-            return 0
+            return np.zeros(0, dtype=np.int64)
         xy = self._xyz[:n, :2]
         cell = np.floor(xy / cell_m).astype(np.int64)
         key = cell[:, 0] * 1_000_003 + cell[:, 1]
@@ -161,32 +175,71 @@ class GlobalGroups:
         ks = key[order]
         start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
         rank = np.arange(n) - np.repeat(start, np.diff(np.r_[start, n]))
-        keep = np.sort(order[rank < per_cell])
-        dropped = n - len(keep)
-        if dropped:
+        kept = np.zeros(n, dtype=bool)
+        kept[order[rank < per_cell]] = True
+        if protect is not None and len(protect):
+            kept[np.asarray(protect, dtype=np.int64)] = True
+        keep = np.flatnonzero(kept)
+        remap = np.full(n, -1, dtype=np.int64)
+        remap[keep] = np.arange(len(keep), dtype=np.int64)
+        if len(keep) < n:
             for name in ("_xyz_sum", "_count", "_desc_sum", "_xyz", "_desc", "_last_t"):
                 a = getattr(self, name)
                 a[: len(keep)] = a[keep]
             self._n = len(keep)
-        return dropped
+        return remap
 
-    def merge(self, closed: ClosedGroups, T_d_m: float, T_f: float, t: float = -math.inf) -> None:
+    def merge(
+        self,
+        closed: ClosedGroups,
+        T_d_m: float,
+        T_f: float,
+        t: float = -math.inf,
+        offset_xy_m: tuple[float, float] = (0.0, 0.0),
+    ) -> None:
         """Fold closed stable groups in: linked ones into their group, the rest by distance.
 
-        ``t`` (Unix seconds) is recorded as the time the touched groups were last seen.
+        Every closed group enters the mean of its global group with weight 1 (one vote per
+        stable group, i.e. per pass over the place, however many frames it spanned), with
+        the position its own flight's GPS gave it: each pass is a new draw of the GPS bias,
+        so the mean converges as passes and flights accumulate. ``offset_xy_m`` (the
+        flight's measured ``map - GPS`` offset) moves the unlinked groups for the
+        distance test, so that a flight whose GPS is a few metres off the map still finds
+        the map's groups instead of starting duplicates, and it places the groups that
+        start a new global group in the map's frame (new ground continues the map rather
+        than restarting it at this flight's GPS bias). A sample that joins an existing
+        group keeps its GPS position: that is the independent draw of the bias that
+        makes the map converge. ``t`` (Unix seconds) is recorded as the time the touched
+        groups were last seen.
+
+        Examples
+        --------
+        >>> from skyquery.align.stable import ClosedGroups
+        >>> def closed(x, gid):
+        ...     return ClosedGroups(
+        ...         np.array([[x, 0.0, 0.0]]), np.zeros((1, 128), np.float32),
+        ...         np.array([5]), np.array([gid]))
+        >>> g = GlobalGroups()
+        >>> g.merge(closed(1.0, -1), 1.5, 250.0)
+        >>> g.merge(closed(3.0, 0), 1.5, 250.0)
+        >>> float(g.xyz_m[0, 0]), int(g.count[0])
+        (2.0, 2)
         """
         if len(closed) == 0:
             return
         gid = closed.global_id.copy()
         free = np.flatnonzero(gid < 0)
         if len(free) and self._n:
-            lo = closed.xyz_m[free, :2].min(axis=0) - T_d_m
-            hi = closed.xyz_m[free, :2].max(axis=0) + T_d_m
+            q = closed.xyz_m[free].copy()
+            q[:, 0] += offset_xy_m[0]
+            q[:, 1] += offset_xy_m[1]
+            lo = q[:, :2].min(axis=0) - T_d_m
+            hi = q[:, :2].max(axis=0) + T_d_m
             cand = self.within((lo[0], lo[1], hi[0], hi[1]))
             if len(cand):
                 tree = cKDTree(self.xyz_m[cand])
                 k = min(4, len(cand))
-                dist, idx = tree.query(closed.xyz_m[free], k=k, distance_upper_bound=T_d_m)
+                dist, idx = tree.query(q, k=k, distance_upper_bound=T_d_m)
                 dist = dist.reshape(len(free), k)
                 idx = idx.reshape(len(free), k)
                 for j in range(k):  # k <= 4 columns, vectorised over the groups
@@ -201,7 +254,10 @@ class GlobalGroups:
         self._grow(len(new))
         gid[new] = np.arange(self._n, self._n + len(new))
         self._n += len(new)
-        np.add.at(self._xyz_sum, gid, closed.xyz_m)
+        xyz = closed.xyz_m.copy()
+        xyz[new, 0] += offset_xy_m[0]
+        xyz[new, 1] += offset_xy_m[1]
+        np.add.at(self._xyz_sum, gid, xyz)
         np.add.at(self._count, gid, 1)
         np.add.at(self._desc_sum, gid, closed.desc)
         self._last_t[gid] = t

@@ -81,8 +81,11 @@ class AlignParams:
         A global group updated less than this many seconds ago is not linked to (the
         place is still held by an active stable group; see ``GlobalGroups.link``).
     prune_cell_m, prune_per_cell : float, int
-        At the end of a flight the global groups are thinned to at most ``prune_per_cell``
-        per ``prune_cell_m`` square (most often seen first), so they follow the area.
+        Every ``prune_every_s`` of stream time and at the end of a flight the global
+        groups are thinned to at most ``prune_per_cell`` per ``prune_cell_m`` square
+        (most often seen first), so they follow the area, not the time flown.
+    prune_every_s : float
+        Stream seconds between two thinnings during a flight.
     estimate_bias : bool
         Estimate the compass bias (image flow against the GPS course) and the GPS offset
         to the global groups per flight, and correct the telemetry with them.
@@ -90,6 +93,13 @@ class AlignParams:
         Move the poses of frames that cannot be aligned to the map (new ground, fallbacks)
         by the GPS offset last measured against the map. Off by default: a wrong
         consensus measured once is carried for ``gps_tau_s`` (bench/align.py shows it).
+    merge_with_offset : bool
+        When a closed stable group was not linked to a global group, look for its global
+        group at its position moved by the GPS offset last measured against the map (the
+        averaged position stays the GPS one; see ``GlobalGroups.merge``).
+    gps_offset_max_age_s : float
+        The GPS offset to the map is used (``use_gps_offset``, ``merge_with_offset``)
+        only this many seconds after it was last measured.
     bias_min_baseline_m : float
         Summed GPS displacement (metres) before the compass-bias estimate is applied.
     gps_tau_s : float
@@ -128,8 +138,11 @@ class AlignParams:
     relink_after_s: float = 20.0
     prune_cell_m: float = 2.0
     prune_per_cell: int = 3
+    prune_every_s: float = 30.0
     estimate_bias: bool = True
     use_gps_offset: bool = False
+    merge_with_offset: bool = True
+    gps_offset_max_age_s: float = 10.0
     bias_min_baseline_m: float = 150.0
     gps_tau_s: float = 120.0
 
@@ -150,8 +163,10 @@ class AlignParams:
             "link_refine_radius_m",
             "relink_after_s",
             "prune_cell_m",
+            "prune_every_s",
             "bias_min_baseline_m",
             "gps_tau_s",
+            "gps_offset_max_age_s",
         )
         for name in positive:
             v = float(getattr(self, name))
