@@ -3,8 +3,9 @@ new 20-minute flight in <= 3 s, on 2 cores.
 
 Data: :func:`skyquery.engine.synth.synth_parking`, a synthetic lot generated column-wise
 (no simulator rendering): 8 flights of 20 minutes at 5 fps, an hour apart, a lawn-mower
-path with a 60 m x 30 m footprint over 24 rows of 133 spots, 60 % occupied, 30-odd cars in
-each frame (parked and driving along the aisles), 0.1 m jitter and 2 % misses. The program
+path with a 100 m x 56 m footprint (a 1080p, 63 degree camera at about 82 m) over 24 rows of
+133 spots, 60 % occupied, about 120 cars in each frame (parked and driving along the aisles;
+the issue's "100+ cars"), 0.1 m jitter and 2 % misses. The program
 is ``examples/programs/parking.sky`` with the ``'groundtruth'`` model.
 
 Timed, in one process:
@@ -23,7 +24,10 @@ The incremental batch computes only the new rows of the append operators (Object
 ObjectTracking, Select on appended input) and keeps their full outputs as sorted runs,
 merged when first read; the ``whole == incremental`` row check reads them after timing.
 
-Peak memory is ``resource.getrusage(RUSAGE_SELF).ru_maxrss``. ``--quick`` runs 3 flights
+Peak memory is the process peak (the largest of ``ru_maxrss`` and the phases'), and per
+phase (generate; whole run; incremental) the Linux ``VmHWM``, reset between phases; the
+whole run's executor is dropped before the incremental one starts, so that each phase
+holds one executor, as a server does. ``--quick`` runs 3 flights
 of 5 minutes. Usage: ``python bench/engine.py [--quick]``; writes bench/results/engine.json
 and engine.png.
 """
@@ -31,6 +35,8 @@ and engine.png.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import gc
 import resource
 import sys
 import time
@@ -53,6 +59,19 @@ ROOT = Path(__file__).resolve().parents[1]
 PROGRAM = ROOT / "examples" / "programs" / "parking.sky"
 
 
+def _peak_mib(*, reset: bool) -> float:
+    """Peak RSS (VmHWM) since the last reset, MiB; NaN where /proc lacks it."""
+    status = Path("/proc/self/status")
+    if not status.exists():
+        return float("nan")
+    kb = next((int(x.split()[1]) for x in status.read_text().splitlines()
+               if x.startswith("VmHWM:")), -1)  # fmt: skip
+    if reset:
+        with contextlib.suppress(OSError):
+            Path("/proc/self/clear_refs").write_text("5")
+    return kb / 1024.0 if kb >= 0 else float("nan")
+
+
 def _groups(det: np.ndarray, tid: np.ndarray) -> list[tuple[int, ...]]:
     """Tracks as sorted tuples of detection rows (ids equal up to relabelling)."""
     order = np.lexsort((det, tid))
@@ -68,7 +87,7 @@ def main() -> None:
     p = SynthParams(
         n_flights=3 if args.quick else 8,
         minutes=5.0 if args.quick else 20.0,
-        footprint_m=(60.0, 30.0),
+        footprint_m=(100.0, 56.0),
     )
     t0 = time.perf_counter()
     dets, foot = synth_parking(p)
@@ -81,11 +100,18 @@ def main() -> None:
     def ctx() -> MemoryContext:
         return MemoryContext.from_tables(dets, foot, bounds_m=p.bounds_m)
 
+    gen_mib = _peak_mib(reset=True)
     ex = Executor(plan, ctx(), persist=False)
     t0 = time.perf_counter()
     whole = ex.run_batch(flights)
     whole_s = time.perf_counter() - t0
     whole_ops = {names[k]: v for k, v in ex.timings.items()}
+    whole_rows = {k: len(v.frame) for k, v in whole.items()}
+    parked = whole_rows["parked"]
+    # One executor at a time: the whole run's outputs go before the incremental one starts.
+    del ex, whole
+    gc.collect()
+    whole_mib = _peak_mib(reset=True)
 
     ex2 = Executor(plan, ctx(), persist=False)
     ex2.run_batch(flights[:-1])
@@ -93,7 +119,10 @@ def main() -> None:
     inc = ex2.run_batch(flights[-1:])
     inc_s = time.perf_counter() - t0
     inc_ops = {names[k]: v for k, v in ex2.timings.items()}
-    same = all(len(whole[k].frame) == len(inc[k].frame) for k in whole)
+    same = all(whole_rows[k] == len(inc[k].frame) for k in whole_rows)
+    del ex2, inc
+    gc.collect()
+    inc_mib = _peak_mib(reset=True)
 
     # The tracking step alone, on the last flight: reference loop vs batched SORT.
     last = dets[dets.flight_id == flights[-1]]
@@ -108,7 +137,10 @@ def main() -> None:
     ours_s = time.perf_counter() - t0
     if _groups(ref.det, ref.ids) != _groups(det, tid):
         raise SystemExit("batched SORT differs from the reference loop: stopping")
-    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peaks = {"generate": gen_mib, "whole run": whole_mib, "incremental": inc_mib}
+    # ru_maxrss restarts with each VmHWM reset: the process peak is the largest phase's.
+    rss_now = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak_mib = max(rss_now, *(v for v in peaks.values() if v == v))
 
     n_det = len(dets)
     targets = [
@@ -126,7 +158,8 @@ def main() -> None:
         ("one-flight SORT, reference loop (s)", f"{ref_s:.2f}"),
         ("one-flight SORT, batched (s)", f"{ours_s:.2f}"),
         ("peak memory (MiB)", f"{peak_mib:.0f}"),
-        ("parked sequences", f"{len(whole['parked'].frame)}"),
+        *((f"  peak RSS during {k} (MiB)", f"{v:.0f}") for k, v in peaks.items()),
+        ("parked sequences", f"{parked}"),
         ("whole == incremental row counts", str(same)),
     ]
     w = max(len(a) for a, _ in rows)
@@ -170,7 +203,8 @@ def main() -> None:
         sort_reference_one_flight_s=ref_s,
         sort_batched_one_flight_s=ours_s,
         peak_rss_mib=peak_mib,
-        parked=len(whole["parked"].frame),
+        peak_rss_phase_mib=peaks,
+        parked=parked,
     )
     print(f"wrote {out}")
 

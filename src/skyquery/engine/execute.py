@@ -161,6 +161,8 @@ class Executor:
         )
         new_rows: dict[int, tuple[Frame, ...]] = {}
         appended: dict[int, tuple[bool, ...]] = {}
+        # Each recomputed node's full output before this batch (for update_delta).
+        before: dict[int, tuple[Frame, ...]] = {}
         for node, op in zip(self.plan.nodes, self.ops, strict=True):
             new_in: list[Any] = []
             app_in: list[bool] = []
@@ -185,8 +187,16 @@ class Executor:
                 self.timings[node.id] = time.perf_counter() - t_start
                 continue
             prev = None if acc is None else tuple(a.frame() for a in acc)
+            if prev is not None:
+                before[node.id] = prev
+            delta_out = None
+            if prev is not None and not (op.mode == "stateful" and incremental):
+                delta_out = self._update_delta(op, node.inputs, bctx, prev, new_rows,
+                                               appended, before)  # fmt: skip
             if op.mode == "stateful" and incremental and prev is not None:
                 out = _as_tuple(op.update(bctx, prev[0], *new_in))
+            elif delta_out is not None:
+                out = delta_out
             else:
                 # Recompute from the full inputs (merged here, only when needed).
                 full_in = [
@@ -216,6 +226,37 @@ class Executor:
             name: Output(name, self._acc[ref.node][ref.port], new_rows[ref.node][ref.port])
             for name, ref in self.plan.names.items()
         }
+
+    def _update_delta(
+        self,
+        op: Operator[Any],
+        inputs: Sequence[Ref],
+        bctx: BatchContext,
+        prev: tuple[Frame, ...],
+        new_rows: dict[int, tuple[Frame, ...]],
+        appended: dict[int, tuple[bool, ...]],
+        before: dict[int, tuple[Frame, ...]],
+    ) -> tuple[Frame, ...] | None:
+        """The output of a one-input node from its previous output and its input's change.
+
+        An operator that defines ``update_delta(ctx, previous, full_input, removed, added)``
+        (the input rows that left or changed, their new versions and the new rows) gets
+        them here instead of its full input; it returns None when it must recompute.
+        """
+        fn = getattr(op, "update_delta", None)
+        if fn is None or len(inputs) != 1 or len(prev) != 1 or inputs[0].node < 0:
+            return None
+        r = inputs[0]
+        cur_in = self._acc[r.node][r.port].frame()
+        added = new_rows[r.node][r.port]
+        removed: Frame | None = None
+        if not appended[r.node][r.port]:
+            old_in = before.get(r.node)
+            if old_in is None:
+                return None
+            removed = diff(cur_in, old_in[r.port])[0]
+        out = fn(bctx, prev[0], cur_in, removed, added)
+        return None if out is None else _as_tuple(out)
 
     def frame(self, name: str) -> Frame:
         """The full rows of a named dataframe (after the last batch)."""
@@ -385,20 +426,31 @@ def canonical(f: Frame) -> Frame:
     """The frame's rows in key order: by id, or by (cell, time) for a matrix."""
     if isinstance(f, Matrix):
         return f.sorted()
-    order = np.argsort(f.id, kind="stable")
-    if np.all(order == np.arange(len(order))):
+    if len(f) < 2 or bool(np.all(f.id[1:] > f.id[:-1])):
         return f
+    order = np.argsort(f.id, kind="stable")
+    if isinstance(f, Sequences):
+        # Over the same pool: gathering the pool would copy every detection again.
+        return _reorder_sequences(f, order)
     return f[order]
 
 
 def _row_keys(f: Frame) -> npt.NDArray[np.float64]:
     """What identifies a row (and its version), as an ``(n, k)`` float array."""
     if isinstance(f, Detections):
-        return f.id.astype(np.float64)[:, None]
+        return _exact_id(f.id)
     if isinstance(f, Sequences):
-        return f.signature()
+        # Not signature(): an id near 2**61 (crc32 * 2**31 + row) is not exact as a float.
+        rest = np.column_stack([f.length, f.start_t, f.end_t]).astype(np.float64)
+        return np.column_stack([_exact_id(f.id), rest])
     t = np.nan_to_num(f.t, nan=-1.0)
     return np.column_stack([f.i, f.j, t, f.value]).astype(np.float64)
+
+
+def _exact_id(ids: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+    """Int64 ids as two float columns that hold them exactly (high and low 31 bits)."""
+    ids = np.asarray(ids, dtype=np.int64)
+    return np.column_stack([ids >> 31, ids & np.int64(2**31 - 1)]).astype(np.float64)
 
 
 def _present(old: npt.NDArray[np.float64], cur: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
@@ -429,6 +481,8 @@ def diff(prev: Frame | None, cur: Frame) -> tuple[Frame, bool]:
     old, keys = _row_keys(prev), _row_keys(cur)
     is_new = ~_present(old, keys)
     kept = _present(keys, old)
+    if isinstance(cur, Sequences):
+        return _reorder_sequences(cur, np.flatnonzero(is_new)), bool(kept.all())
     return cur[is_new], bool(kept.all())
 
 
@@ -458,6 +512,9 @@ def dump_frame(f: Frame) -> bytes:
         return _pack("detections", {"d": f.to_arrow()})
     if isinstance(f, Matrix):
         return _pack("matrix", {"m": f.to_arrow()})
+    if len(f.members) < len(f.detections) or np.any(np.diff(f.members) != 1):
+        # Rows over a shared pool: save only their own detections (the same rows).
+        f = f[np.arange(len(f))]
     seq = pa.table({"id": f.id, "length": f.length, **{k: v for k, v in f.extra.items()}})
     return _pack(
         "sequences",

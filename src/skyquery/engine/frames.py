@@ -546,7 +546,10 @@ class Sequences:
         """Metres between the first and last box centres."""
         d = self.detections
         f, la = self.first, self.last
-        return np.hypot(d.x_m[la] - d.x_m[f], d.y_m[la] - d.y_m[f])
+        # The centres of the end detections only (not of the whole pool); same arithmetic.
+        x0, x1 = 0.5 * (d.xmin_m[f] + d.xmax_m[f]), 0.5 * (d.xmin_m[la] + d.xmax_m[la])
+        y0, y1 = 0.5 * (d.ymin_m[f] + d.ymax_m[f]), 0.5 * (d.ymin_m[la] + d.ymax_m[la])
+        return np.hypot(x1 - x0, y1 - y0)
 
     @property
     def sequence_of_member(self) -> IntArray:

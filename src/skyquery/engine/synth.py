@@ -149,7 +149,11 @@ def synth_parking(p: SynthParams) -> tuple[Detections, Footprints]:
     n_frames = round(p.minutes * 60.0 * p.fps)
     dur = n_frames / p.fps
     fw, fh = p.footprint_m
-    dets: list[Detections] = []
+    # Columns flight by flight, joined once at the end (no per-flight Detections to copy).
+    parts: dict[str, list[npt.NDArray[np.generic]]] = {
+        k: [] for k in ("id", "frame_idx", "t", "xmin_m", "ymin_m", "xmax_m", "ymax_m", "obj")
+    }
+    counts: list[int] = []
     foots: list[Footprints] = []
     car = np.full(n_spots, -1, np.int64)
     next_car = 0
@@ -219,18 +223,20 @@ def synth_parking(p: SynthParams) -> tuple[Detections, Footprints]:
         order = np.lexsort((x, fr))
         order = order[keep[order]]
         fr, x, y, obj, w, ln = fr[order], x[order], y[order], obj[order], w[order], ln[order]
-        dets.append(
-            Detections.from_columns(
-                id=detection_ids(fid, len(fr)),
-                flight_id=fid,
-                frame_idx=fr,
-                t=t0 + t_rel[fr],
-                xmin_m=x - w / 2,
-                ymin_m=y - ln / 2,
-                xmax_m=x + w / 2,
-                ymax_m=y + ln / 2,
-                model=GROUNDTRUTH,
-                extra={"object_id": obj},
-            )
-        )
-    return Detections.concat(dets), Footprints.concat(foots)
+        cols = {"id": detection_ids(fid, len(fr)), "frame_idx": fr, "t": t0 + t_rel[fr],
+                "xmin_m": x - w / 2, "ymin_m": y - ln / 2, "xmax_m": x + w / 2,
+                "ymax_m": y + ln / 2, "obj": obj}  # fmt: skip
+        for key, col in cols.items():
+            parts[key].append(col)
+        counts.append(len(fr))
+    names = np.asarray([p.flight_id(k) for k in range(p.n_flights)], dtype=object)
+    joined = {}
+    for key in list(parts):
+        joined[key] = np.concatenate(parts.pop(key))  # each part freed once joined
+    dets = Detections.from_columns(
+        flight_id=np.repeat(names, counts),
+        model=GROUNDTRUTH,
+        extra={"object_id": joined.pop("obj")},
+        **joined,
+    )
+    return dets, Footprints.concat(foots)

@@ -100,6 +100,17 @@ def take_rows(seqs: Sequences, rows: IntArray) -> Sequences:
     lengths = seqs.length[rows]
     if int(lengths.sum()) < SHARE_POOL_FRACTION * len(seqs.detections):
         return seqs[rows]
+    return share_rows(seqs, rows)
+
+
+def share_rows(seqs: Sequences, rows: IntArray) -> Sequences:
+    """Sequences ``rows`` of ``seqs`` over the same pool (only the CSR arrays are gathered).
+
+    The rows, as :meth:`~skyquery.engine.frames.Sequences.to_arrow` shows them, equal
+    ``seqs[rows]``; nothing of the pool is copied, whatever share of it the rows hold.
+    """
+    rows = np.asarray(rows, dtype=np.int64)
+    lengths = seqs.length[rows]
     starts = seqs.offsets[:-1][rows]
     rank = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
     members = seqs.members[np.repeat(starts, lengths) + rank]

@@ -168,12 +168,11 @@ def sort_flights(
                 ids, tcode, streak, tsu = ids[keep], tcode[keep], streak[keep], tsu[keep]
             track_det = np.full(len(x), -1, np.int64)
             if m:
-                if n_codes == 1:
-                    mdet, mtrk, new_local = associate(iou_matrix(boxes[a:b], pred), thr)
-                else:
-                    mdet, mtrk, new_local = _associate_step(
-                        boxes[a:b], dc, pred, tcode, thr, n_codes, stride
-                    )
+                # Sparse pairs even for one flight: a frame of 100+ boxes meets only its
+                # neighbours, and the dense IoU matrix is built only when it is ambiguous.
+                mdet, mtrk, new_local = _associate_step(
+                    boxes[a:b], dc, pred, tcode, thr, n_codes, stride
+                )
                 if len(mtrk):
                     x[mtrk], P[mtrk] = kalman.update(x[mtrk], P[mtrk], z_all[a:b][mdet])
                     streak[mtrk] += 1

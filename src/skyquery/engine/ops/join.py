@@ -77,7 +77,8 @@ class Join(Operator[NoParams]):
         """The sequences of ``seqs`` that intersect the non-zero part of ``m``."""
         d = seqs.detections
         mem = seqs.members
-        cell = m.grid.cell_id(d.x_m[mem], d.y_m[mem])
+        x, y = 0.5 * (d.xmin_m[mem] + d.xmax_m[mem]), 0.5 * (d.ymin_m[mem] + d.ymax_m[mem])
+        cell = m.grid.cell_id(x, y)
         v = value_at(m, cell, d.t[mem])
         hit = ~np.isnan(v) & (v != 0)
         keep = np.bincount(seqs.sequence_of_member[hit], minlength=len(seqs)) > 0

@@ -22,7 +22,7 @@ to equal one batch over all flights.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -170,6 +170,61 @@ class _Visibility:
         return hit
 
 
+class _GrowingPool:
+    """Merge's detections pool, grown in place from batch to batch.
+
+    Merge's output pool is its previous pool followed by the new detections. Copying the
+    whole pool for every new flight costs time proportional to all the data so far, so
+    the columns live in buffers with spare room (capacity grows by :attr:`GROWTH`), and
+    the pool handed out is a view of their first rows: appending writes only the new rows,
+    beyond every view already handed out, so no earlier view changes. It appends in place
+    only when ``prev`` is the very view it last handed out (and the columns match);
+    otherwise it copies, as ``Detections.concat`` does.
+    """
+
+    GROWTH = 1.25
+
+    def __init__(self) -> None:
+        self.bufs: dict[str, npt.NDArray[Any]] = {}
+        self.extra: tuple[str, ...] = ()
+        self.n = 0
+        self.view: Detections | None = None
+
+    def extend(self, prev: Detections, new: Detections) -> Detections:
+        """The rows of ``prev`` then ``new`` (the columns all parts have, as concat)."""
+        names = [n for n, _ in Detections._COLUMNS]
+        extra = tuple(k for k in prev.extra if k in new.extra)
+
+        def cols(d: Detections) -> dict[str, npt.NDArray[Any]]:
+            return {k: getattr(d, k) for k in names} | {k: d.extra[k] for k in extra}
+
+        old_c, new_c = cols(prev), cols(new)
+        dtypes = {k: np.result_type(old_c[k], new_c[k]) for k in old_c}
+        total = len(prev) + len(new)
+        in_place = (
+            prev is self.view
+            and extra == self.extra
+            and len(prev) == self.n
+            and total <= len(self.bufs["id"])
+            and all(self.bufs[k].dtype == dt for k, dt in dtypes.items())
+        )
+        if not in_place:
+            cap = max(int(total * self.GROWTH), 16)
+            self.bufs = {}
+            for k, v in old_c.items():
+                self.bufs[k] = np.empty(cap, dtype=dtypes[k])
+                self.bufs[k][: len(prev)] = v
+            self.extra, self.n = extra, len(prev)
+        for k, v in new_c.items():
+            self.bufs[k][self.n : total] = v
+        self.n = total
+        self.view = Detections(
+            **{k: self.bufs[k][:total] for k in names},
+            extra={k: self.bufs[k][:total] for k in extra},
+        )
+        return self.view
+
+
 def _similar(ctx: BatchContext, d: Detections, a: int, b: int, p: MergeParams) -> bool:
     """SSIM of the crops of pool rows ``a`` and ``b`` >= threshold (True without crops)."""
     provider = ctx.crops
@@ -229,6 +284,76 @@ def _group(labels: IntArray, index: IntArray, pool: Detections) -> Sequences:
     return Sequences(lab[starts], offsets, idx, pool)
 
 
+def _group_segments(
+    prev: Sequences, new: Sequences, label: IntArray, base: int, pool: Detections
+) -> Sequences:
+    """What :func:`_group` gives for ``prev``'s and ``new``'s members labelled ``label``
+    (one label per sequence: ``prev``'s rows, then ``new``'s), built from whole sequences.
+
+    The sequences are ordered by label (stably, so a label's previous sequence comes first,
+    then the new ones in row order), and the members are copied as slices of runs of
+    sequences that stay next to each other, so the cost is a copy of the member arrays and
+    a sort of the sequences, not a sort of every member. Members of a sequence are in time
+    order (``prev`` is Merge's own output; ``new``'s order is checked), so a group is out
+    of order only at a join of two sequences; only such groups are sorted again, as
+    :func:`_group` does. Falls back to :func:`_group` for non-finite times.
+    """
+    n_prev = len(prev)
+    lengths = np.concatenate([prev.length, new.length])
+    new_mem = new.members + base
+    t, fi = pool.t, pool.frame_idx
+    new_ok = True
+    if len(new_mem) > 1:
+        tn, fn = t[new_mem], fi[new_mem]
+        dt = tn[1:] - tn[:-1]
+        inside = np.ones(len(new_mem) - 1, bool)
+        inside[new.offsets[1:-1] - 1] = False  # joins of two new sequences
+        new_ok = not bool((inside & ((dt < 0) | ((dt == 0) & (fn[1:] < fn[:-1])))).any())
+    if not (new_ok and len(label) and bool(np.isfinite(pool.t).all())):
+        labels = np.repeat(label, lengths)
+        return _group(labels, np.concatenate([prev.members, new_mem]), pool)
+    so = np.argsort(label, kind="stable")
+    lab = label[so]
+    # Runs of sequences that are consecutive in one source: one slice each.
+    is_prev = so < n_prev
+    cont = np.zeros(len(so), bool)
+    cont[1:] = (so[1:] == so[:-1] + 1) & (is_prev[1:] == is_prev[:-1])
+    heads = np.flatnonzero(~cont)
+    tails = np.append(heads[1:], len(so)) - 1
+    pieces = []
+    for h, e, from_prev in zip(so[heads].tolist(), so[tails].tolist(), is_prev[heads].tolist(),
+                               strict=True):  # fmt: skip
+        if from_prev:
+            pieces.append(prev.members[prev.offsets[h] : prev.offsets[e + 1]])
+        else:
+            a, b = h - n_prev, e - n_prev
+            pieces.append(new_mem[new.offsets[a] : new.offsets[b + 1]])
+    idx = np.concatenate(pieces) if pieces else np.zeros(0, np.int64)
+    seg_len = lengths[so]
+    seg_end = np.cumsum(seg_len)
+    seg_start = seg_end - seg_len
+    same = np.zeros(len(so), bool)
+    same[1:] = lab[1:] == lab[:-1]
+    starts_g = np.flatnonzero(~same)
+    # Joins inside a group: last member of one sequence, first of the next.
+    j = np.flatnonzero(same)
+    a_pos, b_pos = idx[seg_end[j - 1] - 1], idx[seg_start[j]]
+    dt = t[b_pos] - t[a_pos]
+    bad_join = (dt < 0) | ((dt == 0) & (fi[b_pos] < fi[a_pos]))
+    offsets = np.append(seg_start[starts_g], len(idx)).astype(np.int64)
+    if bad_join.any():
+        group = np.cumsum(~same) - 1
+        redo_g = np.unique(group[j[bad_join]])
+        g_len = np.diff(offsets)[redo_g]
+        rank = np.arange(g_len.sum()) - np.repeat(np.cumsum(g_len) - g_len, g_len)
+        pos = np.repeat(offsets[redo_g], g_len) + rank
+        g_lab = np.repeat(redo_g, g_len)
+        sub = np.lexsort((fi[idx[pos]], t[idx[pos]], g_lab))
+        idx = idx.copy()
+        idx[pos] = idx[pos][sub]
+    return Sequences(lab[starts_g], offsets, idx, pool)
+
+
 @operator("Merge")
 class Merge(Operator[MergeParams]):
     """Merge sequences of one stationary object seen at different times into one.
@@ -257,7 +382,9 @@ class Merge(Operator[MergeParams]):
         """
         p = self.params
         prev = previous if previous is not None else Sequences.empty()
-        pool = Detections.concat([prev.detections, new.detections])
+        if not hasattr(self, "_pool"):
+            self._pool = _GrowingPool()
+        pool = self._pool.extend(prev.detections, new.detections)
         base = len(prev.detections)
         n_prev, n_new = len(prev), len(new)
         # Segments: the previous outputs (by their last detection), then the new sequences.
@@ -316,7 +443,4 @@ class Merge(Operator[MergeParams]):
                 seg_label[n_prev + int(order[r])] = seg_label[s1]
                 break
         label = np.asarray(seg_label, dtype=np.int64)
-        labels = np.concatenate([np.repeat(label[:n_prev], prev.length),
-                                 np.repeat(label[n_prev:], new.length)])  # fmt: skip
-        index = np.concatenate([prev.members, new.members + base])
-        return _group(labels, index, pool)
+        return _group_segments(prev, new, label, base, pool)

@@ -11,7 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from skyquery.engine.frames import Sequences
-from skyquery.engine.ops._common import take_rows
+from skyquery.engine.ops._common import share_rows, take_rows
 from skyquery.engine.registry import Operator, operator, param
 from skyquery.engine.tables import Comparison, Logical, Negation, Predicate, evaluate
 from skyquery.errors import ParamError
@@ -70,3 +70,28 @@ class Select(Operator[SelectParams]):
         cols = {name: f(seqs) for name, f in METRICS.items()}
         keep = np.flatnonzero(evaluate(self.params.predicate, cols))
         return take_rows(seqs, keep)
+
+    def update_delta(
+        self, ctx: Any, previous: Sequences, seqs: Sequences, removed: Sequences | None,
+        added: Sequences,
+    ) -> Sequences | None:  # fmt: skip
+        """The output after the input changed, from the previous output.
+
+        Rows are kept or not each on its own, so the output is the previous output less the
+        rows that left or changed in ``seqs`` (``removed``), plus the rows of ``added`` that
+        satisfy the predicate; they are taken from ``seqs`` over its pool (sorted by id).
+        Returns None (recompute) when ``seqs`` is not sorted by unique ids.
+        """
+        ids = seqs.id
+        if len(ids) > 1 and not bool(np.all(ids[1:] > ids[:-1])):
+            return None
+        keep = previous.id
+        if removed is not None and len(removed):
+            keep = keep[~np.isin(keep, removed.id)]
+        cols = {name: f(added) for name, f in METRICS.items()}
+        chosen = added.id[evaluate(self.params.predicate, cols)]
+        want = np.union1d(keep, chosen)
+        pos = np.searchsorted(ids, want)
+        if len(want) and (pos.max() >= len(ids) or not np.array_equal(ids[pos], want)):
+            return None
+        return share_rows(seqs, pos)

@@ -137,7 +137,10 @@ def run_members(
     found = dcode_ok & (pos < len(korder)) & (fkey[korder][pos_c] == dkey)
     frow = korder[pos_c]
     # The run of each member: the run of its cell that starts at or before its frame.
-    dcell = grid.cell_id(d.x_m[mem], d.y_m[mem])
+    # Centres of the members only (not of the whole pool); the same arithmetic as x_m.
+    dcell = grid.cell_id(
+        0.5 * (d.xmin_m[mem] + d.xmax_m[mem]), 0.5 * (d.ymin_m[mem] + d.ymax_m[mem])
+    )
     ok = found & (dcell >= 0)
     n_rows = np.int64(len(foot) + 1)
     rkey = runs.cell * n_rows + runs.first
@@ -190,8 +193,7 @@ class ToMatrix(Operator[ToMatrixParams]):
     output = Matrix
     params_type = ToMatrixParams
 
-    def run(self, ctx: BatchContext, seqs: Sequences) -> Matrix:
-        """Observations of every cell over every flight so far."""
+    def _runs(self, ctx: BatchContext) -> tuple[Grid, Footprints, Runs]:
         if self.params.cell is None:
             raise ParamError("ToMatrix needs a cell size; the planner fills in the default")
         grid = grid_for(ctx, self.params.cell)
@@ -200,6 +202,46 @@ class ToMatrix(Operator[ToMatrixParams]):
         if key not in ctx.cache:
             ctx.cache[key] = flight_runs(foot, grid, getattr(ctx, "memo", None))
         runs: Runs = ctx.cache[key]
+        return grid, foot, runs
+
+    def update_delta(
+        self, ctx: BatchContext, previous: Matrix, seqs: Sequences, removed: Sequences | None,
+        added: Sequences,
+    ) -> Matrix | None:  # fmt: skip
+        """The matrix after the input changed, from the previous matrix.
+
+        ``Count`` and ``CountNew`` are sums over sequences of what each sequence adds to
+        each observation, so the new values are the previous ones (observations of the
+        earlier flights; the new flights' start at 0), less what the ``removed`` (left or
+        changed) sequences added, plus what the ``added`` ones add: the same numbers as
+        :meth:`run`. Returns None (recompute) for ``CountSum`` or when ``previous`` does not
+        hold exactly the earlier flights' observations.
+        """
+        func = self.params.func
+        if func not in ("Count", "CountNew"):
+            return None
+        grid, foot, runs = self._runs(ctx)
+        i, j = np.divmod(runs.cell, grid.n_cols)
+        fl = foot.flight_id[runs.first]
+        is_new = np.isin(fl, np.asarray(list(ctx.new_flights), dtype=object))
+        order = np.lexsort((runs.t, j, i))
+        old = order[~is_new[order]]
+        if len(previous) != len(old) or not (
+            np.array_equal(previous.i, i[old]) and np.array_equal(previous.j, j[old])
+            and np.array_equal(previous.t, runs.t[old], equal_nan=True)
+        ):  # fmt: skip
+            return None
+        value = np.zeros(len(runs))
+        value[old] = previous.value
+        for part, sign in ((added, 1.0), (removed, -1.0)):
+            if part is not None and len(part):
+                run, seq = run_members(part, foot, runs, grid)
+                value += sign * aggregate_runs(func, runs, run, seq)
+        return Matrix(grid, i, j, runs.t, value, extra={"flight_id": fl}).sorted()
+
+    def run(self, ctx: BatchContext, seqs: Sequences) -> Matrix:
+        """Observations of every cell over every flight so far."""
+        grid, foot, runs = self._runs(ctx)
         run, seq = run_members(seqs, foot, runs, grid) if len(seqs) else (
             np.zeros(0, np.int64), np.zeros(0, np.int64))  # fmt: skip
         value = aggregate_runs(self.params.func, runs, run, seq)
