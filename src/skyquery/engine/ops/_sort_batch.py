@@ -66,13 +66,21 @@ def overlap_pairs(
     ii = np.repeat(np.arange(len(a_xyxy), dtype=np.int64), cnt)
     jj = order[np.arange(total) + np.repeat(lo_i - (np.cumsum(cnt) - cnt), cnt)]
     a, b = a_xyxy[ii], b_xyxy[jj]
-    w = np.minimum(a[:, 2], b[:, 2]) - np.maximum(a[:, 0], b[:, 0])
-    h = np.minimum(a[:, 3], b[:, 3]) - np.maximum(a[:, 1], b[:, 1])
-    ok = (w > 0) & (h > 0) & (a_code[ii] == b_code[jj])
-    ii, jj, a, b, inter = ii[ok], jj[ok], a[ok], b[ok], (w * h)[ok]
+    w = np.minimum(a[:, 2], b[:, 2])
+    w -= np.maximum(a[:, 0], b[:, 0])
+    h = np.minimum(a[:, 3], b[:, 3])
+    h -= np.maximum(a[:, 1], b[:, 1])
+    ok = w > 0
+    ok &= h > 0
+    ok &= a_code[ii] == b_code[jj]
+    ii, jj, a, b = ii[ok], jj[ok], a[ok], b[ok]
+    inter = w[ok]
+    inter *= h[ok]
     area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
     area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
-    return ii, jj, inter / (area_a + area_b - inter)
+    area_a += area_b
+    area_a -= inter
+    return ii, jj, np.divide(inter, area_a, out=area_a)
 
 
 def overlap_pairs_2d(
@@ -137,14 +145,14 @@ def sort_flights(
     bounds = np.searchsorted(step[order], np.arange(n_steps + 1), "left").tolist()
     boxes = np.asarray(xyxy, np.float64)[order]
     dcode_all = code[order]
-    z_all = kalman.xyxy_to_z(boxes)
+    z_all = kalman.xyxy_to_z(boxes).T.copy()
     thr = float(params.iou_threshold)
     lo_x, hi_x = float(boxes[:, 0].min()), float(boxes[:, 2].max())
     # Predicted boxes stay near the detections; a far-off one overlaps nothing anyway.
     stride = 4.0 * max(hi_x - lo_x, 1.0) + abs(lo_x) + abs(hi_x)
 
-    x = np.empty((0, 7))
-    P = np.empty((0, 7, 7))
+    # The Kalman states as block columns (x and the non-zero covariance blocks).
+    st = np.empty((kalman.BLOCK_ROWS, 0))
     ids = e.copy()
     tcode = e.copy()
     streak = e.copy()
@@ -156,17 +164,17 @@ def sort_flights(
         a, b = bounds[k], bounds[k + 1]
         m = b - a
         dc = dcode_all[a:b]
-        if len(x):
-            x, P = kalman.predict(x, P)
-            streak = np.where(tsu > 0, 0, streak)
-            tsu = tsu + 1
-            pred = kalman.x_to_xyxy(x)
+        if st.shape[1]:
+            kalman.block_predict(st)
+            streak[tsu > 0] = 0
+            tsu += 1
+            pred = kalman.x_to_xyxy(st[:4].T)
             nan = np.isnan(pred).any(1)
             if nan.any():
                 keep = ~nan
-                x, P, pred = x[keep], P[keep], pred[keep]
+                st, pred = st[:, keep], pred[keep]
                 ids, tcode, streak, tsu = ids[keep], tcode[keep], streak[keep], tsu[keep]
-            track_det = np.full(len(x), -1, np.int64)
+            track_det = np.full(st.shape[1], -1, np.int64)
             if m:
                 # Sparse pairs even for one flight: a frame of 100+ boxes meets only its
                 # neighbours, and the dense IoU matrix is built only when it is ambiguous.
@@ -174,7 +182,9 @@ def sort_flights(
                     boxes[a:b], dc, pred, tcode, thr, n_codes, stride
                 )
                 if len(mtrk):
-                    x[mtrk], P[mtrk] = kalman.update(x[mtrk], P[mtrk], z_all[a:b][mdet])
+                    upd = st[:, mtrk]
+                    kalman.block_update(upd, z_all[:, a + mdet])
+                    st[:, mtrk] = upd
                     streak[mtrk] += 1
                     tsu[mtrk] = 0
                     track_det[mtrk] = mdet + a
@@ -185,9 +195,8 @@ def sort_flights(
             new_local = np.arange(m, dtype=np.int64)
         if len(new_local):
             kn = len(new_local)
-            xn, Pn = kalman.initiate(z_all[a:b][new_local])
-            x = np.concatenate([x, xn])
-            P = np.concatenate([P, Pn])
+            new_st = kalman.block_initiate(z_all[:, a + new_local].T)
+            st = np.concatenate([st, new_st], axis=1)
             ids = np.concatenate([ids, np.arange(next_id, next_id + kn)])
             next_id += kn
             tcode = np.concatenate([tcode, dc[new_local]])
@@ -204,7 +213,7 @@ def sort_flights(
         dead = tsu > params.max_age
         if dead.any():
             keep = ~dead
-            x, P = x[keep], P[keep]
+            st = st[:, keep]
             ids, tcode, streak, tsu = ids[keep], tcode[keep], streak[keep], tsu[keep]
     if not out_det:
         return e, e.copy()
@@ -220,6 +229,19 @@ def _associate_step(
     di, tj, iou = overlap_pairs(dets, dcode, pred, tcode, stride)
     above = iou > thr
     di, tj = di[above], tj[above]
+    if n_codes == 1:
+        if len(di):
+            # di is ascending, so a detection with two pairs shows as a repeat.
+            clear = not (di[1:] == di[:-1]).any() and int(np.bincount(tj).max()) == 1
+        else:
+            clear = len(pred) == 0
+    else:
+        clear = False
+    if clear:
+        # One flight, unambiguous: the same pairs as the general test below finds.
+        matched = np.zeros(m, bool)
+        matched[di] = True
+        return di, tj, np.flatnonzero(~matched)
     n_det = np.bincount(dcode, minlength=n_codes)
     n_trk = np.bincount(tcode, minlength=n_codes)
     per_det = np.bincount(di, minlength=m)

@@ -103,3 +103,80 @@ def update(x: FloatArray, P: FloatArray, z: FloatArray) -> tuple[FloatArray, Flo
     I_KH = _I7 - K @ H
     P = I_KH @ P @ I_KH.transpose(0, 2, 1) + (K * _R_DIAG) @ K.transpose(0, 2, 1)
     return x, P
+
+
+#: Rows of a block state (see :func:`block_initiate`).
+BLOCK_ROWS = 24
+_QP = np.diagonal(Q)[:4, None].copy()
+_QV = np.append(np.diagonal(Q)[4:], 0.0)[:, None]
+_R4 = _R_DIAG[:, None]
+
+
+def block_initiate(z: FloatArray) -> FloatArray:
+    """New tracks from ``z`` ``(k, 4)`` as block states ``(24, k)``, one column a track.
+
+    SORT's covariance stays block-diagonal: each of ``u, v, s`` is coupled only with its
+    own velocity, and ``r`` with nothing. The rows hold, four each for ``u, v, s, r``:
+    the position (0-3), the velocity (4-7), then the 2x2 blocks ``P_pp`` (8-11),
+    ``P_pv`` (12-15), ``P_vp`` (16-19) and ``P_vv`` (20-23). ``r`` has no velocity: its
+    velocity and its ``P_pv, P_vp, P_vv`` are zeros that stay zero. :func:`block_predict`
+    and :func:`block_update` give bit for bit the numbers of :func:`predict` and
+    :func:`update` (the products by the zeros of the full matrices are exact).
+    """
+    out = np.zeros((BLOCK_ROWS, len(z)))
+    out[:4] = z.T
+    out[8:12] = np.diagonal(P0)[:4, None]
+    out[20:23] = np.diagonal(P0)[4:, None]
+    return out
+
+
+def block_predict(st: FloatArray) -> None:
+    """:func:`predict` on block states ``(24, n)``, in place."""
+    clamp = st[6] + st[2] <= 0
+    if clamp.any():
+        st[6, clamp] = 0.0
+    st[:4] += st[4:8]
+    pp, pv, vp, vv = st[8:12], st[12:16], st[16:20], st[20:24]
+    # The same sums, in the same order, as the row then column additions of predict().
+    pp += vp
+    pv += vv
+    pp += pv
+    vp += vv
+    pp += _QP
+    vv += _QV
+
+
+def block_update(st: FloatArray, z: FloatArray) -> None:
+    """:func:`update` of block states ``st`` ``(24, k)`` with ``z`` ``(4, k)``, in place."""
+    pp, pv, vp, vv = st[8:12], st[12:16], st[16:20], st[20:24]
+    s = pp + _R4
+    kp = pp / s
+    kv = np.divide(vp, s, out=s)
+    y = z - st[:4]
+    st[:4] += kp * y
+    y *= kv
+    st[4:8] += y
+    a = 1.0 - kp
+    nk = np.negative(kv, out=kv)
+    app = a * pp
+    apv = a * pv
+    avp = nk * pp
+    avp += vp
+    avv = nk * pv
+    avv += vv
+    krp = kp * _R4
+    krv = nk * _R4
+    np.multiply(app, a, out=pp)
+    pp += krp * kp
+    np.multiply(app, nk, out=pv)
+    pv += apv
+    krp *= nk
+    pv -= krp
+    np.multiply(avp, a, out=vp)
+    krv *= kp
+    vp -= krv
+    np.multiply(avp, nk, out=vv)
+    vv += avv
+    np.multiply(nk, _R4, out=krv)
+    krv *= nk
+    vv += krv
