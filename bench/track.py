@@ -262,6 +262,28 @@ def ours_track(frame: np.ndarray, xyxy: np.ndarray) -> tuple[str, float]:
     return format_mot_tracks(f_col, ids, boxes), loop_s
 
 
+def mota_scores(texts: dict[str, str]) -> dict[str, dict[str, float]]:
+    """MOTA (motmetrics, IoU 0.5) of our tracks on every sequence with a ``gt/<seq>_gt.txt``."""
+    import io
+
+    import motmetrics as mm
+
+    if not hasattr(np, "asfarray"):  # motmetrics 1.4.0 calls it; NumPy 2 removed it
+        np.asfarray = lambda a, dtype=np.float64: np.asarray(a, dtype=dtype)  # type: ignore[attr-defined]
+    out: dict[str, dict[str, float]] = {}
+    for name, text in texts.items():
+        gt_file = DATA / "gt" / f"{name}_gt.txt"
+        if not gt_file.is_file():
+            continue
+        gt = mm.io.loadtxt(str(gt_file), fmt="mot15-2D", min_confidence=1)
+        ts = mm.io.loadtxt(io.StringIO(text), fmt="mot15-2D")
+        acc = mm.utils.compare_to_groundtruth(gt, ts, "iou", distth=0.5)
+        cols = ["mota", "recall", "precision", "num_switches"]
+        r = mm.metrics.create().compute(acc, metrics=cols, name=name)
+        out[name] = {c: float(r[c].iloc[0]) for c in cols}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import matplotlib
@@ -286,6 +308,7 @@ def main(argv: list[str] | None = None) -> int:
     ours_s: list[float] = []
     ref_s: list[float] = []
     per_seq: dict[str, dict[str, Any]] = {}
+    texts: dict[str, str] = {}
     for r in range(reps):
         tot_o = tot_r = 0.0
         for name, mot in seqs.items():
@@ -296,6 +319,7 @@ def main(argv: list[str] | None = None) -> int:
             tot_o += so
             tot_r += sr
             if r == 0:
+                texts[name] = text_o
                 per_seq[name] = {
                     "frames": int(mot.frame.max()),
                     "rows": text_o.count("\n"),
@@ -303,6 +327,9 @@ def main(argv: list[str] | None = None) -> int:
                 }
         ours_s.append(tot_o)
         ref_s.append(tot_r)
+    motas = mota_scores(texts)
+    for name, m in motas.items():
+        per_seq[name].update(m)
     fps_o = frames_total / statistics.median(ours_s)
     fps_r = frames_total / statistics.median(ref_s)
     ratio = fps_o / fps_r
@@ -327,6 +354,11 @@ def main(argv: list[str] | None = None) -> int:
     con = Console()
     con.print(table)
     con.print(f"speed-up {ratio:.2f}x; outputs identical on all {len(per_seq)} sequences")
+    for name, m in motas.items():
+        con.print(
+            f"{name}: MOTA {m['mota']:.4f} (recall {m['recall']:.3f}, precision "
+            f"{m['precision']:.3f}, {m['num_switches']:.0f} switches) against gt/{name}_gt.txt"
+        )
     con.print(
         "baseline = a per-track re-implementation of the published SORT written in this "
         "script, not the published code"
