@@ -94,22 +94,4 @@ class Select(Operator[SelectParams]):
         pos = np.searchsorted(ids, want)
         if len(want) and (pos.max() >= len(ids) or not np.array_equal(ids[pos], want)):
             return None
-        return _share_sorted_rows(seqs, pos)
-
-
-def _share_sorted_rows(seqs: Sequences, rows: npt.NDArray[np.int64]) -> Sequences:
-    """:func:`~skyquery.engine.ops._common.share_rows` for ascending unique ``rows``.
-
-    Runs of consecutive rows hold contiguous members, so the members are copied as one
-    slice per run instead of gathered one by one; the result is the same.
-    """
-    rows = np.asarray(rows, dtype=np.int64)
-    if len(rows) == 0:
-        return share_rows(seqs, rows)
-    brk = np.flatnonzero(np.diff(rows) != 1) + 1
-    lo = seqs.offsets[rows[np.append(0, brk)]].tolist()
-    hi = seqs.offsets[rows[np.append(brk, len(rows)) - 1] + 1].tolist()
-    members = np.concatenate([seqs.members[a:b] for a, b in zip(lo, hi, strict=True)])
-    offsets = np.append(0, np.cumsum(seqs.length[rows])).astype(np.int64)
-    extra = {k: v[rows] for k, v in seqs.extra.items()}
-    return Sequences(seqs.id[rows], offsets, members, seqs.detections, extra)
+        return share_rows(seqs, pos)
