@@ -39,6 +39,7 @@ from skyquery.cli.progress import progress_bar
 from skyquery.pipeline.schedule import (
     ExperimentParams,
     ScheduleParams,
+    error_table,
     plot,
     run_experiment,
     simulate,
@@ -106,15 +107,7 @@ def main() -> None:
     week_s = (time.perf_counter() - t1) * 7
 
     console = Console()
-    table = Table(title=f"Scheduling: MAE per policy and fleet ({result.label})")
-    table.add_column("policy")
-    table.add_column("objective")
-    for k in result.drones:
-        table.add_column(f"{k}", justify="right")
-    for pol, per in result.errors.items():
-        for obj, errs in per.items():
-            table.add_row(pol, obj, *(f"{e:.3f}" for e in errs))
-    console.print(table)
+    console.print(error_table(result, "Scheduling: MAE per policy and fleet"))
     bands = Table(title="Visits per parking cell, by predictability band (0: most predictable)")
     bands.add_column("run")
     bands.add_column("fleet busy", justify="right")

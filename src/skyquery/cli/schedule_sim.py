@@ -88,13 +88,13 @@ def register(app: typer.Typer) -> None:
           skyquery schedule-sim --drones 1,2 --weeks 1 --deal bands --pooling fallback --bins 24
         """
         from rich.console import Console
-        from rich.table import Table
 
         from skyquery.cli.progress import progress_bar
         from skyquery.pipeline.schedule import (
             POLICIES,
             ExperimentParams,
             ScheduleParams,
+            error_table,
             plot,
             run_experiment,
         )
@@ -141,15 +141,7 @@ def register(app: typer.Typer) -> None:
         plot(result, out / "schedule.png")
 
         console = Console()
-        table = Table(title=f"schedule-sim: mean absolute error ({result.label})")
-        table.add_column("policy")
-        table.add_column("objective")
-        for k in result.drones:
-            table.add_column(f"{k} drone{'s' if k > 1 else ''}", justify="right")
-        for pol, per in result.errors.items():
-            for obj, errs in per.items():
-                table.add_row(pol, obj, *(f"{e:.3f}" for e in errs))
-        console.print(table)
+        console.print(error_table(result, "schedule-sim: mean absolute error"))
         for obj, r in doc.get("ratios", {}).items():
             ratio = "n/a" if r["ratio"] is None else f"{r['ratio']:.2f}x"
             console.print(f"drones TTLRates / ForecastRates, {obj}: {ratio}")

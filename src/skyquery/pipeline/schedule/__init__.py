@@ -6,6 +6,7 @@ from skyquery.pipeline.schedule.experiment import ExperimentResult as Experiment
 from skyquery.pipeline.schedule.experiment import RatioResult as RatioResult
 from skyquery.pipeline.schedule.experiment import drones_needed as drones_needed
 from skyquery.pipeline.schedule.experiment import drones_ratio as drones_ratio
+from skyquery.pipeline.schedule.experiment import error_table as error_table
 from skyquery.pipeline.schedule.experiment import plot as plot
 from skyquery.pipeline.schedule.experiment import run_experiment as run_experiment
 from skyquery.pipeline.schedule.program import OBJECTIVES as OBJECTIVES

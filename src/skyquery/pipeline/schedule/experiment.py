@@ -381,6 +381,22 @@ OBJECTIVE_LABELS = {
 }
 
 
+def error_table(result: ExperimentResult, title: str) -> Any:
+    """The mean absolute errors as a rich table: a row per policy and objective, a column
+    per fleet size."""
+    from rich.table import Table
+
+    table = Table(title=f"{title} ({result.label})")
+    table.add_column("policy")
+    table.add_column("objective")
+    for k in result.drones:
+        table.add_column(f"{k} drone{'s' if k > 1 else ''}", justify="right")
+    for pol, per in result.errors.items():
+        for obj, errs in per.items():
+            table.add_row(pol, obj, *(f"{e:.3f}" for e in errs))
+    return table
+
+
 def plot(result: ExperimentResult, path: str | Path) -> Path:
     """Drones against error, one panel per objective, one line per policy (a PNG)."""
     import matplotlib
