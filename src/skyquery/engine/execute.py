@@ -39,7 +39,8 @@ import pyarrow as pa
 import pyarrow.ipc
 
 from skyquery.engine.context import BatchContext, RunContext, VideoBatch
-from skyquery.engine.frames import Detections, Frame, Matrix, Sequences
+from skyquery.engine.frames import Detections, Frame, Matrix, Sequences, exact_id
+from skyquery.engine.ops._common import share_rows
 from skyquery.engine.plan import Plan, Ref
 from skyquery.engine.registry import Operator, operators
 from skyquery.errors import ParamError, StoreError
@@ -387,7 +388,7 @@ def merge_runs(runs: Sequence[Frame]) -> Frame:
         both = _concat_all(list(runs))
         if not isinstance(both, Sequences):
             raise ParamError(f"cannot merge {type(both).__name__} runs as sequences")
-        return _reorder_sequences(both, order)
+        return share_rows(both, order)
     bounds = np.cumsum([0] + [len(r) for r in runs])
     is_start = np.zeros(len(ids) + 1, bool)
     is_start[bounds] = True
@@ -411,17 +412,6 @@ def _concat_all(parts: list[Frame]) -> Frame:
     raise ParamError(f"cannot append {type(parts[1]).__name__} to {type(parts[0]).__name__}")
 
 
-def _reorder_sequences(s: Sequences, order: npt.NDArray[np.int64]) -> Sequences:
-    """The sequences in ``order``, over the same pool (nothing is gathered but the CSR)."""
-    lengths = s.length[order]
-    starts = s.offsets[:-1][order]
-    rank = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
-    members = s.members[np.repeat(starts, lengths) + rank]
-    offsets = np.append(0, np.cumsum(lengths)).astype(np.int64)
-    extra = {k: v[order] for k, v in s.extra.items()}
-    return Sequences(s.id[order], offsets, members, s.detections, extra)
-
-
 def canonical(f: Frame) -> Frame:
     """The frame's rows in key order: by id, or by (cell, time) for a matrix."""
     if isinstance(f, Matrix):
@@ -431,26 +421,18 @@ def canonical(f: Frame) -> Frame:
     order = np.argsort(f.id, kind="stable")
     if isinstance(f, Sequences):
         # Over the same pool: gathering the pool would copy every detection again.
-        return _reorder_sequences(f, order)
+        return share_rows(f, order)
     return f[order]
 
 
 def _row_keys(f: Frame) -> npt.NDArray[np.float64]:
     """What identifies a row (and its version), as an ``(n, k)`` float array."""
     if isinstance(f, Detections):
-        return _exact_id(f.id)
+        return exact_id(f.id)
     if isinstance(f, Sequences):
-        # Not signature(): an id near 2**61 (crc32 * 2**31 + row) is not exact as a float.
-        rest = np.column_stack([f.length, f.start_t, f.end_t]).astype(np.float64)
-        return np.column_stack([_exact_id(f.id), rest])
+        return f.signature()
     t = np.nan_to_num(f.t, nan=-1.0)
     return np.column_stack([f.i, f.j, t, f.value]).astype(np.float64)
-
-
-def _exact_id(ids: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
-    """Int64 ids as two float columns that hold them exactly (high and low 31 bits)."""
-    ids = np.asarray(ids, dtype=np.int64)
-    return np.column_stack([ids >> 31, ids & np.int64(2**31 - 1)]).astype(np.float64)
 
 
 def _present(old: npt.NDArray[np.float64], cur: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
@@ -482,7 +464,7 @@ def diff(prev: Frame | None, cur: Frame) -> tuple[Frame, bool]:
     is_new = ~_present(old, keys)
     kept = _present(keys, old)
     if isinstance(cur, Sequences):
-        return _reorder_sequences(cur, np.flatnonzero(is_new)), bool(kept.all())
+        return share_rows(cur, np.flatnonzero(is_new)), bool(kept.all())
     return cur[is_new], bool(kept.all())
 
 

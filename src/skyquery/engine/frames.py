@@ -51,6 +51,12 @@ def _as_column(v: Any, kind: str, name: str, owner: str) -> npt.NDArray[Any]:
     return a
 
 
+def exact_id(ids: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Int64 ids as two float columns that hold them exactly (high and low 31 bits)."""
+    a = np.asarray(ids, dtype=np.int64)
+    return np.column_stack([a >> 31, a & np.int64(2**31 - 1)]).astype(np.float64)
+
+
 class _Columns:
     """Shared machinery: parallel columns named by ``_COLUMNS`` plus ``extra``."""
 
@@ -563,8 +569,13 @@ class Sequences:
         return np.split(xy, self.offsets[1:-1])
 
     def signature(self) -> npt.NDArray[np.float64]:
-        """Per sequence ``(id, length, start_t, end_t)``: what identifies a version of it."""
-        return np.column_stack([self.id, self.length, self.start_t, self.end_t]).astype(np.float64)
+        """Per sequence ``(id, length, start_t, end_t)``: what identifies a version of it.
+
+        The id takes two columns (:func:`exact_id`): an id near 2**61 is not exact as one
+        float.
+        """
+        rest = np.column_stack([self.length, self.start_t, self.end_t]).astype(np.float64)
+        return np.column_stack([exact_id(self.id), rest])
 
     # ------------------------------------------------------------------- export
 
