@@ -3,20 +3,25 @@
 The executor keeps every node's full output. For each batch it walks the DAG in order and,
 by the operator's ``mode`` (see :mod:`skyquery.engine.registry`):
 
-* ``append`` operators (ObjectDetection, ObjectTracking) run on the new input rows only;
-  those rows, sorted by id, are this batch's new rows as they are (no diff), and the full
-  output is the merge of two sorted runs, the previous output and the new rows (linear
+* ``append`` operators (ObjectDetection, ObjectTracking, Select) run on the new input rows
+  only; those rows, sorted by id, are this batch's new rows as they are (no diff), and the
+  full output is the merge of two sorted runs, the previous output and the new rows (linear
   time: nothing already there is re-sorted or compared);
 * ``stateful`` operators (Merge) fold the new input rows into their previous output;
-* ``pure`` operators (Select, ToMatrix, Aggregate, ...) are vectorised and recompute their
-  output from their full inputs.
+* ``pure`` operators (ToMatrix, Aggregate, ...) are vectorised and recompute their output
+  from their full inputs.
 
 When an input of an ``append`` or ``stateful`` operator changed in place this batch (a
 merged sequence grew), the operator recomputes from its full inputs instead, so results never
-depend on how flights were batched. After each batch, every output is sorted by its key
-(detections and sequences by id, matrix rows by cell and time), and, except for the
-append path above, the rows that are new or changed are found by comparing with the
-previous output.
+depend on how flights were batched. A one-input operator may shorten that recomputation
+with an ``update_delta(ctx, previous, full_input, removed, added)`` method (Select, and
+ToMatrix with Count or CountNew): it gets its previous output, its full current input, the
+input rows that left or changed (their old versions) and the new or changed rows, and
+returns its new full output, or None to ask for the full recomputation.
+
+After each batch, every output is sorted by its key (detections and sequences by id,
+matrix rows by cell and time), and, except for the append path above, the rows that are
+new or changed are found by comparing with the previous output.
 
 State (Arrow IPC bytes in the context's state store) is saved incrementally, so that a
 restarted executor carries on where the last one stopped: an ``append`` node writes only
