@@ -11,14 +11,19 @@ median and p90.
    ``fast``, ``fast-no-flow``, ``ortho-sift``) on three flights -- a survey of area A, the
    same survey of A again by another flight (aligned against A's global groups) and a
    survey of area B -- with frames rendered directly at several resolutions (quoted as a
-   scale of 1920 x 1080) and processed at scale 1.
+   scale of 1920 x 1080) and processed at scale 1. The methods run interleaved on each
+   flight (chunks of 15 frames, :func:`skyquery.align.timing.time_interleaved`).
 2. **Speed at 1080p**: a 1920 x 1080, 30 fps clip is encoded to H.264 and decoded with
-   PyAV; only the aligners' ``push`` calls are timed, on decoded frames, side by side in
-   one run, at several processing scales. The fast / ortho-sift speed ratio is judged at
-   the highest resolution (the paper's "highest accuracy levels"). OrthoimageSIFT's
-   orthoimage is rendered from the simulator's error-free basemap, so its error is only
-   its matching error; the fast method's floor is the averaged GPS bias (section 3).
-   A cProfile of the fast method goes to ``bench/results/align_profile.txt``.
+   PyAV; only the aligners' ``push`` calls are timed, on decoded frames. At each
+   processing scale the methods take the same decoded chunks of 30 frames in turn, the
+   order rotating from chunk to chunk, so that all see the same machine load; the speed
+   ratio is the median of the per-chunk ratios, quoted with its quartiles and the load
+   average, at every scale (equal processing resolution). OrthoimageSIFT has no temporal
+   state and takes every 5th frame; its orthoimage is rendered from the simulator's
+   error-free basemap, so its error is only its matching error and it is the more
+   accurate method at every scale; the fast method's floor is the averaged GPS bias
+   (section 3). A cProfile of the fast method, in a separate untimed pass, goes to
+   ``bench/results/align_profile.txt``.
 3. **Co-registration over flights** (a second process, beside 1 and 2): K flights
    with independent GPS/compass seeds survey the same area; flight k is aligned against
    the global groups built by flights 1..k-1 (and adds its own). Afterwards every flight
@@ -45,6 +50,7 @@ import cProfile
 import io
 import math
 import multiprocessing as mp
+import os
 import pstats
 import resource
 import sys
@@ -55,6 +61,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -74,6 +81,7 @@ from skyquery.align import (
     frame_errors_m,
 )
 from skyquery.align.ortho import orthoimage
+from skyquery.align.timing import Lane, LaneTiming, chunk_ratio, time_interleaved
 from skyquery.flight.video import open_frames
 from skyquery.geo.camera import Camera, Intrinsics, Pose
 from skyquery.sim import DroneParams, Renderer, RenderParams, Route, World, WorldParams
@@ -210,29 +218,8 @@ def make_aligner(
     return FastAligner(flight.intr, params, groups)
 
 
-def run(
-    aligner: Any,
-    flight: SimFlight,
-    frames: Iterator[tuple[int, float, Any, TelemetryFix]] | None = None,
-    hook: Callable[[bool], None] | None = None,
-    tick: Callable[[int], None] | None = None,
-) -> dict[str, Any]:
-    """Push every frame, timing only ``push``/``close``; errors against the truth."""
-    out = []
-    busy = 0.0
-    for k, t, img, fix in frames if frames is not None else flight.frames():
-        if hook:
-            hook(True)
-        c = time.perf_counter()
-        out.append(aligner.push(k, t, img, fix))
-        busy += time.perf_counter() - c
-        if hook:
-            hook(False)
-        if tick:
-            tick(k)
-    c = time.perf_counter()
-    aligner.close()
-    busy += time.perf_counter() - c
+def accuracy(flight: SimFlight, out: list[Any]) -> dict[str, Any]:
+    """Median / p90 ground error of an aligner's outputs against the truth, and ok share."""
     idx = [f.frame_idx for f in out]
     H = np.stack([f.H_img_to_world for f in out])
     err = frame_errors_m(flight.intr, H, [flight.truth[k] for k in idx])
@@ -241,11 +228,34 @@ def run(
         "t": np.array([f.t for f in out]),
         "median_m": float(np.nanmedian(err)),
         "p90_m": float(np.nanpercentile(err, 90)),
+        "ok_frac": float(np.mean([f.reason == "ok" for f in out])),
+        "n": len(out),
+    }
+
+
+def run(
+    aligner: Any,
+    flight: SimFlight,
+    frames: Iterator[tuple[int, float, Any, TelemetryFix]] | None = None,
+    tick: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Push every frame, timing only ``push``/``close``; errors against the truth."""
+    out = []
+    busy = 0.0
+    for k, t, img, fix in frames if frames is not None else flight.frames():
+        c = time.perf_counter()
+        out.append(aligner.push(k, t, img, fix))
+        busy += time.perf_counter() - c
+        if tick:
+            tick(k)
+    c = time.perf_counter()
+    aligner.close()
+    busy += time.perf_counter() - c
+    return {
+        **accuracy(flight, out),
         "fps": len(out) / busy,
         "ms_per_frame": 1000.0 * busy / len(out),
         "busy_s": busy,
-        "ok_frac": float(np.mean([f.reason == "ok" for f in out])),
-        "n": len(out),
     }
 
 
@@ -253,109 +263,168 @@ def _summary(r: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in r.items() if k not in ("err", "t")}
 
 
+def load_avg() -> list[float]:
+    """The 1, 5 and 15-minute load averages."""
+    return [round(v, 2) for v in os.getloadavg()]
+
+
+def interleaved(
+    flight: SimFlight,
+    aligners: dict[str, Any],
+    frames: Iterator[tuple[int, float, Any, TelemetryFix]],
+    chunk: int,
+    every: dict[str, int] | None = None,
+    limit: dict[str, int] | None = None,
+) -> tuple[dict[str, dict[str, Any]], dict[str, LaneTiming]]:
+    """Run several aligners side by side on one stream (:func:`time_interleaved`).
+
+    Returns per method the accuracy and the per-chunk time summary, and the raw timings.
+    """
+    every = every or {}
+    limit = limit or {}
+    lanes = [Lane(m, a.push, every.get(m, 1), limit.get(m)) for m, a in aligners.items()]
+    la0 = load_avg()
+    res = time_interleaved(frames, lanes, chunk)
+    for a in aligners.values():
+        a.close()
+    out = {}
+    for m, lt in res.items():
+        out[m] = {**accuracy(flight, lt.outputs), **lt.summary(), "load_avg": [la0, load_avg()]}
+    return out, res
+
+
 # ----- 1. speed-accuracy curves --------------------------------------------------------
-def curves(quick: bool) -> list[dict[str, Any]]:
-    """All methods, three flights, frames rendered at several resolutions."""
+def curves(quick: bool) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """All methods, three flights, frames rendered at several resolutions.
+
+    The four methods run interleaved (chunks of 15 frames, the order rotating), so each
+    frame is rendered once and all methods see the same machine load.
+    """
     secs = 6.0 if quick else 12.0
     res = (0.125, 0.25) if quick else (0.125, 0.25, 0.5)
     rows = []
+    ratios = []
     for r1080 in res:
         intr = paper_camera(r1080)
         fa1 = make_flight("A", AREA_A, secs, 5.0, 201, intr, START_T)
         fa2 = make_flight("A again", AREA_A, secs, 5.0, 202, intr, START_T + 86400.0)
         fb = make_flight("B", AREA_B, secs, 5.0, 203, intr, START_T + 2 * 86400.0)
-        for method in METHODS:
-            groups = GlobalGroups() if method.startswith("fast") else None
-            for fl in (fa1, fa2, fb):
-                if fl is fb and groups is not None:
-                    groups = GlobalGroups()
-                a = make_aligner(method, fl, 1.0, groups)
-                r = run(a, fl)
+        maps = {m: GlobalGroups() for m in METHODS if m.startswith("fast")}
+        timings: dict[str, list[LaneTiming]] = {m: [] for m in METHODS}
+        for fl in (fa1, fa2, fb):
+            if fl is fb:
+                maps = {m: GlobalGroups() for m in maps}
+            aligners = {m: make_aligner(m, fl, 1.0, maps.get(m)) for m in METHODS}
+            # A chunk is held while its lanes run; the renderer reuses its buffer.
+            frames = ((k, t, img.copy(), fix) for k, t, img, fix in fl.frames())
+            out, raw = interleaved(fl, aligners, frames, 15)
+            for m in METHODS:
+                timings[m].append(raw[m])
                 rows.append(
                     {
-                        "method": method,
+                        "method": m,
                         "flight": fl.name,
                         "width_px": intr.width_px,
                         "scale_1080p": r1080,
-                        **_summary(r),
+                        **_summary(out[m]),
                     }
                 )
-    return rows
-
-
-def curve_ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per resolution: pooled fps of each method over the three flights, and the ratios."""
-    out = []
-    for r1080 in sorted({r["scale_1080p"] for r in rows}):
+        pooled = {m: _pool(timings[m]) for m in METHODS}
         sel = [r for r in rows if r["scale_1080p"] == r1080]
-        fps = {}
-        med = {}
-        for m in METHODS:
-            mr = [r for r in sel if r["method"] == m]
-            fps[m] = sum(r["n"] for r in mr) / sum(r["busy_s"] for r in mr)
-            med[m] = float(np.median([r["median_m"] for r in mr]))
-        out.append(
+        ratios.append(
             {
                 "scale_1080p": r1080,
-                "fps": fps,
-                "median_m": med,
-                "fast_over_ortho": fps["fast"] / fps["ortho-sift"],
-                "fast_over_no_flow": fps["fast"] / fps["fast-no-flow"],
-                "no_flow_over_ortho": fps["fast-no-flow"] / fps["ortho-sift"],
+                "fps": {m: 1000.0 / pooled[m].ms_per_frame() for m in METHODS},
+                "median_m": {
+                    m: float(np.median([r["median_m"] for r in sel if r["method"] == m]))
+                    for m in METHODS
+                },
+                "fast_over_ortho": chunk_ratio(pooled["ortho-sift"], pooled["fast"]),
+                "fast_over_no_flow": chunk_ratio(pooled["fast-no-flow"], pooled["fast"]),
+                "no_flow_over_ortho": chunk_ratio(pooled["ortho-sift"], pooled["fast-no-flow"]),
             }
         )
-    return out
+    return rows, ratios
+
+
+def _pool(ts: list[LaneTiming]) -> LaneTiming:
+    """One lane's chunks over several flights, as one timing."""
+    return LaneTiming(
+        ts[0].name,
+        np.concatenate([t.chunk_s_per_frame for t in ts]),
+        float(sum(t.busy_s for t in ts)),
+    )
 
 
 # ----- 2. speed at 1080p on decoded frames ---------------------------------------------
-def speed_1080p(quick: bool) -> tuple[list[dict[str, Any]], str, dict[str, float]]:
-    """Encode a 1080p 30 fps clip, decode it, time each method's push at several scales."""
+#: Frames per interleaving chunk at 1080p (one second of video), and OrthoimageSIFT's
+#: sampling: it has no temporal state, so every 5th frame times it without changing it.
+CHUNK_1080P = 30
+ORTHO_EVERY = 5
+
+
+def speed_1080p(
+    quick: bool,
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]], str, dict[str, float]]:
+    """Encode a 1080p 30 fps clip, decode it, time the methods interleaved at several scales.
+
+    Per scale all methods push the same decoded chunks of 30 frames in turn (the order
+    rotating); OrthoimageSIFT takes every 5th frame, fast-no-flow (temporal state, slow)
+    the first 60 (20 in --quick). The cProfile of the fast method is a separate, untimed
+    pass (a profiler inflates the time it watches).
+    """
     intr = paper_camera(1.0)
     secs = 3.0 if quick else 10.0
     scales = (0.25, 0.5) if quick else (0.25, 0.5, 1.0)
     fl = make_flight("A 1080p", AREA_A, secs, 30.0, 211, intr, START_T)
     rows: list[dict[str, Any]] = []
-    prof_text = ""
-    timings: dict[str, float] = {}
+    ratios: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "video.mp4"
         with VideoWriter(path, intr.width_px, intr.height_px, 30.0) as w:
             for _, _, img, _ in fl.frames():
                 w.write(img)
-        # The slow methods have no temporal shortcut: a prefix of the clip times them.
-        limit = {"fast": None, "direct": None, "fast-no-flow": 20, "ortho-sift": 20}
-        if not quick:
-            limit.update({"fast-no-flow": 60, "ortho-sift": 60})
+
+        def decoded() -> Iterator[tuple[int, float, np.ndarray, Any]]:
+            with open_frames(path) as src:
+                for fr in src.iter_frames():
+                    k = fr.frame_idx
+                    yield k, float(fl.t[k]), fr.image, fl.fixes[k]
+
         for scale in scales:
-            for method in METHODS:
-                if method == "direct" and scale != scales[0]:
-                    continue
-                n = limit[method]
-                a = make_aligner(method, fl, scale)
-                prof = cProfile.Profile() if method == "fast" and scale == 0.25 else None
-
-                def hook(on: bool, prof: cProfile.Profile | None = prof) -> None:
-                    if prof is not None:
-                        (prof.enable if on else prof.disable)()
-
-                def decoded(n: int | None = n) -> Iterator[tuple[int, float, np.ndarray, Any]]:
-                    with open_frames(path) as src:
-                        for fr in src.iter_frames():
-                            if n is not None and fr.frame_idx >= n:
-                                return
-                            k = fr.frame_idx
-                            yield k, float(fl.t[k]), fr.image, fl.fixes[k]
-
-                r = run(a, fl, decoded(), hook)
-                rows.append({"method": method, "scale_1080p": scale, **_summary(r)})
-                if prof is not None:
-                    s = io.StringIO()
-                    pstats.Stats(prof, stream=s).sort_stats("cumulative").print_stats(25)
-                    prof_text = s.getvalue()
-                    timings = {k: float(v) for k, v in a.timings.items()}
-                    timings["frames"] = float(a.n_frames)
-                    timings["key_frames"] = float(a.n_key_frames)
-    return rows, prof_text, timings
+            methods = [m for m in METHODS if m != "direct" or scale == scales[0]]
+            aligners = {m: make_aligner(m, fl, scale) for m in methods}
+            out, raw = interleaved(
+                fl,
+                aligners,
+                decoded(),
+                CHUNK_1080P,
+                every={"ortho-sift": ORTHO_EVERY},
+                limit={"fast-no-flow": 20 if quick else 60},
+            )
+            for m in methods:
+                rows.append({"method": m, "scale_1080p": scale, **_summary(out[m])})
+            ratios.append(
+                {
+                    "scale_1080p": scale,
+                    "fast_over_ortho": chunk_ratio(raw["ortho-sift"], raw["fast"]),
+                    "fast_over_no_flow": chunk_ratio(raw["fast-no-flow"], raw["fast"]),
+                    "load_avg": out["fast"]["load_avg"],
+                }
+            )
+            print(f"[speed] scale {scale}: {ratios[-1]}", flush=True)
+        a = make_aligner("fast", fl, 0.25)
+        prof = cProfile.Profile()
+        for k, t, img, fix in decoded():
+            prof.enable()
+            a.push(k, t, img, fix)
+            prof.disable()
+        s = io.StringIO()
+        pstats.Stats(prof, stream=s).sort_stats("cumulative").print_stats(25)
+        timings = {k: float(v) for k, v in a.timings.items()}
+        timings["frames"] = float(a.n_frames)
+        timings["key_frames"] = float(a.n_key_frames)
+    return rows, ratios, s.getvalue(), timings
 
 
 # ----- 3. co-registration over flights (and the long flight) ---------------------------
@@ -528,25 +597,29 @@ def plot(doc: dict[str, Any], path: Path) -> None:
     a.set_title("speed-accuracy, flight 'A again' (ortho-sift: error-free orthoimage)")
     a.legend(fontsize=8)
     a = ax[0, 1]
-    sp = doc["speed_1080p"]
-    scales = sorted({r["scale_1080p"] for r in sp})
-    fps = {(r["method"], r["scale_1080p"]): r["fps"] for r in sp}
-    a.plot(
-        scales,
-        [fps[("fast", s)] / fps[("ortho-sift", s)] for s in scales],
-        "o-",
-        label="1080p decoded: fast / ortho-sift",
+    sr = doc["speed_1080p_ratios"]
+    sc = [r["scale_1080p"] for r in sr]
+    med = np.array([r["fast_over_ortho"]["median"] for r in sr])
+    lo = np.array([r["fast_over_ortho"]["q25"] for r in sr])
+    hi = np.array([r["fast_over_ortho"]["q75"] for r in sr])
+    a.errorbar(
+        sc,
+        med,
+        yerr=[med - lo, hi - med],
+        fmt="o-",
+        capsize=3,
+        label="1080p decoded: fast / ortho-sift (per-chunk median, IQR)",
     )
     a.plot(
-        scales,
-        [fps[("fast-no-flow", s)] / fps[("ortho-sift", s)] for s in scales],
+        sc,
+        [r["fast_over_no_flow"]["median"] for r in sr],
         "s--",
-        label="1080p decoded: fast-no-flow / ortho-sift",
+        label="1080p decoded: fast / fast-no-flow",
     )
     cr = doc["curve_ratios"]
     a.plot(
         [r["scale_1080p"] for r in cr],
-        [r["fast_over_ortho"] for r in cr],
+        [r["fast_over_ortho"]["median"] for r in cr],
         "^:",
         label="rendered: fast / ortho-sift",
     )
@@ -642,18 +715,23 @@ def main() -> None:
     args = ap.parse_args()
     q = args.quick
     c0 = time.perf_counter()
-    # The co-registration flights are the longest part: a second process runs them
-    # beside the timing sections (2 cores).
+    # The co-registration flights are the longest part: two more processes run them
+    # beside the curves (2 cores). The 1080p timing runs first, alone: beside this
+    # bench's own other sections the machine would be loaded three times over by the
+    # bench itself. The workers start (idle) before it, so that their peak RSS, which
+    # the long flight monitors, does not inherit this process's (OrthoimageSIFT's
+    # orthoimage at scale 1 takes gigabytes).
     with cf.ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as pool:
+        for w in [pool.submit(time.sleep, 1.0) for _ in range(2)]:
+            w.result()
+        speed, speed_ratios, prof_text, timings = speed_1080p(q)
         fut = pool.submit(
             coregistration, q, args.flights, args.flight_min, args.first_min, args.fps
         )
         fut_long = pool.submit(long_flight, q, args.long_min, args.fps)
-        cur = curves(q)
-        speed, prof_text, timings = speed_1080p(q)
+        cur, ratios = curves(q)
         co = fut.result()
         co["long_flight"] = fut_long.result()
-    ratios = curve_ratios(cur)
     con = Console()
     t = Table(title="speed-accuracy (rendered at each resolution, processed at scale 1)")
     for col in ("method", "flight", "width", "median m", "p90 m", "fps", "ok"):
@@ -669,17 +747,32 @@ def main() -> None:
             f"{r['ok_frac']:.2f}",
         )
     con.print(t)
-    t = Table(title="1920x1080 decoded frames")
-    for col in ("method", "scale", "frames", "fps", "ms/frame", "median m"):
+    t = Table(title="1920x1080 decoded frames, methods interleaved per 30-frame chunk")
+    for col in ("method", "scale", "frames", "ms/frame (q25-q75)", "fps", "median m", "p90 m"):
         t.add_column(col)
     for r in speed:
         t.add_row(
             r["method"],
             f"{r['scale_1080p']:g}",
             str(r["n"]),
+            f"{r['ms_per_frame']:.2f} ({r['ms_per_frame_q25']:.2f}-{r['ms_per_frame_q75']:.2f})",
             f"{r['fps']:.1f}",
-            f"{r['ms_per_frame']:.1f}",
             f"{r['median_m']:.2f}",
+            f"{r['p90_m']:.2f}",
+        )
+    con.print(t)
+    t = Table(title="fast / ortho-sift speed ratio per chunk at 1080p (same scale)")
+    for col in ("scale", "median", "q25-q75", "min-max", "of medians", "load avg"):
+        t.add_column(col)
+    for r in speed_ratios:
+        fo = r["fast_over_ortho"]
+        t.add_row(
+            f"{r['scale_1080p']:g}",
+            f"{fo['median']:.1f}",
+            f"{fo['q25']:.1f}-{fo['q75']:.1f}",
+            f"{fo['min']:.1f}-{fo['max']:.1f}",
+            f"{fo['of_medians']:.1f}",
+            f"{r['load_avg'][0][0]:.1f} -> {r['load_avg'][1][0]:.1f}",
         )
     con.print(t)
     t = Table(title="co-registration: flight k against the map of flights 1..k-1")
@@ -712,7 +805,6 @@ def main() -> None:
     )
 
     sp = {(r["method"], r["scale_1080p"]): r for r in speed}
-    top = max(r["scale_1080p"] for r in speed)
     last = co["per_flight"][-1]
     mon = lf["monitor"]
     rss_growth = mon[-1]["peak_rss_mb"] - mon[min(4, len(mon) - 1)]["peak_rss_mb"] if mon else 0.0
@@ -754,13 +846,17 @@ def main() -> None:
             "fps",
             ">=",
         ),
-        target(
-            f"fast / ortho-sift speed at 1080p, scale {top:g} (highest resolution run)",
-            sp[("fast", top)]["fps"] / sp[("ortho-sift", top)]["fps"],
-            10.0,
-            "x",
-            ">=",
-        ),
+        *[
+            target(
+                f"fast / ortho-sift speed at 1080p decoded, scale {r['scale_1080p']:g} "
+                "(interleaved, median of per-chunk ratios)",
+                r["fast_over_ortho"]["median"],
+                10.0,
+                "x",
+                ">=",
+            )
+            for r in speed_ratios
+        ],
     ]
     doc_extra = {
         "settings": {
@@ -774,14 +870,19 @@ def main() -> None:
             "ortho-sift's orthoimage is rendered from the simulator's error-free basemap, "
             "so its error is matching error only; fast's error is bounded below by the "
             "averaged GPS bias (coregistration.per_flight[].floor_m), so the accuracies "
-            "are never equal in simulation; the speed ratio is judged at the highest "
-            "resolution, as the paper does ('at the highest accuracy levels').",
+            "are never equal in simulation. The speed ratio is therefore quoted at equal "
+            "processing resolution, at every scale (speed_1080p_ratios: median over "
+            "30-frame chunks in which the methods ran in turn, rotating order, with the "
+            "quartiles and the load average); ortho-sift is the more accurate at every "
+            "scale.",
             "coregistration: frames rendered directly at 480x270 (= 1080p at scale 0.25) "
             "and aligned at 2 fps to keep 8 x 20 min affordable.",
         ],
         "curves": cur,
         "curve_ratios": ratios,
         "speed_1080p": speed,
+        "speed_1080p_ratios": speed_ratios,
+        "opencv_threads": cv2.getNumThreads(),
         "fast_timings_s": timings,
         "coregistration": co,
         "wall_s": time.perf_counter() - c0,

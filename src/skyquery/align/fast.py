@@ -4,13 +4,18 @@ Per frame (:meth:`FastAligner.push`):
 
 1. The telemetry prior (:mod:`skyquery.align.prior`) and a grayscale copy at the
    processing scale.
-2. LK optical flow carries every active stable group's last keypoint into the frame.
+2. LK optical flow, started from the last frame's image motion, carries the stable
+   groups' last keypoints into the frame. With key frames far apart (high frame rates)
+   only a well-spread subset of ``track_max_groups`` is carried frame by frame; the others
+   wait at their key-frame position and are carried to the next key frame in one LK step
+   (:mod:`skyquery.align.stable`).
 3. On a key frame, SIFT keypoints join groups (descriptor within ``T_f`` of the group mean,
    LK prediction within ``T_d_px``) or start new ones, and unlinked groups are linked to the
    global groups near their predicted ground position. The key-frame interval adapts: a new
-   key frame is taken when too many tracks are lost, when the view has shifted by a share
-   of its height (new ground entering), or after ``key_max_interval`` frames. Without flow
-   (``use_flow=False``) every frame is a key frame.
+   key frame is taken when too many tracks are lost, before the next frame would take the
+   view past ``key_max_shift_frac`` of its height since the last key frame (new ground
+   entering), or after ``key_max_interval`` frames. Without flow (``use_flow=False``)
+   every frame is a key frame.
 4. Each group seen in the frame gets an observation under the frame's GPS/compass pose (the
    paper's equations (1)-(2), accumulated as normal equations).
 5. The frame pose is a RANSAC fit of the frame's pixels to the world positions of their
@@ -49,7 +54,7 @@ import numpy as np
 from skyquery.align.baselines import fallback_pose
 from skyquery.align.bias import CompassBias, GpsOffset
 from skyquery.align.global_ import GlobalGroups
-from skyquery.align.keypoints import SiftExtractor, prepare, sharpness
+from skyquery.align.keypoints import SiftExtractor, gray_std, prepare, sharpness
 from skyquery.align.params import AlignParams
 from skyquery.align.pose import fit_nadir_pose, ground_points
 from skyquery.align.prior import Prior, PriorTracker
@@ -93,6 +98,7 @@ class FastAligner:
         self._prev: Image | None = None
         self._prev_t: float | None = None
         self._since_key = 0
+        self._max_tracked = 2**62
         self._n_at_key = 0
         self._shift_px = 0.0
         self._last_pose: Pose | None = None
@@ -129,7 +135,7 @@ class FastAligner:
         gray = prepare(image, p.scale)
         c1 = time.perf_counter()
         tm["prepare"] += c1 - c0
-        if float(gray.std()) < TEXTURELESS_STD:
+        if gray_std(gray) < TEXTURELESS_STD:
             # LK "tracks" anything on a blank frame; nothing seen here can be trusted.
             self._restart()
             self._prev_t = t
@@ -148,7 +154,7 @@ class FastAligner:
         if self._prev is not None and self._prev.shape != gray.shape:
             self._restart()
         if self._prev is not None:
-            self._merge(self.stable.track(self._prev, gray))
+            self.stable.track(self._prev, gray)
             self._shift_px += self.stable.last_shift_px
         c2 = time.perf_counter()
         tm["flow"] += c2 - c1
@@ -160,8 +166,10 @@ class FastAligner:
             or (
                 self._since_key >= p.key_min_interval
                 and (
-                    len(self.stable) < p.key_min_tracked_frac * self._n_at_key
-                    or self._shift_px > p.key_max_shift_frac * gray.shape[0]
+                    self.stable.n_tracked < p.key_min_tracked_frac * self._n_at_key
+                    # Before the next frame's shift would take the view past the limit.
+                    or self._shift_px + self.stable.last_shift_px
+                    > p.key_max_shift_frac * gray.shape[0]
                 )
             )
         )
@@ -214,15 +222,24 @@ class FastAligner:
     def _key_frame(self, gray: Image, prior: Prior, raw: TelemetryFix, t: float) -> str:
         p = self.params
         self.n_key_frames += 1
+        # Parking pays only when key frames are far apart: at a few frames per key frame
+        # (low frame rates) carrying the parked groups costs what tracking them would.
+        # Without flow every frame is a key frame and LK carries every group.
+        long_interval = p.use_flow and self._since_key >= p.track_cap_min_interval
+        self._max_tracked = p.track_max_groups if long_interval else 2**62
         self._since_key = 0
         self._shift_px = 0.0
+        c = time.perf_counter()
+        self._merge(self.stable.carry(gray))
+        self.timings["carry"] += time.perf_counter() - c
         c = time.perf_counter()
         kps = self._sift(gray).inside(gray.shape[1], gray.shape[0], BORDER_PX)
         self.timings["sift"] += time.perf_counter() - c
         if len(kps) < p.min_keypoints:
             self.stable.misses += 1
             self._merge(self.stable.close_stale())
-            self._n_at_key = len(self.stable)
+            self.stable.new_key(gray, self._max_tracked)
+            self._n_at_key = self.stable.n_tracked
             self.stable.seen[:] = False  # LK positions on such a frame are not trusted
             self._anchor = None
             if sharpness(gray) < p.min_sharpness:
@@ -234,10 +251,12 @@ class FastAligner:
         self._odometry(prior, raw)
         self.timings["bias"] += time.perf_counter() - c
         self.stable.add(kps, unmatched)
-        self._n_at_key = len(self.stable)
         c = time.perf_counter()
         self._link(prior, self._in_map(prior, t))
         self.timings["link"] += time.perf_counter() - c
+        # After linking, so that the groups linked to global groups are tracked first.
+        self.stable.new_key(gray, self._max_tracked)
+        self._n_at_key = self.stable.n_tracked
         return ""
 
     def _odometry(self, prior: Prior, raw: TelemetryFix) -> None:

@@ -48,8 +48,30 @@ def prepare(image: Image, scale: float) -> Image:
     if scale != 1.0:
         w = max(round(gray.shape[1] * scale), 8)
         h = max(round(gray.shape[0] * scale), 8)
-        gray = cv2.resize(gray, (w, h), interpolation=cv2.INTER_AREA)
+        if _halvings(gray.shape[0], gray.shape[1], h, w):
+            # INTER_LINEAR to exactly half the size averages 2 x 2 blocks: INTER_AREA's
+            # result (to 1 DN of rounding) at a third of its cost in OpenCV.
+            while gray.shape[:2] != (h, w):
+                half = (gray.shape[1] // 2, gray.shape[0] // 2)
+                gray = cv2.resize(gray, half, interpolation=cv2.INTER_LINEAR)
+        else:
+            gray = cv2.resize(gray, (w, h), interpolation=cv2.INTER_AREA)
     return np.ascontiguousarray(gray)
+
+
+def _halvings(h0: int, w0: int, h: int, w: int) -> bool:
+    """Whether exact halvings of an ``h0 x w0`` image reach ``h x w`` (at least one)."""
+    if h0 <= h:
+        return False
+    while h0 > h and h0 % 2 == 0 and w0 % 2 == 0:
+        h0, w0 = h0 // 2, w0 // 2
+    return (h0, w0) == (h, w)
+
+
+def gray_std(gray: Image) -> float:
+    """Standard deviation of the gray levels (OpenCV: a tenth of NumPy's time)."""
+    _, sd = cv2.meanStdDev(gray)
+    return float(sd[0, 0])
 
 
 def sharpness(gray: Image) -> float:

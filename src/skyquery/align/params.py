@@ -37,10 +37,17 @@ class AlignParams:
         A new key frame is taken when fewer than this share of the last key frame's
         tracked groups survive LK.
     key_max_shift_frac : float
-        ... or when the image has moved by more than this share of its height since the
-        last key frame (new ground enters the view).
+        ... or before the image would move (at the last frame's rate) by more than this
+        share of its height since the last key frame (new ground enters the view).
     use_flow : bool
         False runs SIFT on every frame (the paper's "without OF optimisation").
+    track_max_groups : int
+        Stable groups that LK carries frame by frame between key frames (a well-spread
+        subset, global-linked first); the rest wait at their key-frame position and are
+        carried to the next key frame in one LK step (:mod:`skyquery.align.stable`).
+    track_cap_min_interval : int
+        ``track_max_groups`` applies when the last key interval was at least this many
+        frames; with key frames closer together (low frame rates) every group is tracked.
     ransac_thresh_m : float
         RANSAC inlier threshold of the frame-pose fit, in ground metres.
     min_inliers : int
@@ -114,10 +121,12 @@ class AlignParams:
     sift_features: int = 500
     scale: float = 0.25
     key_min_interval: int = 1
-    key_max_interval: int = 15
+    key_max_interval: int = 30
     key_min_tracked_frac: float = 0.6
-    key_max_shift_frac: float = 0.15
+    key_max_shift_frac: float = 0.25
     use_flow: bool = True
+    track_max_groups: int = 80
+    track_cap_min_interval: int = 6
     ransac_thresh_m: float = 1.0
     min_inliers: int = 8
     min_global: int = 10
@@ -183,6 +192,8 @@ class AlignParams:
             "min_group_obs",
             "min_keypoints",
             "prune_per_cell",
+            "track_max_groups",
+            "track_cap_min_interval",
         )
         for name in ints:
             v = getattr(self, name)

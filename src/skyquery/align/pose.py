@@ -51,14 +51,18 @@ def accumulate(
     group: IntArray,
     xn: FloatArray,
     yn: FloatArray,
-    d_x: FloatArray,
-    d_y: FloatArray,
-    d_h: FloatArray,
-    d_yaw: FloatArray,
+    d_x: FloatArray | float,
+    d_y: FloatArray | float,
+    d_h: FloatArray | float,
+    d_yaw: FloatArray | float,
+    unique: bool = False,
 ) -> None:
     """Add observations to the per-group normal equations (in place, vectorised).
 
     ``ATA`` is (G, 3, 3) and ``ATb`` (G, 3); ``group`` gives each observation's row.
+    ``unique=True`` promises that no row repeats (one frame's observations), which allows
+    a plain indexed add instead of the slower unbuffered ``np.add.at``. The camera
+    position and heading may be scalars (one frame) or one value per observation.
     """
     ex, ey = ray_components(xn, yn, d_yaw)
     bx = d_x + ex * d_h
@@ -71,6 +75,10 @@ def accumulate(
     upd[:, 1, 2] = upd[:, 2, 1] = ey
     upd[:, 2, 2] = ex * ex + ey * ey
     rhs = np.column_stack([bx, by, ex * bx + ey * by])
+    if unique:
+        ATA[group] += upd
+        ATb[group] += rhs
+        return
     np.add.at(ATA, group, upd)
     np.add.at(ATb, group, rhs)
 
