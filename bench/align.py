@@ -39,6 +39,8 @@ override the full run's 8 x 20 min, 20-min long flight and 2 fps (recorded under
 ``"settings"`` in the JSON).
 
 Usage: ``python bench/align.py [--quick]``. Writes bench/results/align.json and align.png.
+``--coreg-only --flights 16 --flight-min 20`` runs only the co-registration flights and
+writes bench/results/align_coreg_16x20.json and .png.
 """
 
 from __future__ import annotations
@@ -704,6 +706,64 @@ def plot(doc: dict[str, Any], path: Path) -> None:
     fig.savefig(path, dpi=100)
 
 
+def plot_coreg(co: dict[str, Any], path: Path) -> None:
+    """Fast's median and p90 per flight against the map's mean GPS bias and its floor."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = co["per_flight"]
+    k = [r["flight"] for r in rows]
+    fig, a = plt.subplots(figsize=(8, 4.8))
+    a.plot(k, [r["fast_median_m"] for r in rows], "o-", label="fast median")
+    a.plot(k, [r["fast_p90_m"] for r in rows], "s--", label="fast p90", alpha=0.7)
+    a.plot(k, [r["direct_median_m"] for r in rows], "^:", label="direct median")
+    a.plot(k, [r["map_mean_bias_norm_m"] for r in rows], "k.-", label="|mean GPS bias| of map")
+    a.plot(k[1:], [r["floor_m"] for r in rows[1:]], "k:", label="expected floor")
+    a.axhline(0.3, color="r", lw=0.8, label="target 0.3 m")
+    a.set_yscale("log")
+    a.set_xlabel("flight k (aligned against the map of flights 1..k-1)")
+    a.set_ylabel("ground error (m)")
+    a.set_title(
+        f"co-registration, {co['flights']} x {co['seconds_per_flight'] / 60:.0f} min "
+        f"at {co['frame_rate_fps']:g} fps"
+    )
+    a.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def coreg_only(args: argparse.Namespace) -> None:
+    """``--coreg-only``: the co-registration flights alone, to align_coreg_<K>x<M>.json/png."""
+    c0 = time.perf_counter()
+    co = coregistration(args.quick, args.flights, args.flight_min, args.first_min, args.fps)
+    name = f"align_coreg_{co['flights']}x{co['seconds_per_flight'] / 60:g}"
+    last = co["per_flight"][-1]
+    targets = [
+        target(
+            f"fast median error, flight {last['flight']} against the map of "
+            f"{last['earlier_flights']} earlier flights ({last['map_seconds'] / 60:.0f} min)",
+            last["fast_median_m"],
+            0.3,
+            "m",
+        ),
+        target(
+            f"fast median error, all {co['flights']} flights re-aligned against the final map",
+            co["realigned_median_m"],
+            0.3,
+            "m",
+        ),
+    ]
+    out = write_results(
+        name, quick=args.quick, targets=targets, coregistration=co,
+        wall_s=time.perf_counter() - c0, load_avg_end=list(os.getloadavg()),
+    )  # fmt: skip
+    plot_coreg(co, results_path(name, ".png"))
+    Console().print(f"wrote {out} in {time.perf_counter() - c0:.0f} s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="A reduced run (under two minutes).")
@@ -712,7 +772,16 @@ def main() -> None:
     ap.add_argument("--first-min", type=float, default=None, help="Minutes of flight 1 (20).")
     ap.add_argument("--long-min", type=float, default=None, help="Long flight minutes (20).")
     ap.add_argument("--fps", type=float, default=2.0, help="Co-registration frame rate (2).")
+    ap.add_argument(
+        "--coreg-only",
+        action="store_true",
+        help="Only the co-registration flights (e.g. --flights 16 --flight-min 20), written "
+        "to bench/results/align_coreg_<K>x<M>.json and .png.",
+    )
     args = ap.parse_args()
+    if args.coreg_only:
+        coreg_only(args)
+        return
     q = args.quick
     c0 = time.perf_counter()
     # The co-registration flights are the longest part: two more processes run them
