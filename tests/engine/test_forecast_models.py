@@ -55,5 +55,7 @@ def test_state_round_trip_and_incremental_update(cls: type[ForecastModel]) -> No
 def test_model_names_are_case_insensitive() -> None:
     """SimpleGaussian / gp / Arima resolve; an unknown name is a ParamError."""
     assert model_class("gp") is GP and model_class("Arima") is ARIMA
-    with pytest.raises(ParamError, match="one of SimpleGaussian, GP, ARIMA; got 'Prophet'"):
+    with pytest.raises(
+        ParamError, match="one of SimpleGaussian, GP, ARIMA, MeanRevert, TwoState; got 'Prophet'"
+    ):
         model_class("Prophet")

@@ -118,8 +118,8 @@ def test_paper_projects_share_subexpressions() -> None:
         (
             HEAD + "r, c = ForecastRates(ToMatrix(car_traj, Count), Gaussian)",
             ProgramNameError,
-            "p.sky:3:49: expected a forecasting model (one of SimpleGaussian, GP, ARIMA), "
-            "got unknown name 'Gaussian'",
+            "p.sky:3:49: expected a forecasting model (one of SimpleGaussian, GP, ARIMA, "
+            "MeanRevert, TwoState), got unknown name 'Gaussian'",
             "hint: did you mean 'SimpleGaussian'?",
         ),
         (

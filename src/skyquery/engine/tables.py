@@ -88,6 +88,8 @@ FORECAST_MODELS = SymbolTable(
         "SimpleGaussian": "a per-cell, per-time-of-day Gaussian of the differences",
         "GP": "a Gaussian process on the differences (scikit-learn)",
         "ARIMA": "an ARIMA model of the differences (statsforecast)",
+        "MeanRevert": "a per-cell time-of-day profile; deviations from it decay",
+        "TwoState": "MeanRevert for 0/1 matrices: P(1) relaxes to the cell's profile",
     },
 )
 

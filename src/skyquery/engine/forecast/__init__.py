@@ -1,8 +1,10 @@
 """Forecast models for ``ForecastRates``: fitted on each cell's differences (paper §5.3).
 
 ``SimpleGaussian`` (per-cell, per-time-of-day Gaussian random walk), ``GP`` (scikit-learn
-Gaussian process) and ``ARIMA`` (statsforecast). Each has ``fit``, ``update`` (one flight at
-a time), ``predict(cell_ids, t_s, last_obs_t_s, last_value) -> (mean, variance)`` and
+Gaussian process), ``ARIMA`` (statsforecast), ``MeanRevert`` (a decaying deviation from a
+per-cell time-of-day profile) and ``TwoState`` (its binary version, for 0/1 matrices).
+Each has ``fit``, ``update`` (one flight at a time),
+``predict(cell_ids, t_s, last_obs_t_s, last_value) -> (mean, variance)`` and
 ``state_dict`` / ``from_state``. :func:`forecast_rates` gives ``(rates, predictions)``.
 """
 
@@ -16,6 +18,9 @@ from skyquery.engine.forecast.gaussian import SimpleGaussian as SimpleGaussian
 from skyquery.engine.forecast.gaussian import SimpleGaussianParams as SimpleGaussianParams
 from skyquery.engine.forecast.gp import GP as GP
 from skyquery.engine.forecast.gp import GPParams as GPParams
+from skyquery.engine.forecast.revert import MeanRevert as MeanRevert
+from skyquery.engine.forecast.revert import MeanRevertParams as MeanRevertParams
+from skyquery.engine.forecast.revert import TwoState as TwoState
 from skyquery.errors import ParamError
 
 #: Model classes by their DSL name, lower-cased (names are case-insensitive).
@@ -23,6 +28,8 @@ MODELS: dict[str, type[ForecastModel]] = {
     "simplegaussian": SimpleGaussian,
     "gp": GP,
     "arima": ARIMA,
+    "meanrevert": MeanRevert,
+    "twostate": TwoState,
 }
 
 
@@ -32,7 +39,8 @@ def model_class(name: str) -> type[ForecastModel]:
         return MODELS[name.lower()]
     except KeyError:
         raise ParamError(
-            f"expected a forecast model, one of SimpleGaussian, GP, ARIMA; got {name!r}"
+            f"expected a forecast model, one of {', '.join(m.name for m in MODELS.values())}; "
+            f"got {name!r}"
         ) from None
 
 

@@ -93,7 +93,9 @@ class TTLRates(Operator[TTLRatesParams]):
 class ForecastRatesParams:
     """The forecasting model: one of :data:`~skyquery.engine.tables.FORECAST_MODELS`."""
 
-    model: Annotated[str, param("symbol", table=FORECAST_MODELS, doc="SimpleGaussian, GP or ARIMA")]
+    model: Annotated[
+        str, param("symbol", table=FORECAST_MODELS, doc="a forecasting model (table below)")
+    ]
     horizon_s: Annotated[float, param("number", doc="the rate is the variance this far ahead")] = (
         3600.0
     )
