@@ -16,8 +16,12 @@ Usage: ``python bench/schedule.py [--quick]``. ``--quick`` simulates 1, 2 and 4 
 a day and a half (half a day of warm-up); the full run simulates ``--drones`` (1, 2, 3, 4, 6)
 for ``--weeks``. ``--deal`` picks how the parking city deals lots to cells (``clustered``,
 the default, or the earlier ``bands``), ``--pooling`` and ``--bins`` SimpleGaussian's
-pooling and time-of-day bins (``fallback`` and 24 are the engine's defaults), and
-``--rate-power`` ForecastRates' prize scaling (default 1/3).
+pooling and time-of-day bins (``fallback`` and 24 are the engine's defaults).
+``--settings tuned`` (the default) gives each objective its measured-best ForecastRates
+settings (``cities.forecast_settings``: counts forecast by MeanRevert and routed by
+SimpleGaussian with rate power 0.75, open by TwoState, total by SimpleGaussian);
+``--settings uniform`` is the earlier set-up, SimpleGaussian for every objective with
+``--rate-power`` (default 1/3).
 Writes bench/results/schedule.json and schedule.png.
 """
 
@@ -44,7 +48,7 @@ from skyquery.pipeline.schedule import (
     run_experiment,
     simulate,
 )
-from skyquery.pipeline.schedule.cities import forecast_params, load_city
+from skyquery.pipeline.schedule.cities import forecast_params, forecast_settings, load_city
 from skyquery.pipeline.schedule.program import RATE_POWER
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,6 +69,12 @@ def main() -> None:
     ap.add_argument("--pooling", default="shrink", help="shrink or fallback (SimpleGaussian)")
     ap.add_argument("--bins", type=int, default=6, help="SimpleGaussian's bins per day")
     ap.add_argument("--rate-power", type=float, default=RATE_POWER, help="ForecastRates' power")
+    ap.add_argument(
+        "--settings",
+        default="tuned",
+        choices=("tuned", "uniform"),
+        help="per-objective models (tuned) or SimpleGaussian everywhere (uniform)",
+    )
     args = ap.parse_args()
 
     if args.quick:
@@ -75,12 +85,14 @@ def main() -> None:
     data = args.data if args.data.is_dir() else None
     truth = load_city(args.city, data_dir=data, days=days, seed=args.seed, deal=args.deal)
     model = forecast_params(truth, pooling=args.pooling, bins_per_day=args.bins)
+    per_objective = forecast_settings(truth) if args.settings == "tuned" else ()
     sim = ScheduleParams(
         duration_s=days * 86400.0,
         warmup_s=warmup_days * 86400.0,
         seed=args.seed,
         model_params=model,
         rate_power=args.rate_power,
+        per_objective=per_objective,
     )
     params = ExperimentParams(drones=drones, sim=sim, workers=args.workers)
 
@@ -101,7 +113,7 @@ def main() -> None:
         ScheduleParams(
             n_drones=max(drones), rates="ForecastRates", estimates=("forecast",),
             objectives=("counts",), duration_s=86400.0, warmup_s=0.0, seed=args.seed,
-            model_params=model, rate_power=args.rate_power,
+            model_params=model, rate_power=args.rate_power, per_objective=per_objective,
         ),
     )  # fmt: skip
     week_s = (time.perf_counter() - t1) * 7
@@ -144,6 +156,17 @@ def main() -> None:
         city=result.label,
         deal=args.deal,
         rate_power=args.rate_power,
+        settings=args.settings,
+        retire_span_s=sim.retire_span_s,
+        per_objective={
+            o: {
+                "model": f.model,
+                "rate_power": f.rate_power,
+                "prize": f.prize,
+                "route_model": f.route_model,
+            }
+            for o, f in per_objective
+        },
         model={"pooling": model.pooling, "bins_per_day": model.bins_per_day, "tz": model.tz},
         load_average=os.getloadavg(),
         days=days,

@@ -89,6 +89,7 @@ def test_parse_drones(text: str, expected: tuple[int, ...]) -> None:
         (["--policy", "Greedy"], "--policy expects one of ForecastRates"),
         (["--weeks", "0"], "--weeks expects a number > 0"),
         (["--city", "paris"], "city must be one of"),
+        (["--settings", "best"], "--settings expects tuned or uniform, got 'best'"),
     ],
 )
 def test_schedule_sim_cli_errors(cli: Any, args: list[str], match: str) -> None:
@@ -112,3 +113,20 @@ def test_schedule_sim_cli_writes_results(cli: Any, tmp_path: Path) -> None:
     assert doc["flights"]["TTLRates/1"]["max_over_battery_s"] <= 0.0
     assert (tmp_path / "schedule.png").stat().st_size > 1000
     assert "TTLRates" in out
+
+
+@pytest.mark.parametrize("settings", ["tuned", "uniform"])
+def test_schedule_sim_cli_forecast_settings(cli: Any, tmp_path: Path, settings: str) -> None:
+    """--settings is recorded, and ForecastRates runs one version per objective under it."""
+    code, _out, err = cli(
+        "schedule-sim", "--city", "synthetic", "--drones", "1", "--weeks", "0.01",
+        "--warmup-days", "0", "--policy", "ForecastRates", "--settings", settings,
+        "--out", str(tmp_path),
+    )  # fmt: skip
+    assert code == 0, err
+    doc = json.loads((tmp_path / "schedule.json").read_text())
+    assert doc["settings"] == settings
+    assert sorted(doc["errors"]["ForecastRates"]) == ["counts", "open", "total"]
+    assert sorted(k for k in doc["flights"]) == [
+        "ForecastRates:counts/1", "ForecastRates:open/1", "ForecastRates:total/1",
+    ]  # fmt: skip

@@ -70,6 +70,13 @@ def register(app: typer.Typer) -> None:
         rate_power: float = typer.Option(
             1.0 / 3.0, "--rate-power", help="ForecastRates' rate is variance/h to this power."
         ),
+        settings: str = typer.Option(
+            "tuned",
+            "--settings",
+            help="ForecastRates per objective: tuned (the measured best models and powers; "
+            "--pooling/--bins/--rate-power then apply to no objective) or uniform "
+            "(SimpleGaussian everywhere, with those options).",
+        ),
     ) -> None:
         """Simulate 1-6 drones monitoring parking under each scheduling policy.
 
@@ -85,7 +92,7 @@ def register(app: typer.Typer) -> None:
 
           skyquery schedule-sim --drones 1,2,4 --weeks 0.5 --policy ForecastRates --policy TTLRates
 
-          skyquery schedule-sim --drones 1,2 --weeks 1 --deal bands --pooling fallback --bins 24
+          skyquery schedule-sim --drones 1,2 --weeks 1 --settings uniform --bins 24
         """
         from rich.console import Console
 
@@ -98,7 +105,7 @@ def register(app: typer.Typer) -> None:
             plot,
             run_experiment,
         )
-        from skyquery.pipeline.schedule.cities import forecast_params, load_city
+        from skyquery.pipeline.schedule.cities import forecast_params, forecast_settings, load_city
 
         fleets = parse_drones(drones)
         canon = {p.lower(): p for p in POLICIES}
@@ -110,6 +117,8 @@ def register(app: typer.Typer) -> None:
                 chosen.append(canon[name.strip().lower()])
         if not (weeks > 0):
             raise ParamError(f"--weeks expects a number > 0, got {weeks!r}")
+        if settings not in ("tuned", "uniform"):
+            raise ParamError(f"--settings expects tuned or uniform, got {settings!r}")
         truth = load_city(city, data_dir=data, days=7.0 * weeks, seed=seed, deal=deal)
         params = ExperimentParams(
             drones=fleets,
@@ -122,6 +131,7 @@ def register(app: typer.Typer) -> None:
                 seed=seed,
                 model_params=forecast_params(truth, pooling=pooling, bins_per_day=bins),
                 rate_power=rate_power,
+                per_objective=forecast_settings(truth) if settings == "tuned" else (),
             ),
         )
         with progress_bar() as bar:
@@ -135,7 +145,7 @@ def register(app: typer.Typer) -> None:
             result = run_experiment(truth, params, tick)
         out.mkdir(parents=True, exist_ok=True)
         doc: dict[str, Any] = {"weeks": weeks, "seed": seed, "deal": deal}
-        doc.update(pooling=pooling, bins=bins, rate_power=rate_power)
+        doc.update(settings=settings, pooling=pooling, bins=bins, rate_power=rate_power)
         doc.update(result.to_dict())
         (out / "schedule.json").write_text(json.dumps(doc, indent=2) + "\n")
         plot(result, out / "schedule.png")

@@ -6,8 +6,9 @@ import importlib
 from pathlib import Path
 from typing import Any
 
-from skyquery.engine.forecast import SimpleGaussianParams
+from skyquery.engine.forecast import MeanRevertParams, SimpleGaussianParams
 from skyquery.errors import NotFoundError, ParamError
+from skyquery.pipeline.schedule.program import RATE_POWER, ForecastSetting
 from skyquery.pipeline.schedule.truth import (
     GroundTruth,
     SyntheticCityParams,
@@ -100,3 +101,38 @@ def forecast_params(
     label = str(getattr(truth, "label", ""))
     tz = CITY_TZ["parking"] if label.startswith("parking") else CITY_TZ["synthetic"]
     return SimpleGaussianParams(bins_per_day=bins_per_day, pooling=pooling, tz=tz)
+
+
+#: ``rate_power`` of the counts objective's routing (measured best, docs/scheduling.md).
+COUNTS_RATE_POWER = 0.75
+
+
+def forecast_settings(truth: GroundTruth) -> tuple[tuple[str, ForecastSetting], ...]:
+    """Each objective's ``ForecastRates`` settings for a city (``ScheduleParams.per_objective``).
+
+    The ones the scheduling experiment measured best (docs/scheduling.md):
+
+    * ``counts``: forecast by ``MeanRevert`` (a decaying deviation from the cell's
+      time-of-day profile), routed by ``SimpleGaussian``'s variance (a second
+      ``ForecastRates`` line) with ``rate_power`` 0.75;
+    * ``open``: ``TwoState`` for both, ``rate_power`` 1/3;
+    * ``total`` (a running sum, not mean-reverting): ``SimpleGaussian``, ``rate_power`` 1/3.
+
+    Every model's bins follow the city's local time (:func:`forecast_params`).
+    """
+    sg = forecast_params(truth)
+    revert = MeanRevertParams(tz=sg.tz)
+    return (
+        (
+            "counts",
+            ForecastSetting(
+                "MeanRevert",
+                revert,
+                COUNTS_RATE_POWER,
+                route_model="SimpleGaussian",
+                route_params=sg,
+            ),
+        ),
+        ("open", ForecastSetting("TwoState", revert, RATE_POWER)),
+        ("total", ForecastSetting("SimpleGaussian", sg, RATE_POWER)),
+    )

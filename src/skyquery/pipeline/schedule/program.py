@@ -34,7 +34,7 @@ variance of zero fitted from a few visits never retires a parking cell for ever.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -66,8 +66,54 @@ RATES: tuple[str, ...] = ("ForecastRates", "TTLRates", "ConstRates")
 RATE_FLOOR = 1e-3
 #: The default power applied to ForecastRates' variance rate (see :meth:`ScheduleProgram.rates`).
 RATE_POWER = 1.0 / 3.0
+#: How a ForecastSetting turns variances into rates (see ForecastSetting).
+PRIZES: tuple[str, ...] = ("rate", "level")
 #: The one pseudo-flight that carries every visit footprint.
 VISITS_FLIGHT = "visits"
+
+
+@dataclass(frozen=True)
+class ForecastSetting:
+    """``ForecastRates``' settings for one objective of the program.
+
+    Parameters
+    ----------
+    model : str
+        The forecasting model (``SimpleGaussian``, ``MeanRevert``, ``TwoState``, ...).
+    model_params : object or None
+        The model's ``*Params`` (None: its defaults, as a program gets them).
+    rate_power : float
+        The routing rate is the variance per hour to this power, in (0, 1].
+    prize : {"rate", "level"}
+        ``rate``: the rate is ``(var / (tau + h) per hour) ** rate_power``, so that the
+        priority (rate x tau) grows with the time since the visit as for a random walk;
+        ``level``: the rate is ``var ** rate_power / (tau + h)`` (hours), so that the
+        priority is about ``var ** rate_power`` itself, the forecast's uncertainty now
+        (for models whose variance saturates, like ``MeanRevert``).
+    route_model : str or None
+        Another model whose variance gives the rates (the program then holds two
+        ``ForecastRates`` lines: ``rates, _ = ForecastRates(x, route_model)`` routes and
+        ``_, x_hat = ForecastRates(x, model)`` reports); None: ``model`` gives both.
+    route_params : object or None
+        ``route_model``'s ``*Params``.
+    """
+
+    model: str = "SimpleGaussian"
+    model_params: object | None = None
+    rate_power: float = RATE_POWER
+    prize: str = "rate"
+    route_model: str | None = None
+    route_params: object | None = None
+
+    def __post_init__(self) -> None:
+        rp = self.rate_power
+        if isinstance(rp, bool) or not (isinstance(rp, int | float) and 0 < rp <= 1):
+            raise ParamError(f"rate_power must be a number in (0, 1], got {rp!r}")
+        ForecastRatesParams(model=self.model)  # an unknown model name fails here
+        if self.route_model is not None:
+            ForecastRatesParams(model=self.route_model)
+        if self.prize not in PRIZES:
+            raise ParamError(f"prize must be one of {list(PRIZES)}, got {self.prize!r}")
 
 
 @dataclass
@@ -129,6 +175,10 @@ class ScheduleProgram:
         The simulation start (a never-visited cell accumulates priority from here).
     ttl : int
         ``TTLRates``' empty observations before a cell is retired.
+    retire_span_s : float
+        ``ForecastRates`` only: a cell that ``TTLRates`` retires stays in the rotation
+        until its empty observations span at least this long (0: as ``TTLRates``). See
+        :meth:`rates`.
     model : str
         ``ForecastRates``' forecasting model.
     horizon_s : float
@@ -140,6 +190,10 @@ class ScheduleProgram:
     model_params : object, optional
         The forecasting model's ``*Params`` (e.g. ``SimpleGaussianParams``); None: its
         defaults, as a program gets them.
+    per_objective : mapping, optional
+        ``objective -> ForecastSetting``: another model, its params or ``rate_power`` for
+        that objective's ``ForecastRates`` (the others use ``model``, ``model_params`` and
+        ``rate_power``).
     """
 
     def __init__(
@@ -148,13 +202,22 @@ class ScheduleProgram:
         start_s: float,
         *,
         ttl: int,
+        retire_span_s: float = 0.0,
         model: str,
         horizon_s: float,
         rate_power: float = RATE_POWER,
         model_params: object | None = None,
+        per_objective: Mapping[str, ForecastSetting] | None = None,
     ) -> None:
         if not (np.isfinite(rate_power) and 0 < rate_power <= 1):
             raise ParamError(f"rate_power must be a number in (0, 1], got {rate_power!r}")
+        settings = dict(per_objective or {})
+        bad = [o for o in settings if o not in OBJECTIVES]
+        if bad:
+            raise ParamError(f"per_objective keys must be among {list(OBJECTIVES)}, got {bad!r}")
+        default = ForecastSetting(model, model_params, float(rate_power))
+        #: The ForecastRates settings of each objective.
+        self.settings = {o: settings.get(o, default) for o in OBJECTIVES}
         self.rate_power = float(rate_power)
         self.horizon_s = float(horizon_s)
         self.grid = grid
@@ -170,10 +233,23 @@ class ScheduleProgram:
         self._new: list[FloatArray] = []
         self._outputs: ProgramOutputs | None = None
         self._ttl = TTLRates(TTLRatesParams(ttl=ttl))
+        if not (np.isfinite(retire_span_s) and retire_span_s >= 0):
+            raise ParamError(f"retire_span_s must be a number >= 0, got {retire_span_s!r}")
+        self.retire_span_s = float(retire_span_s)
         self._const = ConstRates(ConstRatesParams(cell=grid.cell_m))
-        self._forecast = ForecastRates(
-            ForecastRatesParams(model=model, horizon_s=horizon_s), model_params
-        )
+        self._forecast = {
+            o: ForecastRates(
+                ForecastRatesParams(model=f.model, horizon_s=horizon_s), f.model_params
+            )
+            for o, f in self.settings.items()
+        }
+        self._route = {
+            o: ForecastRates(
+                ForecastRatesParams(model=f.route_model, horizon_s=horizon_s), f.route_params
+            )
+            for o, f in self.settings.items()
+            if f.route_model is not None
+        }
         self._max = Aggregate(AggregateParams("Max"))
         self._sum = Aggregate(AggregateParams("Sum"))
         self._priority = Aggregate(AggregateParams("Priority"))
@@ -233,7 +309,8 @@ class ScheduleProgram:
         """``ForecastRates`` on the objective's matrix at ``now_s``: (rates, predictions)."""
         if objective not in OBJECTIVES:
             raise ParamError(f"objective must be one of {list(OBJECTIVES)}, got {objective!r}")
-        return self._forecast.run(self.context(now_s), self.outputs().operand(objective))
+        op = self._forecast[objective]
+        return op.run(self.context(now_s), self.outputs().operand(objective))
 
     def predicted(self, objective: str, now_s: float) -> FloatArray:
         """The forecast estimate of the objective on every cell at ``now_s`` (0 where unseen).
@@ -257,25 +334,57 @@ class ScheduleProgram:
             return self._const.run(ctx)
         if policy != "ForecastRates":
             raise ParamError(f"rates policy must be one of {list(RATES)}, got {policy!r}")
-        forecast, _ = self.forecast(objective, now_s)
+        if objective in self._route:
+            operand = self.outputs().operand(objective)
+            forecast, _ = self._route[objective].run(ctx, operand)
+        else:
+            forecast, _ = self.forecast(objective, now_s)
         # rates = frates * TTLRates(counts, ttl): cells without parking are retired as TTL
         # retires them, instead of waiting for enough empty visits to fit a zero variance.
-        rates = self._mul.run(ctx, forecast, self._ttl.run(ctx, self.outputs().counts))
+        keep = self._keep(ctx)
+        rates = self._mul.run(ctx, forecast, keep)
         dense = np.full(self.grid.n_cells, np.nan)
         dense[rates.cell_id] = rates.value
-        if self.rate_power != 1.0:
-            dense[rates.cell_id] = self._shape(rates.cell_id, rates.value, now_s)
+        setting = self.settings[objective]
+        if setting.rate_power != 1.0 or setting.prize != "rate":
+            dense[rates.cell_id] = self._shape(
+                rates.cell_id, rates.value, now_s, setting.rate_power, setting.prize
+            )
         top = float(np.nanmax(dense)) if np.isfinite(dense).any() else 0.0
         top = top if top > 0 else 1.0
         dense[np.isnan(dense)] = top
         # A floor of RATE_FLOOR x the largest rate on cells TTL keeps: a zero variance fitted
         # from a few visits (a lot that has not changed yet) must not retire a cell for
         # ever, and drones must not idle while every variance is still zero.
-        ttl = self._ttl.run(ctx, self.outputs().counts).to_dense(fill=1.0).reshape(-1)
+        ttl = keep.to_dense(fill=1.0).reshape(-1)
         dense = np.maximum(dense, RATE_FLOOR * top * ttl)
         return Matrix.from_dense(self.grid, dense.reshape(self.grid.shape))
 
-    def _shape(self, cells: IntArray, var: FloatArray, now_s: float) -> FloatArray:
+    def _keep(self, ctx: BatchContext) -> Matrix:
+        """``TTLRates(counts, ttl)``, except that a retired cell whose observations (all
+        empty) span less than ``retire_span_s`` keeps rate 1.
+
+        A car park that is empty at night and happens to be seen twice in one night would
+        otherwise be retired for ever (in the parking city, 17 such cells at 6 drones,
+        most of them seen twice in the first night).
+        """
+        counts = self.outputs().counts
+        keep = self._ttl.run(ctx, counts)
+        if self.retire_span_s <= 0 or len(counts) == 0:
+            return keep
+        n = self.grid.n_cells
+        first = np.full(n, np.inf)
+        last = np.full(n, -np.inf)
+        np.minimum.at(first, counts.cell_id, counts.t)
+        np.maximum.at(last, counts.cell_id, counts.t)
+        dense = keep.to_dense(fill=1.0).reshape(-1)
+        young = (dense == 0) & (last - first < self.retire_span_s)
+        dense[young] = 1.0
+        return Matrix.from_dense(self.grid, dense.reshape(self.grid.shape))
+
+    def _shape(
+        self, cells: IntArray, var: FloatArray, now_s: float, power: float, prize: str = "rate"
+    ) -> FloatArray:
         """Error-optimal rates from ``ForecastRates``' variances (per hour, to a power).
 
         ``ForecastRates`` gives the variance ``horizon_s`` after now, which for a random
@@ -287,11 +396,18 @@ class ScheduleProgram:
         visits gives visit rates proportional to ``s^(2/3)`` (the parking data's error,
         closer to ``s T^0.9``, gives ``s^0.53``). So the rate is the variance per hour,
         ``var / (tau + horizon_s)``, to the power ``rate_power`` (1/3: ``s^(2/3)``).
+        The objective's :class:`ForecastSetting` gives the power. With ``prize="level"``
+        the rate is ``var ** power / (tau + horizon_s)`` instead, whose priority is about
+        ``var ** power``.
         """
         last = self.visits.last_t[cells]
         tau = np.where(np.isfinite(last), np.maximum(now_s - last, 0.0), 0.0)
-        per_h = np.maximum(var, 0.0) / ((tau + self.horizon_s) / 3600.0)
-        out: FloatArray = per_h**self.rate_power
+        span_h = (tau + self.horizon_s) / 3600.0
+        if prize == "level":
+            level: FloatArray = np.maximum(var, 0.0) ** power / span_h
+            return level
+        per_h = np.maximum(var, 0.0) / span_h
+        out: FloatArray = per_h**power
         return out
 
     def priorities(self, policy: str, now_s: float, objective: str = "counts") -> FloatArray:

@@ -43,7 +43,13 @@ import numpy as np
 import numpy.typing as npt
 
 from skyquery.errors import ParamError
-from skyquery.pipeline.schedule.program import OBJECTIVES, RATE_POWER, RATES, ScheduleProgram
+from skyquery.pipeline.schedule.program import (
+    OBJECTIVES,
+    RATE_POWER,
+    RATES,
+    ForecastSetting,
+    ScheduleProgram,
+)
 from skyquery.pipeline.schedule.truth import GroundTruth
 from skyquery.routing import Cells, Drone, RoutingProblem, solve
 from skyquery.routing.solve import SOLVERS
@@ -53,6 +59,9 @@ IntArray = npt.NDArray[np.int64]
 
 #: 40 mph in metres per second.
 MPH40_MPS = 40 * 1609.344 / 3600
+#: ForecastRates' default ``retire_span_s``: half a day, so that the empty visits that
+#: retire a cell are not all from one night (docs/scheduling.md, "Probes").
+RETIRE_SPAN_S = 43200.0
 #: The estimates a simulation can score: the program's matrices, or ForecastRates' forecast.
 ESTIMATES: tuple[str, ...] = ("latest", "forecast")
 
@@ -89,6 +98,9 @@ class ScheduleParams:
         Side of the camera's ground footprint (256 m).
     ttl : int
         ``TTLRates``' empty observations before a cell is retired.
+    retire_span_s : float
+        ForecastRates only: a cell that ``TTLRates`` retires stays in the rotation until
+        its empty observations span this long (12 h; 0: retired as by ``TTLRates``).
     model : str
         ``ForecastRates``' model.
     model_params : object or None
@@ -99,6 +111,10 @@ class ScheduleParams:
     rate_power : float
         ForecastRates' routing rate is its variance per hour to this power, in (0, 1]
         (1/3: error-optimal for a random walk; 1: the variance as the engine gives it).
+    per_objective : tuple of (str, ForecastSetting)
+        Other ``ForecastRates`` settings (model, params, power) for some objectives; the
+        others use ``model``, ``model_params`` and ``rate_power``. Also used for
+        PredictOnly's forecasts.
     solver : str
         Routing back end.
     time_limit_s : float
@@ -124,10 +140,12 @@ class ScheduleParams:
     recharge_s: float = 1800.0
     fov_m: float = 256.0
     ttl: int = 2
+    retire_span_s: float = RETIRE_SPAN_S
     model: str = "SimpleGaussian"
     model_params: object | None = None
     horizon_s: float = 3600.0
     rate_power: float = RATE_POWER
+    per_objective: tuple[tuple[str, ForecastSetting], ...] = ()
     solver: str = "pyvrp"
     time_limit_s: float = 0.05
     max_candidates: int = 150
@@ -170,6 +188,21 @@ class ScheduleParams:
         rp = self.rate_power
         if isinstance(rp, bool) or not (isinstance(rp, int | float) and 0 < rp <= 1):
             raise ParamError(f"rate_power must be a number in (0, 1], got {rp!r}")
+        for item in self.per_objective:
+            if not (
+                isinstance(item, tuple)
+                and len(item) == 2
+                and item[0] in OBJECTIVES
+                and isinstance(item[1], ForecastSetting)
+            ):
+                raise ParamError(
+                    f"per_objective must hold (objective, ForecastSetting) pairs, got {item!r}"
+                )
+        rs = self.retire_span_s
+        if isinstance(rs, bool) or not (isinstance(rs, int | float) and math.isfinite(rs)):
+            raise ParamError(f"retire_span_s must be a number >= 0, got {rs!r}")
+        if rs < 0:
+            raise ParamError(f"retire_span_s must be a number >= 0, got {rs!r}")
         if self.solver not in SOLVERS:
             raise ParamError(f"solver must be one of {list(SOLVERS)}, got {self.solver!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -279,10 +312,12 @@ def simulate(
         grid,
         start - 3600.0,
         ttl=p.ttl,
+        retire_span_s=p.retire_span_s,
         model=p.model,
         horizon_s=p.horizon_s,
         rate_power=p.rate_power,
         model_params=p.model_params,
+        per_objective=dict(p.per_objective),
     )
     parking = np.asarray(truth.cell_ids, np.int64)
 
