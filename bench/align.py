@@ -735,13 +735,10 @@ def plot_coreg(co: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def coreg_only(args: argparse.Namespace) -> None:
-    """``--coreg-only``: the co-registration flights alone, to align_coreg_<K>x<M>.json/png."""
-    c0 = time.perf_counter()
-    co = coregistration(args.quick, args.flights, args.flight_min, args.first_min, args.fps)
-    name = f"align_coreg_{co['flights']}x{co['seconds_per_flight'] / 60:g}"
+def coreg_targets(co: dict[str, Any]) -> list[dict[str, Any]]:
+    """The 0.3 m targets: the last flight against the earlier ones' map, and re-aligned."""
     last = co["per_flight"][-1]
-    targets = [
+    return [
         target(
             f"fast median error, flight {last['flight']} against the map of "
             f"{last['earlier_flights']} earlier flights ({last['map_seconds'] / 60:.0f} min)",
@@ -756,8 +753,15 @@ def coreg_only(args: argparse.Namespace) -> None:
             "m",
         ),
     ]
+
+
+def coreg_only(args: argparse.Namespace) -> None:
+    """``--coreg-only``: the co-registration flights alone, to align_coreg_<K>x<M>.json/png."""
+    c0 = time.perf_counter()
+    co = coregistration(args.quick, args.flights, args.flight_min, args.first_min, args.fps)
+    name = f"align_coreg_{co['flights']}x{co['seconds_per_flight'] / 60:g}"
     out = write_results(
-        name, quick=args.quick, targets=targets, coregistration=co,
+        name, quick=args.quick, targets=coreg_targets(co), coregistration=co,
         wall_s=time.perf_counter() - c0, load_avg_end=list(os.getloadavg()),
     )  # fmt: skip
     plot_coreg(co, results_path(name, ".png"))
@@ -874,25 +878,10 @@ def main() -> None:
     )
 
     sp = {(r["method"], r["scale_1080p"]): r for r in speed}
-    last = co["per_flight"][-1]
     mon = lf["monitor"]
     rss_growth = mon[-1]["peak_rss_mb"] - mon[min(4, len(mon) - 1)]["peak_rss_mb"] if mon else 0.0
     targets = [
-        target(
-            f"fast median error, flight {last['flight']} against the map of "
-            f"{last['earlier_flights']} earlier flights ({last['map_seconds'] / 60:.0f} min)",
-            last["fast_median_m"],
-            0.3,
-            "m",
-            "<=",
-        ),
-        target(
-            f"fast median error, all {co['flights']} flights re-aligned against the final map",
-            co["realigned_median_m"],
-            0.3,
-            "m",
-            "<=",
-        ),
+        *coreg_targets(co),
         target(
             f"long flight ({lf['seconds'] / 60:.0f} min): last-quarter / first-quarter "
             "median error (fast)",
