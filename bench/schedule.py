@@ -21,8 +21,13 @@ pooling and time-of-day bins (``fallback`` and 24 are the engine's defaults).
 settings (``cities.forecast_settings``: counts forecast by MeanRevert and routed by
 SimpleGaussian with rate power 0.75, open by TwoState, total by SimpleGaussian);
 ``--settings uniform`` is the earlier set-up, SimpleGaussian for every objective with
-``--rate-power`` (default 1/3).
-Writes bench/results/schedule.json and schedule.png.
+``--rate-power`` (default 1/3). ``--objectives`` and ``--policies`` run a subset, and
+``--name`` names the results files, e.g. the 8.7-week run of docs/scheduling.md::
+
+    python bench/schedule.py --weeks 8.7 --drones 1,2,4 --objectives counts,open \
+        --policies ForecastRates,TTLRates,PredictOnly --name schedule_8w
+
+Writes bench/results/schedule.json and schedule.png (``--name``: NAME.json, NAME.png).
 """
 
 from __future__ import annotations
@@ -75,6 +80,15 @@ def main() -> None:
         choices=("tuned", "uniform"),
         help="per-objective models (tuned) or SimpleGaussian everywhere (uniform)",
     )
+    ap.add_argument(
+        "--objectives", default="counts,open,total", help="objectives to simulate and score"
+    )
+    ap.add_argument(
+        "--policies",
+        default="ForecastRates,TTLRates,PredictOnly,ConstRates",
+        help="policies to simulate (ForecastRates and TTLRates give the ratio)",
+    )
+    ap.add_argument("--name", default="schedule", help="results file name (bench/results/NAME.*)")
     args = ap.parse_args()
 
     if args.quick:
@@ -94,7 +108,13 @@ def main() -> None:
         rate_power=args.rate_power,
         per_objective=per_objective,
     )
-    params = ExperimentParams(drones=drones, sim=sim, workers=args.workers)
+    params = ExperimentParams(
+        drones=drones,
+        policies=tuple(x for x in args.policies.split(",") if x),
+        objectives=tuple(x for x in args.objectives.split(",") if x),
+        sim=sim,
+        workers=args.workers,
+    )
 
     t0 = time.perf_counter()
     with progress_bar() as bar:
@@ -148,9 +168,9 @@ def main() -> None:
     targets.append(
         target(f"one simulated week, {max(drones)} drones, ForecastRates", week_s, 600.0, "s")
     )
-    png = plot(result, results_path("schedule", ".png"))
+    png = plot(result, results_path(args.name, ".png"))
     out = write_results(
-        "schedule",
+        args.name,
         quick=args.quick,
         targets=targets,
         city=result.label,
