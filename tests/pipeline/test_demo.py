@@ -12,15 +12,18 @@ from skyquery.pipeline.demo import DemoParams, run_demo
 
 
 def test_demo_end_to_end(tmp_path: Path) -> None:
-    """A 6 s demo flight has the right frame and telemetry counts, a stored flight and two PNGs."""
+    """A 6 s demo flight: frame, telemetry and aligned-frame counts, errors of metres, two PNGs."""
     s = run_demo(
         tmp_path / "demo", DemoParams(minutes=0.1, fps=5.0, camera_scale=0.1, altitude_m=15.0)
     )
     assert s.n_frames == 30  # 6 s at 5 fps
     assert s.n_telemetry == 61  # 6 s at 10 Hz, both ends included
-    assert s.store_rows == {"regions": 1, "flights": 1, "telemetry": 61}
+    assert s.store_rows == {"regions": 1, "flights": 1, "telemetry": 61, "frames": 30}
     # The simulator's GPS bias is 1.5 m per axis with 0.3 m white noise: errors of metres.
     assert 0.1 < s.gps_error_median_m < 6.0
+    # Direct georeferencing inherits the GPS bias; every frame gets an error either way.
+    assert 0.1 < s.align_direct_median_m < 6.0
+    assert 0.0 < s.align_fast_median_m < 6.0
     with Image.open(s.frame_png) as im:
         assert im.size[0] >= 150
     with Image.open(s.map_png) as im:

@@ -1,7 +1,7 @@
 """``skyquery demo``: simulate a flight over the procedural city, ingest it, and draw it.
 
 The demo grows with each issue into the closed sensing loop with the web UI; today it runs the
-sensing half (simulate, ingest, summarise) and says so.
+sensing half (simulate, ingest, align, summarise) and says so.
 """
 
 from __future__ import annotations
@@ -61,6 +61,12 @@ def register(app: typer.Typer) -> None:
             "GPS error vs true track",
             f"median {s.gps_error_median_m:.2f} m, p90 {s.gps_error_p90_m:.2f} m",
         )
+        table.add_row(
+            "frame alignment vs true pose",
+            f"fast median {s.align_fast_median_m:.2f} m, p90 {s.align_fast_p90_m:.2f} m "
+            f"({s.n_frames_ok} of {s.n_frames} frames ok); "
+            f"direct median {s.align_direct_median_m:.2f} m",
+        )
         table.add_row("store rows", ", ".join(f"{k} {v}" for k, v in s.store_rows.items()))
         table.add_row("flight directory", str(s.out_dir / "flight"))
         table.add_row("store", str(s.out_dir / "skyquery.duckdb"))
@@ -68,6 +74,6 @@ def register(app: typer.Typer) -> None:
         table.add_row(f"frame {s.frame_idx} with boxes", str(s.frame_png))
         console.print(table)
         console.print(
-            "Not yet in the demo: alignment, the analytics program, routing and the web UI "
+            "Not yet in the demo: detection, the analytics program, routing and the web UI "
             "(they arrive with their issues)."
         )

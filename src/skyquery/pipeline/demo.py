@@ -2,9 +2,11 @@
 
 This is the first stage of the closed loop that ``make demo`` will grow into (sensing, then
 analytics, then routing). Today it runs the sensing half: the simulator flies one drone over a
-lawn-mower route and writes a flight directory; the store ingests it; the summary compares the
-drone's noisy GPS with the simulator's true track; two PNGs show the flight on the city map and
-one frame with its ground-truth objects boxed.
+lawn-mower route and writes a flight directory; the store ingests it; every frame is aligned
+with the paper's fast method and with DirectGeoRef, and the fast frames go into the store;
+the summary compares the drone's noisy GPS and both alignments with the simulator's true
+poses; two PNGs show the flight on the city map and one frame with its ground-truth objects
+boxed.
 
 The defaults (960 x 540 at 10 fps) keep the whole run, set-up included, well under five minutes
 on two cores; ``scale=1.0, fps=30`` gives the paper's 1080p30 video.
@@ -18,18 +20,32 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
+import pyarrow as pa
 import pyarrow.csv as pacsv
 from shapely.geometry import Polygon
 
+from skyquery.align import (
+    AlignParams,
+    DirectGeoRef,
+    FastAligner,
+    fixes_for_frames,
+    frames_to_columns,
+)
+from skyquery.align.metrics import frame_errors_m
+from skyquery.align.types import FramePose
 from skyquery.errors import ParamError
-from skyquery.flight.io import read_flight_dir
-from skyquery.flight.video import VideoSource
+from skyquery.flight.io import FlightDir, read_flight_dir
+from skyquery.flight.video import VideoSource, open_frames
+from skyquery.geo.camera import Pose
 from skyquery.pipeline.preview import frame_boxes_png, world_map_png
 from skyquery.sim.drone import DroneParams, Route
 from skyquery.sim.scenario import ScenarioParams, run_flight
 from skyquery.sim.world import World, WorldParams
 from skyquery.store.catalog import Catalog
 from skyquery.store.ingest import ingest_flight_dir
+
+FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -65,6 +81,10 @@ class DemoSummary:
     n_jaywalks: int
     gps_error_median_m: float
     gps_error_p90_m: float
+    align_fast_median_m: float
+    align_fast_p90_m: float
+    align_direct_median_m: float
+    n_frames_ok: int
     store_rows: dict[str, int]
     map_png: Path
     frame_png: Path
@@ -97,15 +117,16 @@ def run_demo(
     flight_dir = out / "flight"
     run_flight(world, route, scen, flight_dir, on_frame=on_frame)
 
-    with Catalog.open(out / "skyquery.duckdb") as cat:
-        res = ingest_flight_dir(cat, flight_dir)
-        store_rows = {
-            name: int(cat.query(f"SELECT count(*) AS n FROM {name}").column("n")[0].as_py())
-            for name in ("regions", "flights", "telemetry")
-        }
-
     fd = read_flight_dir(flight_dir)
     poses = pacsv.read_csv(flight_dir / "groundtruth" / "poses.csv")
+    with Catalog.open(out / "skyquery.duckdb") as cat:
+        res = ingest_flight_dir(cat, flight_dir)
+        fast_m, direct_m, n_ok = _align(cat, flight_dir, fd, poses)
+        store_rows = {
+            name: int(cat.query(f"SELECT count(*) AS n FROM {name}").column("n")[0].as_py())
+            for name in ("regions", "flights", "telemetry", "frames")
+        }
+
     t_true = poses.column("t").to_numpy()
     x_true = poses.column("x_m").to_numpy()
     y_true = poses.column("y_m").to_numpy()
@@ -161,11 +182,56 @@ def run_demo(
         n_jaywalks=pacsv.read_csv(world_dir / "jaywalks.csv").num_rows,
         gps_error_median_m=float(np.median(err)),
         gps_error_p90_m=float(np.quantile(err, 0.9)),
+        align_fast_median_m=float(np.nanmedian(fast_m)),
+        align_fast_p90_m=float(np.nanquantile(fast_m, 0.9)),
+        align_direct_median_m=float(np.nanmedian(direct_m)),
+        n_frames_ok=n_ok,
         store_rows=store_rows,
         map_png=map_png,
         frame_png=frame_png,
         frame_idx=k,
     )
+
+
+def _align(
+    cat: Catalog, flight_dir: Path, fd: FlightDir, poses: pa.Table
+) -> tuple[FloatArray, FloatArray, int]:
+    """Align every frame (fast and direct); store the fast frames; per-frame errors (m).
+
+    The processing scale brings the frames to 480 pixels wide (1080p at 0.25, the
+    paper's setting). Returns the fast and direct per-frame mean ground errors against
+    the simulator's true poses, and the number of frames the fast method aligned "ok".
+    """
+    flight = fd.flight
+    intr = flight.camera
+    params = AlignParams(scale=min(1.0, 480.0 / intr.width_px))
+    fast = FastAligner(intr, params)
+    direct = DirectGeoRef(intr, params)
+    tel = fd.telemetry.shifted(flight.telemetry_offset_s)
+    got: dict[str, list[FramePose]] = {"fast": [], "direct": []}
+    with open_frames(flight_dir / "video.mp4", fps=flight.fps or None) as src:
+        for fr in src.iter_frames():
+            t = flight.start_t + fr.t_s
+            fix = fixes_for_frames(tel, flight.region, [t])[0]
+            got["fast"].append(fast.push(fr.frame_idx, t, fr.image, fix))
+            got["direct"].append(direct.push(fr.frame_idx, t, fr.image, fix))
+    fast.close()
+    cat.put_frames(flight.id, frames_to_columns(got["fast"], intr))
+    cols = {c: poses.column(c).to_numpy() for c in poses.column_names}
+    by_idx = {int(k): i for i, k in enumerate(cols["frame_idx"])}
+
+    def errors(frames: list[FramePose]) -> FloatArray:
+        rows = [by_idx[f.frame_idx] for f in frames]
+        truth = [
+            Pose(cols["x_m"][i], cols["y_m"][i], cols["h_m"][i], cols["yaw_rad"][i],
+                 cols["pitch_rad"][i], cols["roll_rad"][i])
+            for i in rows
+        ]  # fmt: skip
+        H = np.stack([f.H_img_to_world for f in frames])
+        return frame_errors_m(intr, H, truth)
+
+    n_ok = sum(1 for f in got["fast"] if f.reason == "ok")
+    return errors(got["fast"]), errors(got["direct"]), n_ok
 
 
 def _footprints(path: Path, every: int) -> list[Polygon]:
