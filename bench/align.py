@@ -577,6 +577,42 @@ def coregistration(
     return res
 
 
+def coreg_panel(a: Any, co: dict[str, Any]) -> None:
+    """Fast, direct and re-aligned errors per flight against the map's GPS bias and floor."""
+    pf = co["per_flight"]
+    k = [r["flight"] for r in pf]
+    a.plot(k, [r["fast_median_m"] for r in pf], "o-", label="fast median (vs map of 1..k-1)")
+    a.plot(k, [r["fast_p90_m"] for r in pf], "o:", label="fast p90")
+    a.plot(k, [r["direct_median_m"] for r in pf], "s--", label="direct median")
+    for key, style, label in (
+        ("floor_m", "k-", "GPS-bias floor 1.5 sqrt(2 tau/T) 1.18"),
+        ("floor_exact_m", "k--", "floor, exact Gauss-Markov mean"),
+    ):
+        rows = [r for r in pf if r[key] is not None]
+        a.plot([r["flight"] for r in rows], [r[key] for r in rows], style, lw=0.8, label=label)
+    a.plot(
+        k,
+        [r["map_mean_bias_norm_m"] for r in pf],
+        "x",
+        color="k",
+        label="|mean GPS bias of the map's flights| (this draw)",
+    )
+    a.plot(
+        range(1, len(co["realigned"]) + 1),
+        [r["median_m"] for r in co["realigned"]],
+        "d-",
+        label="re-aligned against final map",
+    )
+    a.axhline(0.3, color="grey", lw=0.8, ls=":")
+    a.set_xlabel(
+        f"flight k (flight 1: {co['seconds_first_flight'] / 60:.0f} min, "
+        f"others {co['seconds_per_flight'] / 60:.0f} min)"
+    )
+    a.set_ylabel("ground error (m)")
+    a.set_title("co-registration over flights")
+    a.legend(fontsize=7)
+
+
 def plot(doc: dict[str, Any], path: Path) -> None:
     """Six panels: curves, speed ratios, co-registration, long flight, RSS, profile."""
     import matplotlib
@@ -631,48 +667,8 @@ def plot(doc: dict[str, Any], path: Path) -> None:
     a.set_ylabel("speed ratio")
     a.set_title("speed ratio against resolution")
     a.legend(fontsize=8)
-    a = ax[0, 2]
     co = doc["coregistration"]
-    pf = co["per_flight"]
-    k = [r["flight"] for r in pf]
-    a.plot(k, [r["fast_median_m"] for r in pf], "o-", label="fast median (vs map of 1..k-1)")
-    a.plot(k, [r["fast_p90_m"] for r in pf], "o:", label="fast p90")
-    a.plot(k, [r["direct_median_m"] for r in pf], "s--", label="direct median")
-    a.plot(
-        [r["flight"] for r in pf if r["floor_m"] is not None],
-        [r["floor_m"] for r in pf if r["floor_m"] is not None],
-        "k-",
-        lw=0.8,
-        label="GPS-bias floor 1.5 sqrt(2 tau/T) 1.18",
-    )
-    a.plot(
-        [r["flight"] for r in pf if r["floor_exact_m"] is not None],
-        [r["floor_exact_m"] for r in pf if r["floor_exact_m"] is not None],
-        "k--",
-        lw=0.8,
-        label="floor, exact Gauss-Markov mean",
-    )
-    a.plot(
-        [r["flight"] for r in pf],
-        [r["map_mean_bias_norm_m"] for r in pf],
-        "x",
-        color="k",
-        label="|mean GPS bias of the map's flights| (this draw)",
-    )
-    a.plot(
-        range(1, len(co["realigned"]) + 1),
-        [r["median_m"] for r in co["realigned"]],
-        "d-",
-        label="re-aligned against final map",
-    )
-    a.axhline(0.3, color="grey", lw=0.8, ls=":")
-    a.set_xlabel(
-        f"flight k (flight 1: {co['seconds_first_flight'] / 60:.0f} min, "
-        f"others {co['seconds_per_flight'] / 60:.0f} min)"
-    )
-    a.set_ylabel("ground error (m)")
-    a.set_title("co-registration over flights")
-    a.legend(fontsize=7)
+    coreg_panel(ax[0, 2], co)
     a = ax[1, 0]
     lf = co["long_flight"]
     a.plot(lf["fast_per_minute_median_m"], "o-", label="fast")
@@ -713,23 +709,13 @@ def plot_coreg(co: dict[str, Any], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = co["per_flight"]
-    k = [r["flight"] for r in rows]
     fig, a = plt.subplots(figsize=(8, 4.8))
-    a.plot(k, [r["fast_median_m"] for r in rows], "o-", label="fast median")
-    a.plot(k, [r["fast_p90_m"] for r in rows], "s--", label="fast p90", alpha=0.7)
-    a.plot(k, [r["direct_median_m"] for r in rows], "^:", label="direct median")
-    a.plot(k, [r["map_mean_bias_norm_m"] for r in rows], "k.-", label="|mean GPS bias| of map")
-    a.plot(k[1:], [r["floor_m"] for r in rows[1:]], "k:", label="expected floor")
-    a.axhline(0.3, color="r", lw=0.8, label="target 0.3 m")
+    coreg_panel(a, co)
     a.set_yscale("log")
-    a.set_xlabel("flight k (aligned against the map of flights 1..k-1)")
-    a.set_ylabel("ground error (m)")
     a.set_title(
         f"co-registration, {co['flights']} x {co['seconds_per_flight'] / 60:.0f} min "
         f"at {co['frame_rate_fps']:g} fps"
     )
-    a.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
