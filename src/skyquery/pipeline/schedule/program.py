@@ -209,16 +209,14 @@ class ScheduleProgram:
         model_params: object | None = None,
         per_objective: Mapping[str, ForecastSetting] | None = None,
     ) -> None:
-        if not (np.isfinite(rate_power) and 0 < rate_power <= 1):
-            raise ParamError(f"rate_power must be a number in (0, 1], got {rate_power!r}")
         settings = dict(per_objective or {})
         bad = [o for o in settings if o not in OBJECTIVES]
         if bad:
             raise ParamError(f"per_objective keys must be among {list(OBJECTIVES)}, got {bad!r}")
+        # ForecastSetting checks rate_power (and the model name).
         default = ForecastSetting(model, model_params, float(rate_power))
         #: The ForecastRates settings of each objective.
         self.settings = {o: settings.get(o, default) for o in OBJECTIVES}
-        self.rate_power = float(rate_power)
         self.horizon_s = float(horizon_s)
         self.grid = grid
         self.start_s = float(start_s)
