@@ -72,7 +72,8 @@ def test_per_objective_model_reaches_that_objective_only() -> None:
     ("kwargs", "match"),
     [
         ({"rate_power": 0.0}, "rate_power must be a number in"),
-        ({"prize": "area"}, r"prize must be one of \['rate', 'level'\], got 'area'"),
+        ({"prize": "area"}, r"prize must be one of \['rate', 'level', 'excess'\], got 'area'"),
+        ({"source": "open"}, r"source must be one of \['counts'\] or None, got 'open'"),
         ({"model": "Prophet"}, "model must be one of"),
         ({"route_model": "Prophet"}, "model must be one of"),
     ],
@@ -103,7 +104,8 @@ def test_program_refuses_unknown_objective() -> None:
 
 
 def test_forecast_settings_per_objective() -> None:
-    """The tuned defaults: MeanRevert routed by SimpleGaussian, TwoState, SimpleGaussian."""
+    """The tuned defaults: MeanRevert routed by SimpleGaussian, TwoState, Arrivals routed by
+    SimpleGaussian."""
     city = synthetic_city(SyntheticCityParams(n_side=2, days=0.1))
     parking = SeriesTruth(
         city.grid, (0.0, 0.0), city.cell_ids, city.capacity, city.times_s, city.occupancy,
@@ -113,7 +115,7 @@ def test_forecast_settings_per_objective() -> None:
     assert [(o, s.model, s.route_model, s.rate_power) for o, s in got.items()] == [
         ("counts", "MeanRevert", "SimpleGaussian", 0.75),
         ("open", "TwoState", None, 1.0 / 3.0),
-        ("total", "SimpleGaussian", None, 1.0 / 3.0),
+        ("total", "Arrivals", "SimpleGaussian", 1.0 / 3.0),
     ]
     for s in got.values():
         assert getattr(s.model_params, "tz", None) == "Europe/Berlin"

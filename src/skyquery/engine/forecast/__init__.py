@@ -6,12 +6,18 @@ per-cell time-of-day profile) and ``TwoState`` (its binary version, for 0/1 matr
 Each has ``fit``, ``update`` (one flight at a time),
 ``predict(cell_ids, t_s, last_obs_t_s, last_value) -> (mean, variance)`` and
 ``state_dict`` / ``from_state``. :func:`forecast_rates` gives ``(rates, predictions)``.
+
+``Arrivals`` is not a ``ForecastRates`` model: it reads two matrices (the visits' counts and
+new cars) and estimates how many cars came, including those hidden by a lot that turned
+over between two visits (the scheduling program's total).
 """
 
 from typing import Any
 
 from skyquery.engine.forecast.arima import ARIMA as ARIMA
 from skyquery.engine.forecast.arima import ARIMAParams as ARIMAParams
+from skyquery.engine.forecast.arrivals import Arrivals as Arrivals
+from skyquery.engine.forecast.arrivals import ArrivalsParams as ArrivalsParams
 from skyquery.engine.forecast.base import ForecastModel as ForecastModel
 from skyquery.engine.forecast.base import forecast_rates as forecast_rates
 from skyquery.engine.forecast.gaussian import SimpleGaussian as SimpleGaussian

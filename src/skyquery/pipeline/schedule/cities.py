@@ -6,9 +6,9 @@ import importlib
 from pathlib import Path
 from typing import Any
 
-from skyquery.engine.forecast import MeanRevertParams, SimpleGaussianParams
+from skyquery.engine.forecast import ArrivalsParams, MeanRevertParams, SimpleGaussianParams
 from skyquery.errors import NotFoundError, ParamError
-from skyquery.pipeline.schedule.program import RATE_POWER, ForecastSetting
+from skyquery.pipeline.schedule.program import ARRIVALS, RATE_POWER, ForecastSetting
 from skyquery.pipeline.schedule.truth import (
     GroundTruth,
     SyntheticCityParams,
@@ -116,7 +116,9 @@ def forecast_settings(truth: GroundTruth) -> tuple[tuple[str, ForecastSetting], 
       time-of-day profile), routed by ``SimpleGaussian``'s variance (a second
       ``ForecastRates`` line) with ``rate_power`` 0.75;
     * ``open``: ``TwoState`` for both, ``rate_power`` 1/3;
-    * ``total`` (a running sum, not mean-reverting): ``SimpleGaussian``, ``rate_power`` 1/3.
+    * ``total``: estimated by ``Arrivals`` (the arrivals that turned-over gaps hide, and
+      those since the latest visit, from a per-cell time-of-day Poisson rate), routed by
+      ``SimpleGaussian``'s variance of the running total with ``rate_power`` 1/3.
 
     Every model's bins follow the city's local time (:func:`forecast_params`).
     """
@@ -134,5 +136,14 @@ def forecast_settings(truth: GroundTruth) -> tuple[tuple[str, ForecastSetting], 
             ),
         ),
         ("open", ForecastSetting("TwoState", revert, RATE_POWER)),
-        ("total", ForecastSetting("SimpleGaussian", sg, RATE_POWER)),
+        (
+            "total",
+            ForecastSetting(
+                ARRIVALS,
+                ArrivalsParams(tz=sg.tz),
+                RATE_POWER,
+                route_model="SimpleGaussian",
+                route_params=sg,
+            ),
+        ),
     )

@@ -39,8 +39,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
+from scipy.special import ndtr
 
 from skyquery.engine.context import BatchContext, MemoryContext
+from skyquery.engine.forecast.arrivals import Arrivals, ArrivalsParams
 from skyquery.engine.frames import Detections, Footprints, Matrix
 from skyquery.engine.ops.aggregate import Aggregate, AggregateParams
 from skyquery.engine.ops.arith import Arithmetic, ArithmeticParams
@@ -67,9 +69,14 @@ RATE_FLOOR = 1e-3
 #: The default power applied to ForecastRates' variance rate (see :meth:`ScheduleProgram.rates`).
 RATE_POWER = 1.0 / 3.0
 #: How a ForecastSetting turns variances into rates (see ForecastSetting).
-PRIZES: tuple[str, ...] = ("rate", "level")
+PRIZES: tuple[str, ...] = ("rate", "level", "excess")
 #: The one pseudo-flight that carries every visit footprint.
 VISITS_FLIGHT = "visits"
+#: The total objective's censoring-aware model (:class:`~skyquery.engine.forecast.Arrivals`):
+#: it reads two matrices, ``new`` and ``counts``, so it is not a ``ForecastRates`` model.
+ARRIVALS = "Arrivals"
+#: Where an objective's forecast may come from instead of its own matrix.
+SOURCES: tuple[str, ...] = ("counts",)
 
 
 @dataclass(frozen=True)
@@ -96,6 +103,14 @@ class ForecastSetting:
         ``_, x_hat = ForecastRates(x, model)`` reports); None: ``model`` gives both.
     route_params : object or None
         ``route_model``'s ``*Params``.
+    source : {"counts"} or None
+        ``open`` only: forecast ``open`` from the counts' forecast,
+        ``ForecastRates(counts, model) > capacities/2``, and route by the probability that
+        this is wrong (``min(p, 1 - p)``, ``p = P(count > capacity/2)`` under a Gaussian of
+        the counts' forecast mean and variance); None: from ``open``'s own 0/1 matrix.
+        ``model`` may also be :data:`ARRIVALS` (``total`` only): the censoring-aware
+        arrivals estimate of :class:`~skyquery.engine.forecast.Arrivals`, whose
+        ``model_params`` are ``ArrivalsParams``.
     """
 
     model: str = "SimpleGaussian"
@@ -104,12 +119,16 @@ class ForecastSetting:
     prize: str = "rate"
     route_model: str | None = None
     route_params: object | None = None
+    source: str | None = None
 
     def __post_init__(self) -> None:
         rp = self.rate_power
         if isinstance(rp, bool) or not (isinstance(rp, int | float) and 0 < rp <= 1):
             raise ParamError(f"rate_power must be a number in (0, 1], got {rp!r}")
-        ForecastRatesParams(model=self.model)  # an unknown model name fails here
+        if self.model != ARRIVALS:
+            ForecastRatesParams(model=self.model)  # an unknown model name fails here
+        if self.source is not None and self.source not in SOURCES:
+            raise ParamError(f"source must be one of {list(SOURCES)} or None, got {self.source!r}")
         if self.route_model is not None:
             ForecastRatesParams(model=self.route_model)
         if self.prize not in PRIZES:
@@ -217,6 +236,11 @@ class ScheduleProgram:
         default = ForecastSetting(model, model_params, float(rate_power))
         #: The ForecastRates settings of each objective.
         self.settings = {o: settings.get(o, default) for o in OBJECTIVES}
+        for o, f in self.settings.items():
+            if f.model == ARRIVALS and o != "total":
+                raise ParamError(f"the {ARRIVALS} model estimates the total only, got it for {o!r}")
+            if f.source is not None and o != "open":
+                raise ParamError(f"source='counts' forecasts open only, got it for {o!r}")
         self.horizon_s = float(horizon_s)
         self.grid = grid
         self.start_s = float(start_s)
@@ -240,7 +264,9 @@ class ScheduleProgram:
                 ForecastRatesParams(model=f.model, horizon_s=horizon_s), f.model_params
             )
             for o, f in self.settings.items()
+            if f.model != ARRIVALS
         }
+        self._arrivals: Arrivals | None = None
         self._route = {
             o: ForecastRates(
                 ForecastRatesParams(model=f.route_model, horizon_s=horizon_s), f.route_params
@@ -270,6 +296,7 @@ class ScheduleProgram:
         self._new.append(np.asarray(new, np.float64))
         np.maximum.at(self.visits.last_t, np.asarray(cell_ids, np.int64), np.asarray(t_s))
         self._outputs = None
+        self._arrivals = None
 
     @property
     def n_rows(self) -> int:
@@ -307,8 +334,55 @@ class ScheduleProgram:
         """``ForecastRates`` on the objective's matrix at ``now_s``: (rates, predictions)."""
         if objective not in OBJECTIVES:
             raise ParamError(f"objective must be one of {list(OBJECTIVES)}, got {objective!r}")
+        setting = self.settings[objective]
+        if setting.model == ARRIVALS:
+            return self._arrivals_forecast(now_s)
+        if setting.source == "counts":
+            return self._open_from_counts(now_s)
         op = self._forecast[objective]
         return op.run(self.context(now_s), self.outputs().operand(objective))
+
+    def _arrivals_forecast(self, now_s: float) -> tuple[Matrix, Matrix]:
+        """The total from :class:`Arrivals` on the visits: (variance an hour ahead, mean)."""
+        if self._arrivals is None:
+            params = self.settings["total"].model_params
+            if params is not None and not isinstance(params, ArrivalsParams):
+                raise ParamError(f"expected ArrivalsParams for the total, got {params!r}")
+            model = Arrivals(params)
+            if self._cell:
+                model.fit(
+                    np.concatenate(self._t),
+                    np.concatenate(self._cell),
+                    np.concatenate(self._count),
+                    np.concatenate(self._new),
+                )
+            self._arrivals = model
+        fit = self._arrivals.fitted
+        cells = fit.cells if fit is not None else np.zeros(0, np.int64)
+        mean, var = self._arrivals.total(cells, now_s, self.horizon_s)
+        if self.settings["total"].prize == "excess":
+            var = self._arrivals.excess(cells, now_s + self.horizon_s)
+        i, j = np.divmod(cells, self.grid.n_cols)
+        nan = np.full(len(cells), np.nan)
+        return (
+            Matrix(self.grid, i, j, nan, var, static=True),
+            Matrix(self.grid, i, j, nan.copy(), mean, static=True),
+        )
+
+    def _open_from_counts(self, now_s: float) -> tuple[Matrix, Matrix]:
+        """``open`` forecast as ``ForecastRates(counts, model) > capacities/2``; the rate is
+        the probability that this forecast is wrong now."""
+        ctx = self.context(now_s)
+        out = self.outputs()
+        var, mean = self._forecast["open"].run(ctx, out.counts)
+        half = self._half.run(ctx, out.capacities)
+        open_hat = self._gt.run(ctx, mean, half)
+        thr = half.to_dense(fill=np.nan).reshape(-1)[mean.cell_id]
+        sd = np.sqrt(np.maximum(var.value, 1e-12))
+        p_open = ndtr((mean.value - thr) / sd)
+        wrong = np.where(np.isfinite(thr), np.minimum(p_open, 1.0 - p_open), 0.0)
+        rates = Matrix(mean.grid, mean.i, mean.j, np.full(len(mean), np.nan), wrong, static=True)
+        return rates, open_hat
 
     def predicted(self, objective: str, now_s: float) -> FloatArray:
         """The forecast estimate of the objective on every cell at ``now_s`` (0 where unseen).
@@ -332,7 +406,7 @@ class ScheduleProgram:
             return self._const.run(ctx)
         if policy != "ForecastRates":
             raise ParamError(f"rates policy must be one of {list(RATES)}, got {policy!r}")
-        if objective in self._route:
+        if objective in self._route and self.settings[objective].source is None:
             operand = self.outputs().operand(objective)
             forecast, _ = self._route[objective].run(ctx, operand)
         else:
@@ -401,7 +475,7 @@ class ScheduleProgram:
         last = self.visits.last_t[cells]
         tau = np.where(np.isfinite(last), np.maximum(now_s - last, 0.0), 0.0)
         span_h = (tau + self.horizon_s) / 3600.0
-        if prize == "level":
+        if prize in ("level", "excess"):
             level: FloatArray = np.maximum(var, 0.0) ** power / span_h
             return level
         per_h = np.maximum(var, 0.0) / span_h

@@ -1,0 +1,290 @@
+"""How many cars came: arrivals estimated from sparse visits whose counts are censored.
+
+A drone that visits a cell sees the cars parked there (``count``) and which of them it has
+not seen before (``new``). Between two visits of a cell, ``A`` cars arrived; the visit sees
+``new = min(A, count)`` of them (the cars that left first are the ones that came first). So a
+gap with ``new < count`` measures its arrivals exactly, and a gap with ``new == count``
+(every parked car is new: the lot turned over) says only that ``A >= count``. Summing
+``new`` (the program's ``total = Aggregate(new, Sum)``) therefore under-counts every
+turned-over gap, and counts nothing since the latest visit.
+
+Model. Arrivals in cell ``c`` are Poisson with a rate ``lambda_c(b)`` per second in each of
+``bins_per_day`` bins of local time of day. The rates are fitted by EM on every gap:
+
+* E-step: a censored gap's arrivals are imputed as ``E[A | A >= count]`` under
+  ``Poisson(Lambda)``, ``Lambda = sum_b lambda_c(b) exposure(b)``; that is
+  ``Lambda P(A >= count - 1) / P(A >= count)``; an exact gap keeps ``new``. Each gap's
+  arrivals are split between the bins it spans in proportion to ``lambda_c(b) exposure(b)``.
+* M-step, with two levels of shrinkage: the city's rate per space ``s(b)`` (the arrivals of
+  all cells over their exposure times their size, the largest count seen); each cell's
+  scale ``a_c`` relative to ``size_c s(b)``, shrunk toward 1 with ``scale_prior_h`` hours of
+  pseudo-exposure; and each (cell, bin) rate, shrunk toward ``a_c size_c s(b)`` with
+  ``prior_h`` hours.
+
+The estimate of the running total now is the observed exact arrivals, plus the imputed
+arrivals of the censored gaps, plus the expected arrivals since the cell's latest visit
+``integral lambda_c``. Its variance (for routing) is the Poisson variance of what a visit
+would settle: the expected arrivals since the latest visit.
+
+Tests: ``tests/engine/test_forecast_arrivals.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.special import gammainc
+
+from skyquery.engine.forecast.base import check_rows
+from skyquery.engine.forecast.gaussian import DAY_S, SimpleGaussianParams
+from skyquery.errors import ParamError
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class ArrivalsParams:
+    """Settings of :class:`Arrivals`.
+
+    Parameters
+    ----------
+    bins_per_day : int
+        Bins of local time of day with their own arrival rate.
+    utc_offset_s : float
+        Local time minus UTC, seconds (ignored when ``tz`` is set).
+    tz : str or None
+        IANA time zone whose local time the bins follow (``"Europe/Berlin"``).
+    prior_h : float
+        Pseudo-hours with which each (cell, bin) rate is shrunk toward the cell's scaled
+        city profile.
+    scale_prior_h : float
+        Pseudo-hours with which each cell's scale is shrunk toward the city's rate per space.
+    iters : int
+        EM iterations.
+    """
+
+    bins_per_day: int = 6
+    utc_offset_s: float = 0.0
+    tz: str | None = None
+    prior_h: float = 0.5
+    scale_prior_h: float = 2.0
+    iters: int = 15
+
+    def __post_init__(self) -> None:
+        for name in ("prior_h", "scale_prior_h"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
+                raise ParamError(f"{name} must be a finite number > 0, got {v!r}")
+        if isinstance(self.iters, bool) or not (isinstance(self.iters, int) and self.iters >= 1):
+            raise ParamError(f"iters must be an integer >= 1, got {self.iters!r}")
+        self.clock()  # checks bins_per_day, utc_offset_s and tz
+
+    def clock(self) -> SimpleGaussianParams:
+        """The time-of-day bins as ``SimpleGaussianParams`` (their offsets and bins)."""
+        return SimpleGaussianParams(
+            bins_per_day=self.bins_per_day, utc_offset_s=self.utc_offset_s, tz=self.tz
+        )
+
+
+def exposure(t0_s: FloatArray, t1_s: FloatArray, params: ArrivalsParams) -> FloatArray:
+    """Seconds of each interval ``[t0, t1]`` in each local time-of-day bin, ``(n, bins)``.
+
+    The local offset is the one at ``t0`` (an interval across a daylight-saving change is
+    an hour off in its bins, not in its length).
+    """
+    t0 = np.asarray(t0_s, dtype=np.float64).reshape(-1)
+    t1 = np.asarray(t1_s, dtype=np.float64).reshape(-1)
+    nb = params.bins_per_day
+    width = DAY_S / nb
+    u0 = t0 + params.clock().offsets_s(t0)
+    u1 = u0 + np.maximum(t1 - t0, 0.0)
+    lo = np.arange(nb, dtype=np.float64) * width
+
+    def upto(u: FloatArray) -> FloatArray:
+        day = np.floor(u / DAY_S)
+        rest = u - day * DAY_S
+        out: FloatArray = day[:, None] * width + np.clip(rest[:, None] - lo[None, :], 0.0, width)
+        return out
+
+    return upto(u1) - upto(u0)
+
+
+def censored_mean(count: FloatArray, expected: FloatArray) -> FloatArray:
+    """``E[A | A >= count]`` for ``A ~ Poisson(expected)`` (``count`` whole, >= 0).
+
+    ``E[A 1{A >= c}] = lambda P(A >= c - 1)``, and ``P(A >= c)`` is the regularised lower
+    incomplete gamma function ``P(c, lambda)``. Where both probabilities underflow (the
+    count far above the expected arrivals) the answer is ``count`` itself.
+    """
+    c = np.maximum(np.round(np.asarray(count, dtype=np.float64)), 0.0)
+    lam = np.maximum(np.asarray(expected, dtype=np.float64), 1e-12)
+    tail_c = np.where(c >= 1, gammainc(np.maximum(c, 1.0), lam), 1.0)
+    tail_c1 = np.where(c >= 2, gammainc(np.maximum(c - 1.0, 1.0), lam), 1.0)
+    ok = tail_c > 1e-300
+    ratio = np.where(ok, tail_c1 / np.where(ok, tail_c, 1.0), 0.0)
+    out: FloatArray = np.where(ok, np.maximum(lam * ratio, c), np.maximum(c, lam))
+    return out
+
+
+@dataclass(frozen=True)
+class ArrivalsFit:
+    """The fitted rates: ``cells`` (sorted), ``rate_per_s`` ``(cells, bins)``, the city's
+    rate per space and second ``city_per_space`` ``(bins,)``."""
+
+    cells: IntArray
+    rate_per_s: FloatArray
+    city_per_space: FloatArray
+
+
+class Arrivals:
+    """Arrivals per cell from visits ``(t, cell, count, new)``; see the module docstring.
+
+    Examples
+    --------
+    A cell seen with 10 cars, then 2 h later with 10 cars that are all new: the gap turned
+    over, so its arrivals are imputed above 10, and the hour since the latest visit adds
+    the fitted rate's hour of arrivals.
+
+    >>> m = Arrivals().fit([0.0, 7200.0], [3, 3], [10.0, 10.0], [10.0, 10.0])
+    >>> total, var = m.total([3], 10800.0)
+    >>> bool(total[0] > 20.0), bool(var[0] > 0.0)
+    (True, True)
+    """
+
+    def __init__(self, params: ArrivalsParams | None = None) -> None:
+        self.params = params if params is not None else ArrivalsParams()
+        self._fit: ArrivalsFit | None = None
+        self._cells = np.zeros(0, np.int64)
+        self._sum = np.zeros(0)
+        self._last_t = np.zeros(0)
+        self._last_count = np.zeros(0)
+
+    def fit(
+        self, times_s: ArrayLike, cell_ids: ArrayLike, counts: ArrayLike, new: ArrayLike
+    ) -> Arrivals:
+        """Fit on every visit row so far (any order; one row per visit)."""
+        t, c, k = check_rows(times_s, cell_ids, counts)
+        n = np.asarray(new, dtype=np.float64).reshape(-1)
+        if n.shape != k.shape or not np.isfinite(n).all():
+            raise ParamError(
+                f"expected one finite new-car count per visit ({len(k)}), got {n.shape[0]}"
+            )
+        if (k < 0).any() or (n < 0).any() or (n > k + 1e-9).any():
+            raise ParamError("expected 0 <= new <= count on every visit, got a row outside it")
+        order = np.lexsort((t, c))
+        t, c, k, n = t[order], c[order], k[order], n[order]
+        cells, idx = np.unique(c, return_inverse=True)
+        first = np.ones(len(c), bool)
+        first[1:] = c[1:] != c[:-1]
+        gap = ~first
+        t0 = np.r_[0.0, t[:-1]][gap]
+        e = exposure(t0, t[gap], self.params)
+        size = np.zeros(len(cells))
+        np.maximum.at(size, idx, k)
+        size = np.maximum(size, 1.0)
+        cens = gap & (n >= k)
+        rate, city, imputed = self._em(idx[gap], e, n[gap], cens[gap], size)
+        contrib = n.copy()
+        contrib[gap] = imputed
+        self._sum = np.zeros(len(cells))
+        np.add.at(self._sum, idx, contrib)
+        last = np.ones(len(c), bool)
+        last[:-1] = c[1:] != c[:-1]
+        self._cells, self._last_t, self._last_count = cells, t[last], k[last]
+        self._fit = ArrivalsFit(cells, rate, city)
+        return self
+
+    def _em(
+        self, gi: IntArray, e: FloatArray, n: FloatArray, cens: BoolArray, size: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        p = self.params
+        n_cells, nb = len(size), p.bins_per_day
+        k_scale, k_bin = p.scale_prior_h * 3600.0, p.prior_h * 3600.0
+        rate = np.zeros((n_cells, nb))
+        city = np.zeros(nb)
+        imputed = n.copy()
+        if not len(gi):
+            return rate, city, imputed
+        span = np.maximum(e.sum(axis=1, keepdims=True), 1e-9)
+        share = e / span
+        sized = e * size[gi, None]
+        for _ in range(p.iters):
+            alloc = imputed[:, None] * share
+            city = alloc.sum(axis=0) / np.maximum(sized.sum(axis=0), 1e-9)
+            mean_city = float(city.mean())
+            got = np.bincount(gi, weights=imputed, minlength=n_cells)
+            expect = np.bincount(gi, weights=(e * city[None, :]).sum(axis=1), minlength=n_cells)
+            pseudo = k_scale * mean_city
+            scale = (got + pseudo * size) / np.maximum(expect * size + pseudo * size, 1e-12)
+            prior = scale[:, None] * size[:, None] * city[None, :]
+            num = np.zeros((n_cells, nb))
+            den = np.zeros((n_cells, nb))
+            np.add.at(num, gi, alloc)
+            np.add.at(den, gi, e)
+            rate = (num + k_bin * prior) / (den + k_bin)
+            part = rate[gi] * e
+            lam = part.sum(axis=1)
+            share = np.where(lam[:, None] > 0, part / np.maximum(lam, 1e-12)[:, None], e / span)
+            imputed = np.where(cens, censored_mean(n, lam), n)
+        return rate, city, imputed
+
+    @property
+    def fitted(self) -> ArrivalsFit | None:
+        """The rates, once :meth:`fit` has run."""
+        return self._fit
+
+    def total(
+        self, cell_ids: ArrayLike, now_s: float, horizon_s: float = 0.0
+    ) -> tuple[FloatArray, FloatArray]:
+        """Estimated arrivals so far (the running total at ``now_s``) and the variance
+        ``horizon_s`` later; NaN for cells never visited.
+
+        The mean is the exact arrivals plus the censored gaps' imputed arrivals plus the
+        expected arrivals since the latest visit; the variance is the Poisson variance of
+        the arrivals since the latest visit until ``now_s + horizon_s``.
+        """
+        c = np.asarray(cell_ids, dtype=np.int64).reshape(-1)
+        mean = np.full(len(c), np.nan)
+        var = np.full(len(c), np.nan)
+        if self._fit is None or not len(self._cells):
+            return mean, var
+        i = np.minimum(np.searchsorted(self._cells, c), len(self._cells) - 1)
+        known = self._cells[i] == c
+        ik = i[known]
+        t_last = self._last_t[ik]
+        rate = self._fit.rate_per_s[ik]
+        now = np.maximum(float(now_s), t_last)
+        tail = (rate * exposure(t_last, now, self.params)).sum(axis=1)
+        ahead = (rate * exposure(t_last, now + float(horizon_s), self.params)).sum(axis=1)
+        mean[known] = self._sum[ik] + tail
+        var[known] = ahead
+        return mean, var
+
+    def excess(self, cell_ids: ArrayLike, t_s: float) -> FloatArray:
+        """Expected arrivals a visit at ``t_s`` would miss, ``E[(A - c)+]``, NaN if unseen.
+
+        ``A ~ Poisson(Lambda)`` are the arrivals since the cell's latest visit and ``c`` its
+        count then (the count at ``t_s`` is unknown; the latest one stands in for it):
+        ``E[(A - c)+] = Lambda P(A >= c) - c P(A >= c + 1)``.
+        """
+        c = np.asarray(cell_ids, dtype=np.int64).reshape(-1)
+        out = np.full(len(c), np.nan)
+        if self._fit is None or not len(self._cells):
+            return out
+        i = np.minimum(np.searchsorted(self._cells, c), len(self._cells) - 1)
+        known = self._cells[i] == c
+        ik = i[known]
+        t_last = self._last_t[ik]
+        lam = (
+            self._fit.rate_per_s[ik] * exposure(t_last, np.maximum(float(t_s), t_last), self.params)
+        ).sum(axis=1)
+        k = np.round(self._last_count[ik])
+        lam = np.maximum(lam, 1e-12)
+        at_least_k = np.where(k >= 1, gammainc(np.maximum(k, 1.0), lam), 1.0)
+        above_k = gammainc(k + 1.0, lam)
+        out[known] = np.maximum(lam * at_least_k - k * above_k, 0.0)
+        return out

@@ -1,0 +1,135 @@
+"""Arrivals: exposure per bin, the censored Poisson mean, and the EM's imputed totals."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from skyquery.engine.forecast.arrivals import Arrivals, ArrivalsParams, censored_mean, exposure
+from skyquery.errors import ParamError
+
+H = 3600.0
+#: No shrinkage: every rate is what its own gaps say.
+RAW = ArrivalsParams(prior_h=1e-9, scale_prior_h=1e-9)
+
+
+def test_exposure_splits_intervals_by_local_bin() -> None:
+    """0-6 h UTC is 4 h of bin 0 and 2 h of bin 1; 20-28 h wraps midnight; +1 h shifts it."""
+    e = exposure(np.array([0.0, 20 * H]), np.array([6 * H, 28 * H]), ArrivalsParams())
+    assert e[0].tolist() == [4 * H, 2 * H, 0.0, 0.0, 0.0, 0.0]
+    assert e[1].tolist() == [4 * H, 0.0, 0.0, 0.0, 0.0, 4 * H]
+    shifted = exposure(np.array([0.0]), np.array([3 * H]), ArrivalsParams(utc_offset_s=H))
+    assert shifted[0].tolist() == [3 * H, 0.0, 0.0, 0.0, 0.0, 0.0]
+    days = exposure(np.array([0.0]), np.array([50 * H]), ArrivalsParams(bins_per_day=2))
+    assert days[0].tolist() == [26 * H, 24 * H]
+
+
+def test_censored_mean_matches_hand_computed_poisson_values() -> None:
+    """E[A | A >= c]: c=0 gives lambda; c=1 lambda/(1-e^-lambda); c=2 by hand; c >> lambda."""
+    lam = 2.0
+    got = censored_mean(np.array([0.0, 1.0, 2.0, 200.0]), np.full(4, lam))
+    e = math.exp(-lam)
+    assert got[0] == pytest.approx(lam)
+    assert got[1] == pytest.approx(lam / (1 - e))
+    # E[A 1{A>=2}] = lambda - P(A=1) = 2 - 2e^-2; P(A>=2) = 1 - 3e^-2.
+    assert got[2] == pytest.approx((lam - 2 * e) / (1 - 3 * e))
+    assert 200.0 <= got[3] < 200.1
+
+
+def test_exact_gaps_give_their_own_rates_and_tail() -> None:
+    """Visits every 4 h for a day, none turned over: totals are exact, the tail is the rate."""
+    t = np.arange(7) * 4 * H  # 0, 4, ..., 24 h: one gap in each bin
+    new = np.array([30.0, 8, 4, 6, 2, 0, 10])
+    counts = np.full(7, 40.0)
+    m = Arrivals(RAW).fit(t, np.zeros(7, np.int64), counts, new)
+    fit = m.fitted
+    assert fit is not None
+    assert fit.rate_per_s[0] * 4 * H == pytest.approx([8, 4, 6, 2, 0, 10], abs=1e-6)
+    total, var = m.total([0], 24 * H)
+    assert total[0] == pytest.approx(60.0)
+    # Two hours later, in bin 0 (8 arrivals per 4 h): 4 more expected; an hour on, 6.
+    total, var = m.total([0], 26 * H, horizon_s=H)
+    assert total[0] == pytest.approx(64.0)
+    assert var[0] == pytest.approx(6.0)
+    assert np.isnan(m.total([5], 26 * H)[0][0])
+
+
+def test_turned_over_gap_is_imputed_at_the_measured_rate() -> None:
+    """A censored 4-h gap (5 of 5 cars new) in a bin that had 20 exact arrivals is imputed ~20.
+
+    Without shrinkage the bin's rate is (20 + A)/8 h, so A = E[A | A >= 5] under
+    Poisson((20 + A)/2): the fixed point is A = 20 (E[A | A >= 5] = lambda for lambda >> 5).
+    """
+    t = np.array([0.0, 4 * H, 24 * H, 28 * H])
+    counts = np.array([30.0, 30.0, 30.0, 5.0])
+    new = np.array([30.0, 20.0, 0.0, 5.0])
+    m = Arrivals(RAW).fit(t, np.zeros(4, np.int64), counts, new)
+    total, _ = m.total([0], 28 * H)
+    assert total[0] == pytest.approx(30 + 20 + 0 + 20, abs=0.01)
+    # The program's plain sum would be 55: the turned-over gap hid 15 cars.
+    assert float(new.sum()) == 55.0
+
+
+def test_shrinkage_pulls_a_barely_seen_cell_toward_the_city() -> None:
+    """A cell with one quiet gap borrows the busy cells' rate per space, scaled by its size."""
+    t = np.array([0.0, 4 * H] * 3)
+    cells = np.array([0, 0, 1, 1, 2, 2])
+    counts = np.array([40.0, 40, 40, 40, 40, 40])
+    new = np.array([40.0, 20, 40, 20, 40, 0])
+    m = Arrivals(ArrivalsParams(prior_h=4.0, scale_prior_h=4.0)).fit(t, cells, counts, new)
+    fit = m.fitted
+    assert fit is not None
+    per_4h = fit.rate_per_s[:, 0] * 4 * H
+    # Cells 0 and 1 agree; cell 2 (0 seen) is pulled above 0 but stays below them.
+    assert per_4h[0] == pytest.approx(per_4h[1])
+    assert 0.0 < per_4h[2] < per_4h[0] < 20.0
+
+
+def test_excess_is_the_expected_shortfall_over_the_latest_count() -> None:
+    """E[(A - c)+] is lambda - 1 + e^-lambda for c = 1, and lambda for c = 0 (one daily bin)."""
+    raw = ArrivalsParams(bins_per_day=1, prior_h=1e-9, scale_prior_h=1e-9)
+    t = np.array([0.0, 4 * H, 8 * H] * 2)
+    cells = np.array([0, 0, 0, 1, 1, 1])
+    # Cell 0: 3 exact arrivals in 4 h, then 0 in 4 h (1 car left, not new): 3 per 8 h.
+    # Cell 1: 3 exact, then an empty lot (0 of 0 new: censored at 0, imputed at its own
+    # rate, whose EM fixed point is 3 per 4 h).
+    counts = np.array([5.0, 5, 1, 5, 5, 0])
+    new = np.array([5.0, 3, 0, 5, 3, 0])
+    m = Arrivals(raw).fit(t, cells, counts, new)
+    got = m.excess([0, 1, 7], 16 * H)
+    lam0 = 3.0  # 8 h at 3 per 8 h, latest count 1
+    assert got[0] == pytest.approx(lam0 - 1 + math.exp(-lam0))
+    assert got[1] == pytest.approx(6.0, abs=1e-2)  # 8 h at 3 per 4 h, latest count 0
+    assert np.isnan(got[2])
+
+
+@pytest.mark.parametrize(
+    ("counts", "new", "match"),
+    [
+        ([5.0, 5.0], [5.0, 6.0], "0 <= new <= count"),
+        ([5.0, -1.0], [5.0, 0.0], "0 <= new <= count"),
+        ([5.0, 5.0], [5.0], "one finite new-car count per visit"),
+        ([5.0, 5.0], [5.0, float("nan")], "one finite new-car count per visit"),
+    ],
+)
+def test_bad_visit_rows_are_refused(counts: list[float], new: list[float], match: str) -> None:
+    """Rows with more new cars than cars, negative counts, or a missing column fail clearly."""
+    with pytest.raises(ParamError, match=match):
+        Arrivals().fit([0.0, H], [0, 0], counts, new)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"prior_h": 0.0}, "prior_h must be a finite number > 0"),
+        ({"scale_prior_h": float("nan")}, "scale_prior_h must be a finite number > 0"),
+        ({"iters": 0}, "iters must be an integer >= 1"),
+        ({"tz": "Mars/Olympus"}, "IANA time zone"),
+    ],
+)
+def test_bad_params_are_refused(kwargs: dict[str, object], match: str) -> None:
+    """Out-of-range settings give a one-line error naming the setting."""
+    with pytest.raises(ParamError, match=match):
+        ArrivalsParams(**kwargs)  # type: ignore[arg-type]
