@@ -178,6 +178,8 @@ def main() -> None:
         rate_power=args.rate_power,
         settings=args.settings,
         retire_span_s=sim.retire_span_s,
+        route_iterations=sim.route_iterations,
+        route_time_limit_s=sim.time_limit_s,
         per_objective={
             o: {
                 "model": f.model,

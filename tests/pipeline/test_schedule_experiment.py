@@ -90,6 +90,7 @@ def test_parse_drones(text: str, expected: tuple[int, ...]) -> None:
         (["--weeks", "0"], "--weeks expects a number > 0"),
         (["--city", "paris"], "city must be one of"),
         (["--settings", "best"], "--settings expects tuned or uniform, got 'best'"),
+        (["--route-iterations", "-5"], "--route-iterations expects an integer >= 0, got -5"),
     ],
 )
 def test_schedule_sim_cli_errors(cli: Any, args: list[str], match: str) -> None:
@@ -130,3 +131,19 @@ def test_schedule_sim_cli_forecast_settings(cli: Any, tmp_path: Path, settings: 
     assert sorted(k for k in doc["flights"]) == [
         "ForecastRates:counts/1", "ForecastRates:open/1", "ForecastRates:total/1",
     ]  # fmt: skip
+
+
+def test_schedule_sim_cli_route_iterations_reproduce(cli: Any, tmp_path: Path) -> None:
+    """Two runs with --route-iterations give identical errors; 0 keeps the wall clock alone."""
+    docs = []
+    for k, iters in enumerate(["40", "40", "0"]):
+        out = tmp_path / str(k)
+        code, _out, err = cli(
+            "schedule-sim", "--city", "synthetic", "--drones", "2", "--weeks", "0.02",
+            "--warmup-days", "0", "--policy", "ForecastRates", "--route-iterations", iters,
+            "--time-limit", "0.05" if iters == "0" else "20", "--out", str(out),
+        )  # fmt: skip
+        assert code == 0, err
+        docs.append(json.loads((out / "schedule.json").read_text()))
+    assert docs[0]["errors"] == docs[1]["errors"]
+    assert sorted(docs[2]["errors"]["ForecastRates"]) == ["counts", "open", "total"]

@@ -215,6 +215,11 @@ def test_rerouting_respects_battery_and_claims() -> None:
         ({"ttl": 0}, "ttl must be an integer >= 1"),
         ({"solver": "gurobi"}, "solver must be one of"),
         ({"seed": -1}, "seed must be an integer >= 0"),
+        ({"route_iterations": 0}, "route_iterations must be an integer >= 1 or None, got 0"),
+        (
+            {"solver": "ortools"},
+            "route_iterations needs the pyvrp solver, got solver 'ortools'",
+        ),
     ],
 )
 def test_schedule_params_errors(kwargs: dict[str, object], match: str) -> None:
@@ -228,3 +233,23 @@ def test_dwell_is_the_extra_sweep_of_a_cell() -> None:
     p = ScheduleParams()
     assert p.dwell_s(512.0) == pytest.approx(768.0 / p.speed_mps)
     assert p.dwell_s(256.0) == 0.0
+
+
+def test_iteration_budget_makes_a_run_reproducible() -> None:
+    """Two runs with the routing's iteration budget fly the same flights and score the same."""
+    city = synthetic_city(SyntheticCityParams(n_side=6, days=0.25, seed=4))
+    params = ScheduleParams(
+        n_drones=2,
+        rates="ForecastRates",
+        estimates=("forecast",),
+        objectives=("counts",),
+        duration_s=0.25 * 86400,
+        warmup_s=0.0,
+        route_iterations=60,
+        time_limit_s=30.0,
+    )
+    a, b = simulate(city, params), simulate(city, params)
+    assert len(a.visit_cell) > 50
+    assert a.visit_cell.tolist() == b.visit_cell.tolist()
+    assert a.visit_t_s.tolist() == b.visit_t_s.tolist()
+    assert a.mae("forecast", "counts") == b.mae("forecast", "counts")

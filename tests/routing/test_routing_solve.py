@@ -215,6 +215,16 @@ def test_degenerate_inputs_give_an_empty_plan_with_reason(build, reason: str) ->
         (lambda: solve(_problem(), "gurobi"), ParamError, r"solver must be one of"),
         (lambda: solve(_problem(), "pyvrp", 0.0), ParamError, r"time_limit_s must be > 0"),
         (
+            lambda: solve(_problem(), "pyvrp", max_iterations=0),
+            ParamError,
+            r"max_iterations must be an integer >= 1 or None, got 0",
+        ),
+        (
+            lambda: solve(_problem(), "ortools", max_iterations=50),
+            ParamError,
+            r"max_iterations applies to the pyvrp solver only, got solver 'ortools'",
+        ),
+        (
             lambda: solve(_problem(drones=(Drone("far", 500.0, 0.0, 100.0, 1.0),))),
             RoutingError,
             r"drone 'far' needs 500 s to reach the depot but has 100 s",
@@ -249,3 +259,14 @@ def test_routes_never_exceed_the_battery(
         assert r.duration_s == pytest.approx(problem.route_duration_s(r.drone, r.cells))
         assert r.duration_s <= problem.drones[r.drone].battery_s * (1 + 1e-9)
     assert plan.score == pytest.approx(problem.cells.prize[visited].sum())
+
+
+def test_iteration_budget_is_reproducible_and_reaches_the_optimum() -> None:
+    """With max_iterations the same seed gives the same plan, at the brute-force optimum."""
+    problem = random_problem(11, 9, 2)
+    opt = brute_force(problem)
+    plans = [solve(problem, "pyvrp", 30.0, seed=3, max_iterations=300) for _ in range(2)]
+    assert [r.cells.tolist() for r in plans[0].routes] == [
+        r.cells.tolist() for r in plans[1].routes
+    ]
+    assert plans[0].score == pytest.approx(opt)

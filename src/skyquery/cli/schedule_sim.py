@@ -57,7 +57,16 @@ def register(app: typer.Typer) -> None:
         ),
         workers: int = typer.Option(1, "--workers", help="Processes to run simulations in."),
         time_limit: float = typer.Option(
-            0.05, "--time-limit", help="Routing search budget per take-off, seconds."
+            1.0,
+            "--time-limit",
+            help="Routing wall-clock budget per take-off, seconds (a cap when "
+            "--route-iterations is set).",
+        ),
+        route_iterations: int = typer.Option(
+            100,
+            "--route-iterations",
+            help="PyVRP iterations per take-off (reproducible on any load; about 0.05 s "
+            "unloaded); 0: the wall-clock budget alone.",
         ),
         seed: int = typer.Option(0, "--seed", help="Seed of the city and the routing."),
         deal: str = typer.Option(
@@ -117,6 +126,8 @@ def register(app: typer.Typer) -> None:
                 chosen.append(canon[name.strip().lower()])
         if not (weeks > 0):
             raise ParamError(f"--weeks expects a number > 0, got {weeks!r}")
+        if route_iterations < 0:
+            raise ParamError(f"--route-iterations expects an integer >= 0, got {route_iterations}")
         if settings not in ("tuned", "uniform"):
             raise ParamError(f"--settings expects tuned or uniform, got {settings!r}")
         truth = load_city(city, data_dir=data, days=7.0 * weeks, seed=seed, deal=deal)
@@ -128,6 +139,7 @@ def register(app: typer.Typer) -> None:
                 duration_s=weeks * 7 * 86400.0,
                 warmup_s=warmup_days * 86400.0,
                 time_limit_s=time_limit,
+                route_iterations=route_iterations if route_iterations > 0 else None,
                 seed=seed,
                 model_params=forecast_params(truth, pooling=pooling, bins_per_day=bins),
                 rate_power=rate_power,

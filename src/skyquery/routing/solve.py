@@ -60,11 +60,16 @@ class RouteParams:
         Wall-clock budget of the search (> 0).
     seed : int
         Random seed of the search (PyVRP; OR-Tools is deterministic).
+    max_iterations : int or None
+        PyVRP only: stop after this many iterations of its search (or at ``time_limit_s``,
+        whichever comes first). With a generous time limit the plan is then the same on a
+        fast or a loaded machine; a wall-clock budget alone is not reproducible.
     """
 
     solver: str = "ortools"
     time_limit_s: float = 1.0
     seed: int = 0
+    max_iterations: int | None = None
 
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
@@ -75,6 +80,14 @@ class RouteParams:
             raise ParamError(f"time_limit_s must be > 0, got {self.time_limit_s!r}")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise ParamError(f"seed must be a non-negative integer, got {self.seed!r}")
+        it = self.max_iterations
+        if it is not None:
+            if isinstance(it, bool) or not isinstance(it, int) or it < 1:
+                raise ParamError(f"max_iterations must be an integer >= 1 or None, got {it!r}")
+            if self.solver != "pyvrp":
+                raise ParamError(
+                    f"max_iterations applies to the pyvrp solver only, got solver {self.solver!r}"
+                )
 
 
 @dataclass(frozen=True)
@@ -261,6 +274,7 @@ def solve(
     time_limit_s: float = 1.0,
     *,
     seed: int = 0,
+    max_iterations: int | None = None,
 ) -> Plan:
     """Route the problem's drones to collect the most prize within their batteries.
 
@@ -276,6 +290,9 @@ def solve(
         Search budget in seconds.
     seed : int
         Random seed (PyVRP).
+    max_iterations : int or None
+        PyVRP only: an iteration budget (the search also stops at ``time_limit_s``), which
+        makes the plan reproducible across machines and loads.
 
     Returns
     -------
@@ -298,7 +315,9 @@ def solve(
     >>> solve(p, time_limit_s=0.1).routes[0].cells.tolist()
     [0]
     """
-    params = RouteParams(solver=solver, time_limit_s=time_limit_s, seed=seed)
+    params = RouteParams(
+        solver=solver, time_limit_s=time_limit_s, seed=seed, max_iterations=max_iterations
+    )
     t0 = time.perf_counter()
     if not problem.drones:
         return _empty(problem, "none", t0, "there are no drones to route")
@@ -313,6 +332,11 @@ def solve(
     if reason is not None:
         return _empty(problem, "none", t0, reason)
     scaled = scale(problem, cand)
+    if params.max_iterations is not None:
+        from skyquery.routing.solve_pyvrp import solve_pyvrp
+
+        raw = solve_pyvrp(scaled, params.time_limit_s, params.seed, params.max_iterations)
+        return _finish(problem, raw, cand, params.solver, t0)
     if params.solver != "best":
         raw = _backend(params.solver)(scaled, params.time_limit_s, params.seed)
         return _finish(problem, raw, cand, params.solver, t0)

@@ -15,13 +15,19 @@ import numpy as np
 from pyvrp import Client, Depot, Location, ProblemData, VehicleType
 from pyvrp import solve as pyvrp_solve
 from pyvrp.exceptions import PenaltyBoundWarning
-from pyvrp.stop import MaxRuntime
+from pyvrp.stop import MaxIterations, MaxRuntime, MultipleCriteria, StoppingCriterion
 
 from skyquery.routing.solve import ScaledProblem
 
 
-def solve_pyvrp(sp: ScaledProblem, time_limit_s: float, seed: int = 0) -> list[list[int]]:
-    """Solve a scaled problem; returns, per drone, the visited candidate cells in order."""
+def solve_pyvrp(
+    sp: ScaledProblem, time_limit_s: float, seed: int = 0, max_iterations: int | None = None
+) -> list[list[int]]:
+    """Solve a scaled problem; returns, per drone, the visited candidate cells in order.
+
+    The search stops at ``time_limit_s`` or, when given, after ``max_iterations``
+    iterations, whichever comes first.
+    """
     k, n = sp.n_drones, sp.n_cells
     n_nodes = 1 + k + n
     locations = [Location(0.0, 0.0) for _ in range(n_nodes)]
@@ -76,9 +82,10 @@ def solve_pyvrp(sp: ScaledProblem, time_limit_s: float, seed: int = 0) -> list[l
         # Raised when the penalty for a violated battery saturates; the float check
         # and repair in solve() keep the plan feasible either way.
         warnings.simplefilter("ignore", PenaltyBoundWarning)
-        result = pyvrp_solve(
-            data, stop=MaxRuntime(time_limit_s), seed=seed, collect_stats=False, display=False
-        )
+        stop: StoppingCriterion = MaxRuntime(time_limit_s)
+        if max_iterations is not None:
+            stop = MultipleCriteria([MaxIterations(max_iterations), stop])
+        result = pyvrp_solve(data, stop=stop, seed=seed, collect_stats=False, display=False)
     routes: list[list[int]] = [[] for _ in range(k)]
     if not result.best.is_feasible():
         return routes

@@ -118,7 +118,13 @@ class ScheduleParams:
     solver : str
         Routing back end.
     time_limit_s : float
-        Routing search budget per take-off.
+        Routing search budget per take-off, seconds of wall clock (with
+        ``route_iterations``: a cap that a normal search does not reach).
+    route_iterations : int or None
+        PyVRP's iteration budget per take-off (100: about 0.05 s on an unloaded core).
+        An iteration budget makes a run reproducible: a wall-clock budget alone gives
+        the search fewer iterations on a loaded machine, and the same run moved the
+        drone ratios by a few per cent. None: the wall clock alone.
     max_candidates : int
         Cells offered to the router per take-off (largest priorities).
     eval_step_s, warmup_s : float
@@ -147,7 +153,8 @@ class ScheduleParams:
     rate_power: float = RATE_POWER
     per_objective: tuple[tuple[str, ForecastSetting], ...] = ()
     solver: str = "pyvrp"
-    time_limit_s: float = 0.05
+    time_limit_s: float = 1.0
+    route_iterations: int | None = 100
     max_candidates: int = 150
     eval_step_s: float = 1800.0
     warmup_s: float = 86400.0
@@ -207,6 +214,14 @@ class ScheduleParams:
             raise ParamError(f"solver must be one of {list(SOLVERS)}, got {self.solver!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParamError(f"seed must be an integer >= 0, got {self.seed!r}")
+        it = self.route_iterations
+        if it is not None:
+            if isinstance(it, bool) or not isinstance(it, int) or it < 1:
+                raise ParamError(f"route_iterations must be an integer >= 1 or None, got {it!r}")
+            if self.solver != "pyvrp":
+                raise ParamError(
+                    f"route_iterations needs the pyvrp solver, got solver {self.solver!r}"
+                )
 
     def dwell_s(self, cell_m: float) -> float:
         """Extra flight time of sweeping a ``cell_m`` cell with the ``fov_m`` camera."""
@@ -375,7 +390,13 @@ def simulate(
                     ids=cand, x_m=cx[cand], y_m=cy[cand], prize=prize[cand], dwell_s=dwell
                 ),
             )
-            plan = solve(problem, p.solver, p.time_limit_s, seed=(p.seed + n_route) % 2**31)
+            plan = solve(
+                problem,
+                p.solver,
+                p.time_limit_s,
+                seed=(p.seed + n_route) % 2**31,
+                max_iterations=p.route_iterations,
+            )
             n_route += 1
             route = plan.routes[0]
             route_cells = cand[route.cells]
