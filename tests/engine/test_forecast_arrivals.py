@@ -133,3 +133,19 @@ def test_bad_params_are_refused(kwargs: dict[str, object], match: str) -> None:
     """Out-of-range settings give a one-line error naming the setting."""
     with pytest.raises(ParamError, match=match):
         ArrivalsParams(**kwargs)  # type: ignore[arg-type]
+
+
+def test_first_visit_imputes_the_arrivals_since_the_start() -> None:
+    """With start_s, the first visit's 10 cars after 4 h at 5 cars/h are E[A | A >= 10]."""
+    from scipy.stats import poisson
+
+    raw = ArrivalsParams(bins_per_day=1, prior_h=1e-9, scale_prior_h=1e-9)
+    t = np.array([4 * H, 8 * H])
+    args = (t, np.zeros(2, np.int64), np.array([10.0, 30.0]), np.array([10.0, 20.0]))
+    plain = Arrivals(raw).fit(*args).total([0], 8 * H)[0][0]
+    started = Arrivals(raw).fit(*args, start_s=0.0).total([0], 8 * H)[0][0]
+    assert plain == pytest.approx(30.0)
+    # The exact gap measured 20 in 4 h; from the start to the first visit 20 are expected.
+    first = 20.0 * poisson.sf(8, 20.0) / poisson.sf(9, 20.0)
+    assert started == pytest.approx(first + 20.0)
+    assert first > 20.0

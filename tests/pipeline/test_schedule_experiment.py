@@ -147,3 +147,11 @@ def test_schedule_sim_cli_route_iterations_reproduce(cli: Any, tmp_path: Path) -
         docs.append(json.loads((out / "schedule.json").read_text()))
     assert docs[0]["errors"] == docs[1]["errors"]
     assert sorted(docs[2]["errors"]["ForecastRates"]) == ["counts", "open", "total"]
+
+
+def test_log_axis_labels_only_2_3_5_minor_ticks() -> None:
+    """The total's log axis labels minor ticks at 2, 3 and 5 times a power of ten only."""
+    from skyquery.pipeline.schedule.experiment import _minor_label
+
+    got = [_minor_label(v) for v in (20.0, 30.0, 40.0, 50.0, 60.0, 200.0, 0.03, 0.0)]
+    assert got == ["20", "30", "", "50", "", "200", "0.03", ""]

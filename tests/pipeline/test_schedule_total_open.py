@@ -105,3 +105,18 @@ def test_arrivals_refuses_other_params() -> None:
     prog.deliver(np.zeros(1, np.int64), np.array([T0]), np.array([3.0]), np.array([3.0]))
     with pytest.raises(ParamError, match="expected ArrivalsParams for the total"):
         prog.predicted("total", T0 + H)
+
+
+def test_total_counts_from_total_start_s() -> None:
+    """total_start_s 4 h before the first visit adds E[A | A >= 10] at the measured 5 cars/h."""
+    from scipy.stats import poisson
+
+    grid = Grid((0.0, 0.0), 512.0, (1, 3))
+    prog = ScheduleProgram(
+        grid, T0, ttl=2, model="SimpleGaussian", horizon_s=H, total_start_s=T0 - 4 * H,
+        per_objective={"total": ForecastSetting(ARRIVALS, RAW)},
+    )  # fmt: skip
+    prog.deliver(np.zeros(2, np.int64), T0 + H * np.array([0.0, 4.0]), np.array([10.0, 30]),
+                 np.array([10.0, 20]))  # fmt: skip
+    first = 20.0 * poisson.sf(8, 20.0) / poisson.sf(9, 20.0)
+    assert prog.predicted("total", T0 + 4 * H)[0] == pytest.approx(first + 20.0)

@@ -164,9 +164,21 @@ class Arrivals:
         self._last_count = np.zeros(0)
 
     def fit(
-        self, times_s: ArrayLike, cell_ids: ArrayLike, counts: ArrayLike, new: ArrayLike
+        self,
+        times_s: ArrayLike,
+        cell_ids: ArrayLike,
+        counts: ArrayLike,
+        new: ArrayLike,
+        start_s: float | None = None,
     ) -> Arrivals:
-        """Fit on every visit row so far (any order; one row per visit)."""
+        """Fit on every visit row so far (any order; one row per visit).
+
+        With ``start_s`` (when counting began), a cell's first visit closes a gap from
+        ``start_s`` in which every car it sees is new, so it is imputed like a turned-over
+        gap, ``E[A | A >= count]`` under the fitted rates (the cars parked at the start
+        count as arrivals, as in the running total's truth); it does not enter the fit.
+        Without it the first visit counts its cars.
+        """
         t, c, k = check_rows(times_s, cell_ids, counts)
         n = np.asarray(new, dtype=np.float64).reshape(-1)
         if n.shape != k.shape or not np.isfinite(n).all():
@@ -190,6 +202,11 @@ class Arrivals:
         rate, city, imputed = self._em(idx[gap], e, n[gap], cens[gap], size)
         contrib = n.copy()
         contrib[gap] = imputed
+        if start_s is not None:
+            t_first = t[first]
+            begin = np.minimum(float(start_s), t_first)
+            lam0 = (rate[idx[first]] * exposure(begin, t_first, self.params)).sum(axis=1)
+            contrib[first] = censored_mean(k[first], lam0)
         self._sum = np.zeros(len(cells))
         np.add.at(self._sum, idx, contrib)
         last = np.ones(len(c), bool)

@@ -397,12 +397,25 @@ def error_table(result: ExperimentResult, title: str) -> Any:
     return table
 
 
+#: A panel whose errors span more than this factor gets a logarithmic error axis.
+LOG_SPAN = 5.0
+
+
+def _minor_label(v: float, _pos: object = None) -> str:
+    """A log axis' minor tick label at 2, 3 and 5 times a power of ten, else none."""
+    if v <= 0:
+        return ""
+    lead = round(v / 10 ** math.floor(math.log10(v)))
+    return f"{v:g}" if lead in (2, 3, 5) else ""
+
+
 def plot(result: ExperimentResult, path: str | Path) -> Path:
     """Drones against error, one panel per objective, one line per policy (a PNG)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
 
     objs = list(next(iter(result.errors.values())))
     fig, axes = plt.subplots(1, len(objs), figsize=(4.2 * len(objs), 3.6), squeeze=False)
@@ -410,11 +423,20 @@ def plot(result: ExperimentResult, path: str | Path) -> Path:
     for ax, o in zip(axes[0], objs, strict=True):
         for pol, per in result.errors.items():
             ax.plot(per[o], result.drones, styles.get(pol, "o-"), label=pol)
-        ax.set_xlabel(OBJECTIVE_LABELS.get(o, o))
+        label = OBJECTIVE_LABELS.get(o, o)
+        vals = [v for per in result.errors.values() for v in per[o] if v > 0]
+        if vals and max(vals) / min(vals) > LOG_SPAN:
+            # The total's errors span 35..400 cars: a linear axis squeezes the large fleets.
+            ax.set_xscale("log")
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+            ax.xaxis.set_minor_formatter(FuncFormatter(_minor_label))
+            label += " (log scale)"
+        ax.set_xlabel(label)
         ax.set_ylabel("drones")
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
-    fig.suptitle(f"Scheduling: error against fleet size ({result.label})", fontsize=10)
+    sep = " " if len(objs) > 1 else "\n"
+    fig.suptitle(f"Scheduling: error against fleet size{sep}({result.label})", fontsize=10)
     fig.tight_layout()
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -213,6 +213,10 @@ class ScheduleProgram:
         ``objective -> ForecastSetting``: another model, its params or ``rate_power`` for
         that objective's ``ForecastRates`` (the others use ``model``, ``model_params`` and
         ``rate_power``).
+    total_start_s : float, optional
+        When the total starts counting (the cars parked then count as arrivals); the
+        ``Arrivals`` model imputes each cell's arrivals from then to its first visit.
+        None: ``start_s``.
     """
 
     def __init__(
@@ -227,6 +231,7 @@ class ScheduleProgram:
         rate_power: float = RATE_POWER,
         model_params: object | None = None,
         per_objective: Mapping[str, ForecastSetting] | None = None,
+        total_start_s: float | None = None,
     ) -> None:
         settings = dict(per_objective or {})
         bad = [o for o in settings if o not in OBJECTIVES]
@@ -244,6 +249,7 @@ class ScheduleProgram:
         self.horizon_s = float(horizon_s)
         self.grid = grid
         self.start_s = float(start_s)
+        self.total_start_s = self.start_s if total_start_s is None else float(total_start_s)
         self.visits = VisitFootprints(grid)
         self._ctx = MemoryContext.from_tables(
             Detections.empty(), Footprints.empty(), bounds_m=grid.bounds_m
@@ -355,6 +361,7 @@ class ScheduleProgram:
                     np.concatenate(self._cell),
                     np.concatenate(self._count),
                     np.concatenate(self._new),
+                    start_s=self.total_start_s,
                 )
             self._arrivals = model
         fit = self._arrivals.fitted

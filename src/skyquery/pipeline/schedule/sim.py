@@ -333,6 +333,7 @@ def simulate(
         rate_power=p.rate_power,
         model_params=p.model_params,
         per_objective=dict(p.per_objective),
+        total_start_s=start,
     )
     parking = np.asarray(truth.cell_ids, np.int64)
 
