@@ -19,13 +19,21 @@ the default, or the earlier ``bands``), ``--pooling`` and ``--bins`` SimpleGauss
 pooling and time-of-day bins (``fallback`` and 24 are the engine's defaults).
 ``--settings tuned`` (the default) gives each objective its measured-best ForecastRates
 settings (``cities.forecast_settings``: counts forecast by MeanRevert and routed by
-SimpleGaussian with rate power 0.75, open by TwoState, total by SimpleGaussian);
+SimpleGaussian with rate power 0.75, open by TwoState, total estimated by Arrivals and
+routed by SimpleGaussian);
 ``--settings uniform`` is the earlier set-up, SimpleGaussian for every objective with
 ``--rate-power`` (default 1/3). ``--objectives`` and ``--policies`` run a subset, and
 ``--name`` names the results files, e.g. the 8.7-week run of docs/scheduling.md::
 
     python bench/schedule.py --weeks 8.7 --drones 1,2,4 --objectives counts,open \
         --policies ForecastRates,TTLRates,PredictOnly --name schedule_8w
+    python bench/schedule.py --weeks 8.7 --drones 1,2,4 --objectives total \
+        --policies ForecastRates,TTLRates,PredictOnly --name schedule_total_8w
+    python bench/schedule.py --seed 1 --objectives total \
+        --policies ForecastRates,TTLRates,PredictOnly --name schedule_total_seed1
+
+Routing takes 100 PyVRP iterations per take-off (``ScheduleParams.route_iterations``), so a
+run gives the same numbers on a loaded or an idle machine.
 
 Writes bench/results/schedule.json and schedule.png (``--name``: NAME.json, NAME.png).
 """
