@@ -113,6 +113,16 @@ def exposure(t0_s: FloatArray, t1_s: FloatArray, params: ArrivalsParams) -> Floa
     return upto(u1) - upto(u0)
 
 
+def expected_arrivals(
+    rate_per_s: FloatArray, t0_s: FloatArray, t1_s: FloatArray, params: ArrivalsParams
+) -> FloatArray:
+    """Expected arrivals in ``[t0, t1]`` of cells with these per-bin rates ``(n, bins)``."""
+    if not len(rate_per_s):
+        return np.zeros(0)
+    out: FloatArray = (rate_per_s * exposure(t0_s, t1_s, params)).sum(axis=1)
+    return out
+
+
 def censored_mean(count: FloatArray, expected: FloatArray) -> FloatArray:
     """``E[A | A >= count]`` for ``A ~ Poisson(expected)`` (``count`` whole, >= 0).
 
@@ -128,6 +138,17 @@ def censored_mean(count: FloatArray, expected: FloatArray) -> FloatArray:
     ratio = np.where(ok, tail_c1 / np.where(ok, tail_c, 1.0), 0.0)
     out: FloatArray = np.where(ok, np.maximum(lam * ratio, c), np.maximum(c, lam))
     return out
+
+
+def _cell_sums(rows: IntArray, values: FloatArray, n_cells: int) -> FloatArray:
+    """Column sums of ``values`` ``(n, bins)`` per row index ``rows`` -> ``(n_cells, bins)``."""
+    return np.stack(
+        [
+            np.bincount(rows, weights=values[:, b], minlength=n_cells)
+            for b in range(values.shape[1])
+        ],
+        axis=1,
+    )
 
 
 @dataclass(frozen=True)
@@ -158,7 +179,6 @@ class Arrivals:
     def __init__(self, params: ArrivalsParams | None = None) -> None:
         self.params = params if params is not None else ArrivalsParams()
         self._fit: ArrivalsFit | None = None
-        self._cells = np.zeros(0, np.int64)
         self._sum = np.zeros(0)
         self._last_t = np.zeros(0)
         self._last_count = np.zeros(0)
@@ -205,13 +225,12 @@ class Arrivals:
         if start_s is not None:
             t_first = t[first]
             begin = np.minimum(float(start_s), t_first)
-            lam0 = (rate[idx[first]] * exposure(begin, t_first, self.params)).sum(axis=1)
+            lam0 = expected_arrivals(rate[idx[first]], begin, t_first, self.params)
             contrib[first] = censored_mean(k[first], lam0)
-        self._sum = np.zeros(len(cells))
-        np.add.at(self._sum, idx, contrib)
+        self._sum = np.bincount(idx, weights=contrib, minlength=len(cells)).astype(np.float64)
         last = np.ones(len(c), bool)
         last[:-1] = c[1:] != c[:-1]
-        self._cells, self._last_t, self._last_count = cells, t[last], k[last]
+        self._last_t, self._last_count = t[last], k[last]
         self._fit = ArrivalsFit(cells, rate, city)
         return self
 
@@ -229,6 +248,7 @@ class Arrivals:
         span = np.maximum(e.sum(axis=1, keepdims=True), 1e-9)
         share = e / span
         sized = e * size[gi, None]
+        den = _cell_sums(gi, e, n_cells)  # exposure per (cell, bin): the same every iteration
         for _ in range(p.iters):
             alloc = imputed[:, None] * share
             city = alloc.sum(axis=0) / np.maximum(sized.sum(axis=0), 1e-9)
@@ -238,11 +258,7 @@ class Arrivals:
             pseudo = k_scale * mean_city
             scale = (got + pseudo * size) / np.maximum(expect * size + pseudo * size, 1e-12)
             prior = scale[:, None] * size[:, None] * city[None, :]
-            num = np.zeros((n_cells, nb))
-            den = np.zeros((n_cells, nb))
-            np.add.at(num, gi, alloc)
-            np.add.at(den, gi, e)
-            rate = (num + k_bin * prior) / (den + k_bin)
+            rate = (_cell_sums(gi, alloc, n_cells) + k_bin * prior) / (den + k_bin)
             part = rate[gi] * e
             lam = part.sum(axis=1)
             share = np.where(lam[:, None] > 0, part / np.maximum(lam, 1e-12)[:, None], e / span)
@@ -264,22 +280,24 @@ class Arrivals:
         expected arrivals since the latest visit; the variance is the Poisson variance of
         the arrivals since the latest visit until ``now_s + horizon_s``.
         """
-        c = np.asarray(cell_ids, dtype=np.int64).reshape(-1)
-        mean = np.full(len(c), np.nan)
-        var = np.full(len(c), np.nan)
-        if self._fit is None or not len(self._cells):
-            return mean, var
-        i = np.minimum(np.searchsorted(self._cells, c), len(self._cells) - 1)
-        known = self._cells[i] == c
-        ik = i[known]
+        known, ik, rate = self._rows(cell_ids)
+        mean = np.full(len(known), np.nan)
+        var = np.full(len(known), np.nan)
         t_last = self._last_t[ik]
-        rate = self._fit.rate_per_s[ik]
         now = np.maximum(float(now_s), t_last)
-        tail = (rate * exposure(t_last, now, self.params)).sum(axis=1)
-        ahead = (rate * exposure(t_last, now + float(horizon_s), self.params)).sum(axis=1)
-        mean[known] = self._sum[ik] + tail
-        var[known] = ahead
+        mean[known] = self._sum[ik] + expected_arrivals(rate, t_last, now, self.params)
+        var[known] = expected_arrivals(rate, t_last, now + float(horizon_s), self.params)
         return mean, var
+
+    def _rows(self, cell_ids: ArrayLike) -> tuple[BoolArray, IntArray, FloatArray]:
+        """Which queried cells were visited, their rows in the fit, and their rates."""
+        c = np.asarray(cell_ids, dtype=np.int64).reshape(-1)
+        if self._fit is None or not len(self._fit.cells):
+            return np.zeros(len(c), bool), np.zeros(0, np.int64), np.zeros((0, 1))
+        cells = self._fit.cells
+        i = np.minimum(np.searchsorted(cells, c), len(cells) - 1)
+        known = cells[i] == c
+        return known, i[known], self._fit.rate_per_s[i[known]]
 
     def excess(self, cell_ids: ArrayLike, t_s: float) -> FloatArray:
         """Expected arrivals a visit at ``t_s`` would miss, ``E[(A - c)+]``, NaN if unseen.
@@ -288,17 +306,10 @@ class Arrivals:
         count then (the count at ``t_s`` is unknown; the latest one stands in for it):
         ``E[(A - c)+] = Lambda P(A >= c) - c P(A >= c + 1)``.
         """
-        c = np.asarray(cell_ids, dtype=np.int64).reshape(-1)
-        out = np.full(len(c), np.nan)
-        if self._fit is None or not len(self._cells):
-            return out
-        i = np.minimum(np.searchsorted(self._cells, c), len(self._cells) - 1)
-        known = self._cells[i] == c
-        ik = i[known]
+        known, ik, rate = self._rows(cell_ids)
+        out = np.full(len(known), np.nan)
         t_last = self._last_t[ik]
-        lam = (
-            self._fit.rate_per_s[ik] * exposure(t_last, np.maximum(float(t_s), t_last), self.params)
-        ).sum(axis=1)
+        lam = expected_arrivals(rate, t_last, np.maximum(float(t_s), t_last), self.params)
         k = np.round(self._last_count[ik])
         lam = np.maximum(lam, 1e-12)
         at_least_k = np.where(k >= 1, gammainc(np.maximum(k, 1.0), lam), 1.0)
