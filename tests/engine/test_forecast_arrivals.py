@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -103,6 +104,20 @@ def test_excess_is_the_expected_shortfall_over_the_latest_count() -> None:
     assert got[0] == pytest.approx(lam0 - 1 + math.exp(-lam0))
     assert got[1] == pytest.approx(6.0, abs=1e-2)  # 8 h at 3 per 4 h, latest count 0
     assert np.isnan(got[2])
+
+
+def test_a_gap_that_ends_empty_counts_no_arrivals_unless_imputed() -> None:
+    """An empty visit (0 of 0 new) adds 0 to the total, or its rate's 3 cars if imputed."""
+    raw = ArrivalsParams(bins_per_day=1, prior_h=1e-9, scale_prior_h=1e-9)
+    t = np.array([0.0, 4 * H, 8 * H])
+    # 5 cars, then 3 new of 5 (exact: 3 per 4 h), then an empty lot (censored at 0).
+    args = (t, np.zeros(3, np.int64), np.array([5.0, 5, 0]), np.array([5.0, 3, 0]))
+    seen = Arrivals(raw).fit(*args).total([0], 8 * H)[0][0]
+    imputed = Arrivals(replace(raw, impute_empty=True)).fit(*args).total([0], 8 * H)[0][0]
+    assert seen == pytest.approx(5 + 3 + 0)
+    # The empty gap is neutral to the fit (imputed at its own rate), so the rate stays
+    # 3 per 4 h either way: imputing it adds those 3.
+    assert imputed == pytest.approx(5 + 3 + 3, abs=1e-2)
 
 
 @pytest.mark.parametrize(

@@ -23,8 +23,11 @@ Model. Arrivals in cell ``c`` are Poisson with a rate ``lambda_c(b)`` per second
 
 The estimate of the running total now is the observed exact arrivals, plus the imputed
 arrivals of the censored gaps, plus the expected arrivals since the cell's latest visit
-``integral lambda_c``. Its variance (for routing) is the Poisson variance of what a visit
-would settle: the expected arrivals since the latest visit.
+``integral lambda_c``. A censored gap that ends with the cell empty (``count == 0``) is
+counted as the 0 cars it saw, unless ``ArrivalsParams.impute_empty``: the bin rates,
+averaged over days, over-impute a cell's quiet spells several-fold. Its variance (for
+routing) is the Poisson variance of what a visit would settle: the expected arrivals since
+the latest visit.
 
 Tests: ``tests/engine/test_forecast_arrivals.py``.
 """
@@ -65,6 +68,14 @@ class ArrivalsParams:
         Pseudo-hours with which each cell's scale is shrunk toward the city's rate per space.
     iters : int
         EM iterations.
+    impute_empty : bool
+        Whether a censored gap that ends with the cell empty (``count == new == 0``: the
+        visit saw no car, so it says only ``A >= 0``) is imputed at its expected arrivals
+        ``Lambda`` (True) or counted as the 0 cars it saw (False, the default). The fit
+        uses such gaps either way (at ``Lambda`` they are neutral to it). A cell found
+        empty is usually in a quiet spell that a time-of-day rate averaged over days does
+        not know: on the parking data's empty-ended gaps the true arrivals were 7-26 % of
+        ``Lambda`` (docs/scheduling.md).
     """
 
     bins_per_day: int = 6
@@ -73,6 +84,7 @@ class ArrivalsParams:
     prior_h: float = 0.5
     scale_prior_h: float = 2.0
     iters: int = 15
+    impute_empty: bool = False
 
     def __post_init__(self) -> None:
         for name in ("prior_h", "scale_prior_h"):
@@ -222,6 +234,8 @@ class Arrivals:
         rate, city, imputed = self._em(idx[gap], e, n[gap], cens[gap], size)
         contrib = n.copy()
         contrib[gap] = imputed
+        if not self.params.impute_empty:
+            contrib[cens & (k <= 0)] = 0.0
         if start_s is not None:
             t_first = t[first]
             begin = np.minimum(float(start_s), t_first)
