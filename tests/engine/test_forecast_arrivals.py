@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import calendar
 import math
 from dataclasses import replace
 
@@ -25,6 +26,34 @@ def test_exposure_splits_intervals_by_local_bin() -> None:
     assert shifted[0].tolist() == [3 * H, 0.0, 0.0, 0.0, 0.0, 0.0]
     days = exposure(np.array([0.0]), np.array([50 * H]), ArrivalsParams(bins_per_day=2))
     assert days[0].tolist() == [26 * H, 24 * H]
+
+
+def test_exposure_keeps_weekend_bins_after_the_weekday_ones() -> None:
+    """Friday 22:00 to Saturday 02:00 (UTC) is 2 h of weekday bin 5 and 2 h of weekend bin 0."""
+    friday_22h = calendar.timegm((2021, 3, 5, 22, 0, 0))  # 5 March 2021 was a Friday
+    p = ArrivalsParams(weekend=True)
+    e = exposure(np.array([friday_22h]), np.array([friday_22h + 4 * H]), p)
+    assert e.shape == (1, 12)
+    assert e[0].tolist() == [0.0] * 5 + [2 * H] + [2 * H] + [0.0] * 5
+    # A whole week: five weekdays and two weekend days of 4 h in every bin.
+    week = exposure(np.array([friday_22h]), np.array([friday_22h + 7 * 24 * H]), p)
+    assert week[0].tolist() == [5 * 4 * H] * 6 + [2 * 4 * H] * 6
+
+
+def test_weekend_rates_are_fitted_apart_from_the_weekdays() -> None:
+    """Exact gaps of 8 cars per 4 h on a Friday night and 2 on a Saturday night, apart."""
+    friday = float(calendar.timegm((2021, 3, 5, 0, 0, 0)))
+    t = np.array([friday, friday + 4 * H, friday + 24 * H, friday + 28 * H])
+    counts = np.full(4, 20.0)
+    new = np.array([20.0, 8.0, 20.0, 2.0])
+    p = replace(RAW, bins_per_day=6, weekend=True)
+    fit = Arrivals(p).fit(t, np.zeros(4, np.int64), counts, new).fitted
+    assert fit is not None
+    per_4h = fit.rate_per_s[0] * 4 * H
+    # The turned-over gap between them (Friday 04:00 to midnight) lies in weekday bins 1-5
+    # only. Bin 0 of a weekday (index 0) saw 8, bin 0 of the weekend (index 6) saw 2.
+    assert per_4h[0] == pytest.approx(8.0, abs=1e-6)
+    assert per_4h[6] == pytest.approx(2.0, abs=1e-6)
 
 
 def test_censored_mean_matches_hand_computed_poisson_values() -> None:

@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.special import gammainc
 
 from skyquery.engine.forecast.base import check_rows
-from skyquery.engine.forecast.gaussian import DAY_S, SimpleGaussianParams
+from skyquery.engine.forecast.gaussian import SimpleGaussianParams, time_in_bins
 from skyquery.errors import ParamError
 
 FloatArray = NDArray[np.float64]
@@ -68,6 +68,9 @@ class ArrivalsParams:
         Pseudo-hours with which each cell's scale is shrunk toward the city's rate per space.
     iters : int
         EM iterations.
+    weekend : bool
+        Separate rates for weekend days (Saturdays and Sundays, local), after the weekday
+        bins.
     impute_empty : bool
         Whether a censored gap that ends with the cell empty (``count == new == 0``: the
         visit saw no car, so it says only ``A >= 0``) is imputed at its expected arrivals
@@ -85,6 +88,7 @@ class ArrivalsParams:
     scale_prior_h: float = 2.0
     iters: int = 15
     impute_empty: bool = False
+    weekend: bool = False
 
     def __post_init__(self) -> None:
         for name in ("prior_h", "scale_prior_h"):
@@ -98,31 +102,24 @@ class ArrivalsParams:
     def clock(self) -> SimpleGaussianParams:
         """The time-of-day bins as ``SimpleGaussianParams`` (their offsets and bins)."""
         return SimpleGaussianParams(
-            bins_per_day=self.bins_per_day, utc_offset_s=self.utc_offset_s, tz=self.tz
+            bins_per_day=self.bins_per_day,
+            utc_offset_s=self.utc_offset_s,
+            tz=self.tz,
+            weekend=self.weekend,
         )
 
 
 def exposure(t0_s: FloatArray, t1_s: FloatArray, params: ArrivalsParams) -> FloatArray:
-    """Seconds of each interval ``[t0, t1]`` in each local time-of-day bin, ``(n, bins)``.
+    """Seconds of each interval ``[t0, t1]`` in each local time-of-day bin, ``(n, bins)``
+    (``2 * bins`` with ``params.weekend``: the weekday bins, then the weekend ones).
 
     The local offset is the one at ``t0`` (an interval across a daylight-saving change is
     an hour off in its bins, not in its length).
     """
     t0 = np.asarray(t0_s, dtype=np.float64).reshape(-1)
-    t1 = np.asarray(t1_s, dtype=np.float64).reshape(-1)
-    nb = params.bins_per_day
-    width = DAY_S / nb
-    u0 = t0 + params.clock().offsets_s(t0)
-    u1 = u0 + np.maximum(t1 - t0, 0.0)
-    lo = np.arange(nb, dtype=np.float64) * width
-
-    def upto(u: FloatArray) -> FloatArray:
-        day = np.floor(u / DAY_S)
-        rest = u - day * DAY_S
-        out: FloatArray = day[:, None] * width + np.clip(rest[:, None] - lo[None, :], 0.0, width)
-        return out
-
-    return upto(u1) - upto(u0)
+    t1 = np.maximum(np.asarray(t1_s, dtype=np.float64).reshape(-1), t0)
+    clock = params.clock()
+    return time_in_bins(t0, t1, params.bins_per_day, clock.offsets_s(t0), params.weekend)
 
 
 def expected_arrivals(
@@ -252,7 +249,7 @@ class Arrivals:
         self, gi: IntArray, e: FloatArray, n: FloatArray, cens: BoolArray, size: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         p = self.params
-        n_cells, nb = len(size), p.bins_per_day
+        n_cells, nb = len(size), e.shape[1]
         k_scale, k_bin = p.scale_prior_h * 3600.0, p.prior_h * 3600.0
         rate = np.zeros((n_cells, nb))
         city = np.zeros(nb)

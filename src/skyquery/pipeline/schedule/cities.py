@@ -105,6 +105,9 @@ def forecast_params(
 
 #: ``rate_power`` of the counts objective's routing (measured best, docs/scheduling.md).
 COUNTS_RATE_POWER = 0.75
+#: ``Arrivals``' bins per day for the total (2-hour bins; with weekend bins, measured best
+#: of 6, 12 and 24 on the parking data's visits, docs/scheduling.md).
+ARRIVAL_BINS_PER_DAY = 12
 
 
 def forecast_settings(truth: GroundTruth) -> tuple[tuple[str, ForecastSetting], ...]:
@@ -117,8 +120,9 @@ def forecast_settings(truth: GroundTruth) -> tuple[tuple[str, ForecastSetting], 
       ``ForecastRates`` line) with ``rate_power`` 0.75;
     * ``open``: ``TwoState`` for both, ``rate_power`` 1/3;
     * ``total``: estimated by ``Arrivals`` (the arrivals that turned-over gaps hide, and
-      those since the latest visit, from a per-cell time-of-day Poisson rate), routed by
-      ``SimpleGaussian``'s variance of the running total with ``rate_power`` 1/3.
+      those since the latest visit, from a per-cell Poisson rate in 2-hour bins of local
+      time, with separate weekend bins), routed by ``SimpleGaussian``'s variance of the
+      running total with ``rate_power`` 1/3.
 
     Every model's bins follow the city's local time (:func:`forecast_params`).
     """
@@ -140,7 +144,7 @@ def forecast_settings(truth: GroundTruth) -> tuple[tuple[str, ForecastSetting], 
             "total",
             ForecastSetting(
                 ARRIVALS,
-                ArrivalsParams(tz=sg.tz),
+                ArrivalsParams(tz=sg.tz, bins_per_day=ARRIVAL_BINS_PER_DAY, weekend=True),
                 RATE_POWER,
                 route_model="SimpleGaussian",
                 route_params=sg,
