@@ -171,6 +171,8 @@ def test_bad_visit_rows_are_refused(counts: list[float], new: list[float], match
         ({"scale_prior_h": float("nan")}, "scale_prior_h must be a finite number > 0"),
         ({"iters": 0}, "iters must be an integer >= 1"),
         ({"tz": "Mars/Olympus"}, "IANA time zone"),
+        ({"impute_empty": "no"}, "impute_empty must be True or False, got 'no'"),
+        ({"weekend": 1}, "weekend must be True or False, got 1"),
     ],
 )
 def test_bad_params_are_refused(kwargs: dict[str, object], match: str) -> None:

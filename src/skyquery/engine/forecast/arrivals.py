@@ -97,7 +97,9 @@ class ArrivalsParams:
                 raise ParamError(f"{name} must be a finite number > 0, got {v!r}")
         if isinstance(self.iters, bool) or not (isinstance(self.iters, int) and self.iters >= 1):
             raise ParamError(f"iters must be an integer >= 1, got {self.iters!r}")
-        self.clock()  # checks bins_per_day, utc_offset_s and tz
+        if not isinstance(self.impute_empty, bool):
+            raise ParamError(f"impute_empty must be True or False, got {self.impute_empty!r}")
+        self.clock()  # checks bins_per_day, utc_offset_s, tz and weekend
 
     def clock(self) -> SimpleGaussianParams:
         """The time-of-day bins as ``SimpleGaussianParams`` (their offsets and bins)."""
