@@ -77,8 +77,9 @@ class ArrivalsParams:
         ``Lambda`` (True) or counted as the 0 cars it saw (False, the default). The fit
         uses such gaps either way (at ``Lambda`` they are neutral to it). A cell found
         empty is usually in a quiet spell that a time-of-day rate averaged over days does
-        not know: on the parking data's empty-ended gaps the true arrivals were 7-26 % of
-        ``Lambda`` (docs/scheduling.md).
+        not know: on the parking data's empty-ended gaps the true arrivals were 7 % (4
+        drones, 8.7 weeks) to 58 % (2 drones, 2 weeks) of ``Lambda``; only one drone's
+        day-long gaps reached 114 % (docs/scheduling.md).
     """
 
     bins_per_day: int = 6
