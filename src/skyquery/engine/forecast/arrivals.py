@@ -9,7 +9,8 @@ gap with ``new < count`` measures its arrivals exactly, and a gap with ``new == 
 turned-over gap, and counts nothing since the latest visit.
 
 Model. Arrivals in cell ``c`` are Poisson with a rate ``lambda_c(b)`` per second in each of
-``bins_per_day`` bins of local time of day. The rates are fitted by EM on every gap:
+``bins_per_day`` bins of local time of day (twice as many with ``weekend``: weekday bins,
+then weekend bins). The rates are fitted by EM on every gap:
 
 * E-step: a censored gap's arrivals are imputed as ``E[A | A >= count]`` under
   ``Poisson(Lambda)``, ``Lambda = sum_b lambda_c(b) exposure(b)``; that is
