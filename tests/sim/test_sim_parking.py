@@ -1,4 +1,5 @@
-"""Parking occupancy: loader (forward-fill, join by place id, clipping), arrivals, the city."""
+"""Parking occupancy: loader (forward-fill, join by place id, clipping, glitches), arrivals,
+the city."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from skyquery.errors import ParamError, ParkingDataError
-from skyquery.sim.parking import OccupancySeries, load_occupancy
+from skyquery.sim.parking import OccupancySeries, load_occupancy, remove_glitches
 from skyquery.sim.parking_city import ParkingCity, ParkingCityParams
 
 HOUR = 3600.0
@@ -170,6 +171,51 @@ def test_loader_cache_round_trip(test_data: Path, tmp_path: Path) -> None:
     assert npz.stat().st_size > 0
 
 
+NAN = float("nan")
+
+
+@pytest.mark.parametrize(
+    ("series", "cleaned", "n_fixed"),
+    [
+        # One sample to 60 % above both neighbours: a glitch, replaced by the reading before.
+        ([20, 20, 80, 22, 22], [20, 20, 20, 22, 22], 1),
+        # 30 % is a glitch only when it reads exactly full; 30 cars short of full stays.
+        ([50, 50, 100, 50, 50], [50, 50, 50, 50, 50], 1),
+        ([20, 20, 50, 20, 20], [20, 20, 50, 20, 20], 0),
+        # A drop to exactly empty and back, two samples long.
+        ([70, 70, 0, 0, 68], [70, 70, 70, 70, 68], 2),
+        # Three samples is a real spell, and a step that stays is a change of level.
+        ([10, 90, 90, 90, 10, 10], [10, 90, 90, 90, 10, 10], 0),
+        ([10, 10, 90, 90, 90], [10, 10, 90, 90, 90], 0),
+        # The valley between a spike and a plateau is not fixed before the spike is.
+        ([10, 10, 100, 10, 70, 70, 10], [10] * 7, 3),
+        # Unknown samples take no part; the first and last samples have one neighbour only.
+        ([90, NAN, 10, 90, 90], [90, NAN, 10, 90, 90], 0),
+        ([10, 90, 90, 90, 10], [10, 90, 90, 90, 10], 0),
+        ([90, 10, 10, 10, 10], [90, 10, 10, 10, 10], 0),
+    ],
+)
+def test_glitches_by_hand(series: list[float], cleaned: list[float], n_fixed: int) -> None:
+    """Short excursions over half the capacity (a fifth to full or empty) are glitches."""
+    occ, n = remove_glitches([series], [100])
+    assert np.array_equal(occ[0], np.asarray(cleaned, np.float32), equal_nan=True)
+    assert n == n_fixed
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"occupancy": [[1.0, 2.0]], "capacity": [5, 6]}, "one capacity per place"),
+        ({"max_run": 0}, "max_run must be an int >= 1, got 0"),
+        ({"full_jump_frac": 0.6}, "expected 0 < full_jump_frac <= jump_frac, got 0.6, 0.5"),
+    ],
+)
+def test_glitch_params_are_checked(kwargs: dict[str, object], match: str) -> None:
+    args: dict[str, object] = {"occupancy": [[1.0, 2.0, 3.0]], "capacity": [5], **kwargs}
+    with pytest.raises(ParamError, match=match):
+        remove_glitches(**args)  # type: ignore[arg-type]
+
+
 @pytest.fixture(scope="module")
 def germany(shared_data: Path) -> OccupancySeries:
     """All 61 days of the real data, 15-minute steps."""
@@ -184,6 +230,15 @@ def test_real_values_read_by_hand(germany: OccupancySeries) -> None:
     # The 07:00 sample holds the 06:55:01 reading (07:00:01 comes a second later).
     assert germany.occupancy[i, k] == 605 - 438
     assert germany.occupancy[i, k + 1] == 605 - 411
+
+
+def test_real_glitch_is_removed(germany: OccupancySeries) -> None:
+    """3 March 2021, 12:45 UTC: the Braunschweig feed read every garage full for one sample
+    (Schloss, 1250 spaces: 352, 1250, 351 cars); the loader keeps 352 there."""
+    i = int(np.flatnonzero(germany.place_ids == "braunschweig-parken-Parkhaus-Schloss")[0])
+    assert germany.capacity[i] == 1250
+    k = germany.index_at(_ts("2021-03-03T12:45:00"))
+    assert germany.occupancy[i, k - 1 : k + 2].tolist() == [352, 352, 351]
 
 
 def test_real_march_coverage(germany: OccupancySeries) -> None:

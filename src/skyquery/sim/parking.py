@@ -8,7 +8,8 @@ between days, so days are joined by place id.
 
 :func:`load_occupancy` turns the files into an :class:`OccupancySeries`: occupancy
 (capacity minus free spaces, clipped to ``[0, capacity]``) of every place on a regular
-time axis. :class:`skyquery.sim.parking_city.ParkingCity` lays the real series out on the simulated
+time axis, with the feeds' short reporting glitches removed (:func:`remove_glitches`).
+:class:`skyquery.sim.parking_city.ParkingCity` lays the real series out on the simulated
 city's grid, so that a simulation loop can ask for the true value of any cell at any time
 in O(1).
 """
@@ -42,7 +43,14 @@ BoolArray = npt.NDArray[np.bool_]
 DEFAULT_STEP_S = 900.0
 #: The local time zone of the German car parks (time-of-day profiles use local time).
 LOCAL_TZ = "Europe/Berlin"
-_CACHE_VERSION = 1
+_CACHE_VERSION = 2
+#: A glitch lasts at most this many samples (30 min at the default step).
+GLITCH_MAX_RUN = 2
+#: A short excursion larger than this fraction of the capacity is a glitch.
+GLITCH_JUMP_FRAC = 0.5
+#: ... and one to exactly full or exactly empty already from this fraction (the feeds'
+#: failure mode: no free space, or every space free, reported for a moment).
+GLITCH_FULL_JUMP_FRAC = 0.2
 
 
 @dataclass(frozen=True)
@@ -63,8 +71,8 @@ class OccupancySeries:
     step_s : float
         Sampling step in seconds; sample ``k`` is at ``t0_s + k * step_s``.
     occupancy : array of float32, shape (n, n_times)
-        Parked cars, forward-filled and clipped to ``[0, capacity]``; NaN before a
-        place's first reading.
+        Parked cars, forward-filled, clipped to ``[0, capacity]`` and cleaned of glitches
+        (:func:`remove_glitches`); NaN before a place's first reading.
 
     Examples
     --------
@@ -307,6 +315,97 @@ def _csv_message(path: Path, header: list[str], error: str) -> str:
     return f"expected a CSV of free-space counts in {path}, got: {error}"
 
 
+def remove_glitches(
+    occupancy: npt.ArrayLike,
+    capacity: npt.ArrayLike,
+    *,
+    max_run: int = GLITCH_MAX_RUN,
+    jump_frac: float = GLITCH_JUMP_FRAC,
+    full_jump_frac: float = GLITCH_FULL_JUMP_FRAC,
+) -> tuple[F32Array, int]:
+    """Replace the short reporting glitches of occupancy series by the reading before them.
+
+    A glitch is a run of at most ``max_run`` samples that leaves *both* of its neighbours
+    in the same direction by more than ``jump_frac`` of the capacity, or by more than
+    ``full_jump_frac`` of it when every sample of the run reads exactly full or exactly
+    empty, and then comes back. No lot gains half its capacity and loses it again within
+    half an hour; a feed that reports "no space free" for one reading does. In the German
+    data the excursions of one sample thin out smoothly up to 0.3 of the capacity
+    (642 between 0.1 and 0.2, 107 between 0.2 and 0.3, 21 between 0.3 and 0.5) and then
+    rise again (109 above 0.5, 70 of them at exactly full): on 3 March 2021 at 12:45 UTC
+    every Braunschweig garage read full for one sample (the Schloss garage: 352, 1250,
+    351 cars). Left in, a glitch becomes a lot's running maximum and a burst of arrivals
+    that never happened. A run is replaced by the sample before it, as if the glitch had
+    not been read (the loader's forward fill).
+
+    Parameters
+    ----------
+    occupancy : array, shape (n, n_times)
+        Parked cars per place; NaN (unknown) never takes part in a glitch.
+    capacity : array, shape (n,)
+        Spaces per place.
+    max_run, jump_frac, full_jump_frac
+        The glitch's longest run (samples) and its smallest jumps (fractions of capacity).
+
+    Returns
+    -------
+    (cleaned occupancy as float32, number of samples replaced)
+
+    Examples
+    --------
+    >>> occ, n = remove_glitches([[10, 10, 100, 10, 70, 70, 10]], [100])
+    >>> occ.tolist(), n
+    ([[10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0]], 3)
+    """
+    occ = np.array(occupancy, dtype=np.float32, copy=True)
+    cap = np.asarray(capacity, dtype=np.float64).reshape(-1, 1)
+    if occ.ndim != 2 or cap.shape[0] != occ.shape[0]:
+        raise ParamError(
+            f"expected occupancy of shape (places, times) and one capacity per place, "
+            f"got {occ.shape} and {cap.shape[0]} capacities"
+        )
+    if not (isinstance(max_run, int) and max_run >= 1):
+        raise ParamError(f"max_run must be an int >= 1, got {max_run!r}")
+    if not (0 < full_jump_frac <= jump_frac):
+        raise ParamError(
+            f"expected 0 < full_jump_frac <= jump_frac, got {full_jump_frac!r}, {jump_frac!r}"
+        )
+    n_times = occ.shape[1]
+    fixed = 0
+    for run in range(1, max_run + 1):
+        while n_times >= run + 2:
+            glitch = _glitches(occ, cap, run, jump_frac, full_jump_frac)
+            # A glitch beside another (the valley between two spikes looks like one) waits
+            # for the next pass, which sees its neighbour fixed.
+            glitch[:, 1:] &= ~glitch[:, :-1]
+            rows, starts = np.nonzero(glitch)
+            if len(rows) == 0:
+                break
+            for r in range(run):
+                occ[rows, starts + 1 + r] = occ[rows, starts]
+            fixed += run * len(rows)
+    return occ, fixed
+
+
+def _glitches(
+    occ: F32Array, cap: FloatArray, run: int, jump_frac: float, full_jump_frac: float
+) -> BoolArray:
+    """``[i, k]``: samples ``k + 1 .. k + run`` of place ``i`` are a glitch (see above)."""
+    m = occ.shape[1] - run - 1  # runs starting at samples 1 .. m
+    left, right = occ[:, :m].astype(np.float64), occ[:, run + 1 :].astype(np.float64)
+    parts = [occ[:, 1 + r : 1 + r + m].astype(np.float64) for r in range(run)]
+    lo, hi = np.minimum.reduce(parts), np.maximum.reduce(parts)
+    full = lo >= cap - 0.5
+    empty = hi <= 0.5
+    with np.errstate(invalid="ignore"):
+        up = lo - np.maximum(left, right)
+        down = np.minimum(left, right) - hi
+        glitch: BoolArray = (up > np.where(full, full_jump_frac, jump_frac) * cap) | (
+            down > np.where(empty, full_jump_frac, jump_frac) * cap
+        )
+    return glitch
+
+
 def _cache_key(files: Sequence[Path], meta: Path, step_s: float) -> str:
     h = hashlib.sha256(f"v{_CACHE_VERSION} step={step_s!r}".encode())
     for f in [*files, meta]:
@@ -402,6 +501,7 @@ def load_occupancy(
     cap = np.where(known, cap, np.maximum(max_free, 0).astype(np.int64))
     keep = cap > 0
     occ = np.clip(cap[:, None] - sampled, 0, cap[:, None]).astype(np.float32)
+    occ, _ = remove_glitches(occ, cap)
     series = OccupancySeries(
         np.asarray(ids, dtype=np.str_)[keep],
         cap[keep],
