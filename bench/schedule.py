@@ -194,6 +194,8 @@ def main() -> None:
                 "rate_power": f.rate_power,
                 "prize": f.prize,
                 "route_model": f.route_model,
+                "source": f.source,
+                "bins_per_day": getattr(f.model_params, "bins_per_day", None),
             }
             for o, f in per_objective
         },

@@ -104,19 +104,21 @@ def test_program_refuses_unknown_objective() -> None:
 
 
 def test_forecast_settings_per_objective() -> None:
-    """The tuned defaults: MeanRevert routed by SimpleGaussian, TwoState, Arrivals routed by
-    SimpleGaussian."""
+    """The tuned defaults: MeanRevert routed by SimpleGaussian; open from the counts'
+    MeanRevert in 3-hour bins, routed by TwoState; Arrivals routed by SimpleGaussian."""
     city = synthetic_city(SyntheticCityParams(n_side=2, days=0.1))
     parking = SeriesTruth(
         city.grid, (0.0, 0.0), city.cell_ids, city.capacity, city.times_s, city.occupancy,
         label="parking:germany_2021",
     )  # fmt: skip
     got = dict(forecast_settings(parking))
-    assert [(o, s.model, s.route_model, s.rate_power) for o, s in got.items()] == [
-        ("counts", "MeanRevert", "SimpleGaussian", 0.75),
-        ("open", "TwoState", None, 1.0 / 3.0),
-        ("total", "Arrivals", "SimpleGaussian", 1.0 / 3.0),
+    assert [(o, s.model, s.route_model, s.rate_power, s.source) for o, s in got.items()] == [
+        ("counts", "MeanRevert", "SimpleGaussian", 0.75, None),
+        ("open", "MeanRevert", "TwoState", 1.0 / 3.0, "counts"),
+        ("total", "Arrivals", "SimpleGaussian", 1.0 / 3.0, None),
     ]
+    assert got["open"].model_params.bins_per_day == 8  # type: ignore[union-attr]
+    assert got["open"].route_params.bins_per_day == 6  # type: ignore[union-attr]
     for s in got.values():
         assert getattr(s.model_params, "tz", None) == "Europe/Berlin"
     assert dict(forecast_settings(city))["open"].model_params.tz is None  # type: ignore[union-attr]

@@ -120,3 +120,56 @@ def test_total_counts_from_total_start_s() -> None:
                  np.array([10.0, 20]))  # fmt: skip
     first = 20.0 * poisson.sf(8, 20.0) / poisson.sf(9, 20.0)
     assert prog.predicted("total", T0 + 4 * H)[0] == pytest.approx(first + 20.0)
+
+
+def test_open_reports_the_counts_but_routes_by_its_route_model() -> None:
+    """source='counts' with a route model: TwoState's rates, the thresholded counts' forecast."""
+    mr = MeanRevertParams(bins_per_day=1, prior_n=1e-9, decay_grid_h=(1.0,))
+    two_state = _program({"open": ForecastSetting("TwoState", mr, 1.0)})
+    both = _program(
+        {
+            "open": ForecastSetting(
+                "MeanRevert", mr, 1.0, route_model="TwoState", route_params=mr, source="counts"
+            )
+        }
+    )
+    t = T0 + H * np.arange(7)
+    for prog in (two_state, both):
+        prog.deliver(np.zeros(7, np.int64), t, np.array([9, 1, 9, 1, 9, 1, 9.0]), np.zeros(7))
+        prog.deliver(np.ones(7, np.int64), t, np.array([0, 2, 0, 2, 0, 2, 0.0]), np.zeros(7))
+    now = T0 + 7 * H
+    assert both.priorities("ForecastRates", now, "open").tolist() == pytest.approx(
+        two_state.priorities("ForecastRates", now, "open").tolist()
+    )
+    # The report is the counts' forecast against half the capacity: cell 0's
+    # 5 + (9 - 5) e^-1 = 6.47 > 4.5 and cell 1's (6/7)(1 - e^-1) = 0.54 < 1.
+    assert both.predicted("open", now).tolist() == [1.0, 0.0, 0.0]
+
+
+def test_open_explores_a_cell_where_no_car_was_seen() -> None:
+    """A cell seen only empty has no capacity yet: open gives it the rate of a cell never
+    visited (the largest) instead of its forecast's (0: an empty cell is never open), until
+    TTL retires it."""
+    grid = Grid((0.0, 0.0), 512.0, (1, 3))
+    mr = MeanRevertParams(bins_per_day=1, prior_n=1e-9, decay_grid_h=(1.0,))
+    prog = ScheduleProgram(
+        grid,
+        T0,
+        ttl=2,
+        retire_span_s=12 * H,
+        model="SimpleGaussian",
+        horizon_s=H,
+        per_objective={"open": ForecastSetting("TwoState", mr, 1.0)},
+    )
+    t = T0 + H * np.arange(6)
+    prog.deliver(np.zeros(6, np.int64), t, np.array([9, 1, 9, 1, 9, 1.0]), np.zeros(6))
+    prog.deliver(np.array([1]), T0 + np.array([H]), np.zeros(1), np.zeros(1))
+    now = T0 + 6 * H
+    var, _ = prog.forecast("open", now)
+    assert var.to_dense(fill=np.nan).reshape(-1)[1] == 0.0
+    rates = prog.rates("ForecastRates", now, "open").to_dense(fill=0.0).reshape(-1)
+    assert rates[0] > 0 and rates[1] == rates[2] == rates.max()
+    # Empty again 12 h later: TTL retires it, and open does not bring it back.
+    prog.deliver(np.array([1]), T0 + np.array([13 * H]), np.zeros(1), np.zeros(1))
+    later = prog.rates("ForecastRates", T0 + 14 * H, "open").to_dense(fill=0.0).reshape(-1)
+    assert later[1] == 0.0 and later[2] == later.max() > 0

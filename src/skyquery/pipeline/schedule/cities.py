@@ -108,6 +108,9 @@ COUNTS_RATE_POWER = 0.75
 #: ``Arrivals``' bins per day for the total (2-hour bins; with weekend bins, measured best
 #: of 6, 12 and 24 on the parking data's visits, docs/scheduling.md).
 ARRIVAL_BINS_PER_DAY = 12
+#: Bins a day of the counts forecast that ``open`` thresholds (three-hour bins: the time a
+#: lot crosses half its capacity needs a finer profile than the counts' own four hours).
+OPEN_BINS_PER_DAY = 8
 
 
 def forecast_settings(truth: GroundTruth) -> tuple[tuple[str, ForecastSetting], ...]:
@@ -118,7 +121,9 @@ def forecast_settings(truth: GroundTruth) -> tuple[tuple[str, ForecastSetting], 
     * ``counts``: forecast by ``MeanRevert`` (a decaying deviation from the cell's
       time-of-day profile), routed by ``SimpleGaussian``'s variance (a second
       ``ForecastRates`` line) with ``rate_power`` 0.75;
-    * ``open``: ``TwoState`` for both, ``rate_power`` 1/3;
+    * ``open``: the counts' forecast by ``MeanRevert`` in three-hour bins, thresholded at
+      half the capacity (``source="counts"``), routed by ``TwoState``'s variance of the
+      ``open`` matrix with ``rate_power`` 1/3;
     * ``total``: estimated by ``Arrivals`` (the arrivals that turned-over gaps hide, and
       those since the latest visit, from a per-cell Poisson rate in 2-hour bins of local
       time, with separate weekend bins), routed by ``SimpleGaussian``'s variance of the
@@ -139,7 +144,17 @@ def forecast_settings(truth: GroundTruth) -> tuple[tuple[str, ForecastSetting], 
                 route_params=sg,
             ),
         ),
-        ("open", ForecastSetting("TwoState", revert, RATE_POWER)),
+        (
+            "open",
+            ForecastSetting(
+                "MeanRevert",
+                MeanRevertParams(tz=sg.tz, bins_per_day=OPEN_BINS_PER_DAY),
+                RATE_POWER,
+                route_model="TwoState",
+                route_params=revert,
+                source="counts",
+            ),
+        ),
         (
             "total",
             ForecastSetting(

@@ -26,7 +26,8 @@ downstream runs as the engine's own operator class on those matrices, in a
 Two small pieces run outside the engine and are written here: the *running total* that
 ``ForecastRates`` watches for the total-cars objective (``Aggregate(new, Sum)`` as of each
 visit: the engine's ``Aggregate`` gives only the current, static total), and the fallback
-rate of a cell that ``ForecastRates`` has no forecast for yet (never visited): the largest
+rate of a cell that ``ForecastRates`` has no forecast for yet (never visited; for ``open``
+also a cell where no car has been seen, which has no capacity yet): the largest
 forecast rate of any cell, so that unknown cells are explored first, and a floor of
 :data:`RATE_FLOOR` times that largest rate on the cells ``TTLRates`` keeps, so that a
 variance of zero fitted from a few visits never retires a parking cell for ever.
@@ -105,9 +106,11 @@ class ForecastSetting:
         ``route_model``'s ``*Params``.
     source : {"counts"} or None
         ``open`` only: forecast ``open`` from the counts' forecast,
-        ``ForecastRates(counts, model) > capacities/2``, and route by the probability that
-        this is wrong (``min(p, 1 - p)``, ``p = P(count > capacity/2)`` under a Gaussian of
-        the counts' forecast mean and variance); None: from ``open``'s own 0/1 matrix.
+        ``ForecastRates(counts, model) > capacities/2``, and, without a ``route_model``,
+        route by the probability that this is wrong (``min(p, 1 - p)``,
+        ``p = P(count > capacity/2)`` under a Gaussian of the counts' forecast mean and
+        variance); a ``route_model`` routes by its variance of ``open``'s own 0/1 matrix.
+        None: forecast from ``open``'s own 0/1 matrix.
         ``model`` may also be :data:`ARRIVALS` (``total`` only): the censoring-aware
         arrivals estimate of :class:`~skyquery.engine.forecast.Arrivals`, whose
         ``model_params`` are ``ArrivalsParams``.
@@ -413,7 +416,7 @@ class ScheduleProgram:
             return self._const.run(ctx)
         if policy != "ForecastRates":
             raise ParamError(f"rates policy must be one of {list(RATES)}, got {policy!r}")
-        if objective in self._route and self.settings[objective].source is None:
+        if objective in self._route:
             operand = self.outputs().operand(objective)
             forecast, _ = self._route[objective].run(ctx, operand)
         else:
@@ -431,6 +434,12 @@ class ScheduleProgram:
             )
         top = float(np.nanmax(dense)) if np.isfinite(dense).any() else 0.0
         top = top if top > 0 else 1.0
+        if objective == "open":
+            # No car seen yet: no capacity, so no `open` to forecast (open = count > 0/2 is
+            # never true); explored like a cell never visited.
+            cap = self.outputs().capacities.to_dense(fill=0.0).reshape(-1)
+            kept = keep.to_dense(fill=1.0).reshape(-1) > 0
+            dense[(cap <= 0) & kept] = np.nan
         dense[np.isnan(dense)] = top
         # A floor of RATE_FLOOR x the largest rate on cells TTL keeps: a zero variance fitted
         # from a few visits (a lot that has not changed yet) must not retire a cell for
