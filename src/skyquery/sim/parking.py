@@ -500,15 +500,10 @@ def load_occupancy(
     known = cap > 0
     cap = np.where(known, cap, np.maximum(max_free, 0).astype(np.int64))
     keep = cap > 0
-    occ = np.clip(cap[:, None] - sampled, 0, cap[:, None]).astype(np.float32)
-    occ, _ = remove_glitches(occ, cap)
+    occ = np.clip(cap[keep, None] - sampled[keep], 0, cap[keep, None]).astype(np.float32)
+    occ, _ = remove_glitches(occ, cap[keep])
     series = OccupancySeries(
-        np.asarray(ids, dtype=np.str_)[keep],
-        cap[keep],
-        known[keep],
-        t0,
-        float(step_s),
-        np.ascontiguousarray(occ[keep]),
+        np.asarray(ids, dtype=np.str_)[keep], cap[keep], known[keep], t0, float(step_s), occ
     )
     if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)

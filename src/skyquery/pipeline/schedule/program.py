@@ -434,17 +434,16 @@ class ScheduleProgram:
             )
         top = float(np.nanmax(dense)) if np.isfinite(dense).any() else 0.0
         top = top if top > 0 else 1.0
+        ttl = keep.to_dense(fill=1.0).reshape(-1)
         if objective == "open":
             # No car seen yet: no capacity, so no `open` to forecast (open = count > 0/2 is
             # never true); explored like a cell never visited.
             cap = self.outputs().capacities.to_dense(fill=0.0).reshape(-1)
-            kept = keep.to_dense(fill=1.0).reshape(-1) > 0
-            dense[(cap <= 0) & kept] = np.nan
+            dense[(cap <= 0) & (ttl > 0)] = np.nan
         dense[np.isnan(dense)] = top
         # A floor of RATE_FLOOR x the largest rate on cells TTL keeps: a zero variance fitted
         # from a few visits (a lot that has not changed yet) must not retire a cell for
         # ever, and drones must not idle while every variance is still zero.
-        ttl = keep.to_dense(fill=1.0).reshape(-1)
         dense = np.maximum(dense, RATE_FLOOR * top * ttl)
         return Matrix.from_dense(self.grid, dense.reshape(self.grid.shape))
 
