@@ -31,6 +31,12 @@ routed by SimpleGaussian);
         --policies ForecastRates,TTLRates,PredictOnly --name schedule_total_8w
     python bench/schedule.py --seed 1 --objectives total \
         --policies ForecastRates,TTLRates,PredictOnly --name schedule_total_seed1
+    python bench/schedule.py --route-seed 1 --objectives total \
+        --policies ForecastRates,TTLRates --name schedule_total_route1
+
+``--seed`` picks the city (which lots go to which cells) and, unless ``--route-seed`` is
+given, the routing's seed; a second routing seed on the same city measures how much of a
+ratio is the routing's luck.
 
 Routing takes 100 PyVRP iterations per take-off (``ScheduleParams.route_iterations``), so a
 run gives the same numbers on a loaded or an idle machine.
@@ -76,7 +82,10 @@ def main() -> None:
     ap.add_argument("--city", default="auto", help="parking, synthetic or auto")
     ap.add_argument("--data", type=Path, default=DATA, help="the parking data folder")
     ap.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="the city's seed (and the routing's)")
+    ap.add_argument(
+        "--route-seed", type=int, default=None, help="the routing's seed (default: --seed)"
+    )
     ap.add_argument("--drones", default="1,2,3,4,6", help="fleet sizes of the full run")
     ap.add_argument("--deal", default="clustered", help="clustered or bands (parking city)")
     ap.add_argument("--pooling", default="shrink", help="shrink or fallback (SimpleGaussian)")
@@ -111,7 +120,7 @@ def main() -> None:
     sim = ScheduleParams(
         duration_s=days * 86400.0,
         warmup_s=warmup_days * 86400.0,
-        seed=args.seed,
+        seed=args.seed if args.route_seed is None else args.route_seed,
         model_params=model,
         rate_power=args.rate_power,
         per_objective=per_objective,
@@ -182,6 +191,8 @@ def main() -> None:
         quick=args.quick,
         targets=targets,
         city=result.label,
+        city_seed=args.seed,
+        route_seed=sim.seed,
         deal=args.deal,
         rate_power=args.rate_power,
         settings=args.settings,
