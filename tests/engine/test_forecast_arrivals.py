@@ -173,6 +173,7 @@ def test_bad_visit_rows_are_refused(counts: list[float], new: list[float], match
         ({"tz": "Mars/Olympus"}, "IANA time zone"),
         ({"impute_empty": "no"}, "impute_empty must be True or False, got 'no'"),
         ({"weekend": 1}, "weekend must be True or False, got 1"),
+        ({"start_cars": "yes"}, "start_cars must be True or False, got 'yes'"),
     ],
 )
 def test_bad_params_are_refused(kwargs: dict[str, object], match: str) -> None:
@@ -185,7 +186,7 @@ def test_first_visit_imputes_the_arrivals_since_the_start() -> None:
     """With start_s, the first visit's 10 cars after 4 h at 5 cars/h are E[A | A >= 10]."""
     from scipy.stats import poisson
 
-    raw = ArrivalsParams(bins_per_day=1, prior_h=1e-9, scale_prior_h=1e-9)
+    raw = ArrivalsParams(bins_per_day=1, prior_h=1e-9, scale_prior_h=1e-9, start_cars=False)
     t = np.array([4 * H, 8 * H])
     args = (t, np.zeros(2, np.int64), np.array([10.0, 30.0]), np.array([10.0, 20.0]))
     plain = Arrivals(raw).fit(*args).total([0], 8 * H)[0][0]
@@ -195,3 +196,30 @@ def test_first_visit_imputes_the_arrivals_since_the_start() -> None:
     first = 20.0 * poisson.sf(8, 20.0) / poisson.sf(9, 20.0)
     assert started == pytest.approx(first + 20.0)
     assert first > 20.0
+
+
+def test_first_visit_adds_the_cars_parked_at_the_start() -> None:
+    """start_cars: the first visit is p + E[A | A >= count - p], p the start-bin mean count.
+
+    One bin a day, so every visit is in the start's bin. Cell 0 reads 10 cars at 4 h, then
+    2 cars (1 new: an exact gap of 1 arrival in 4 h, 0.25 an hour) at 8 h. p = (10 + 2) / 2
+    = 6 (below the first count), and the 4 h from the start expect 1 arrival, so the first
+    visit is 6 + E[A | A >= 4] under Poisson(1), and the total at 8 h adds the exact 1.
+    """
+    from scipy.stats import poisson
+
+    raw = ArrivalsParams(bins_per_day=1, prior_h=1e-9, scale_prior_h=1e-9)
+    assert raw.start_cars
+    t = np.array([4 * H, 8 * H])
+    args = (t, np.zeros(2, np.int64), np.array([10.0, 2.0]), np.array([10.0, 1.0]))
+    started = Arrivals(raw).fit(*args, start_s=0.0).total([0], 8 * H)[0][0]
+    first = 6.0 + 1.0 * poisson.sf(2, 1.0) / poisson.sf(3, 1.0)
+    assert started == pytest.approx(first + 1.0)
+    # Without the parked cars the first visit is E[A | A >= 10] alone.
+    off = replace(raw, start_cars=False)
+    alone = Arrivals(off).fit(*args, start_s=0.0).total([0], 8 * H)[0][0]
+    assert alone == pytest.approx(1.0 * poisson.sf(8, 1.0) / poisson.sf(9, 1.0) + 1.0)
+    # The parked cars are at most the first count: 10 cars then 30 (20 new) give p = 10.
+    args2 = (t, np.zeros(2, np.int64), np.array([10.0, 30.0]), np.array([10.0, 20.0]))
+    capped = Arrivals(raw).fit(*args2, start_s=0.0).total([0], 8 * H)[0][0]
+    assert capped == pytest.approx(10.0 + 20.0 + 20.0)  # p + E[A | A >= 0] + the exact 20

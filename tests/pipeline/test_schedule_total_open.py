@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -108,13 +109,14 @@ def test_arrivals_refuses_other_params() -> None:
 
 
 def test_total_counts_from_total_start_s() -> None:
-    """total_start_s 4 h before the first visit adds E[A | A >= 10] at the measured 5 cars/h."""
+    """total_start_s 4 h before the first visit adds E[A | A >= 10] at the measured 5 cars/h
+    (without the cars parked at the start, ``start_cars``: tests/engine)."""
     from scipy.stats import poisson
 
     grid = Grid((0.0, 0.0), 512.0, (1, 3))
     prog = ScheduleProgram(
         grid, T0, ttl=2, model="SimpleGaussian", horizon_s=H, total_start_s=T0 - 4 * H,
-        per_objective={"total": ForecastSetting(ARRIVALS, RAW)},
+        per_objective={"total": ForecastSetting(ARRIVALS, replace(RAW, start_cars=False))},
     )  # fmt: skip
     prog.deliver(np.zeros(2, np.int64), T0 + H * np.array([0.0, 4.0]), np.array([10.0, 30]),
                  np.array([10.0, 20]))  # fmt: skip

@@ -24,11 +24,12 @@ then weekend bins). The rates are fitted by EM on every gap:
 
 The estimate of the running total now is the observed exact arrivals, plus the imputed
 arrivals of the censored gaps, plus the expected arrivals since the cell's latest visit
-``integral lambda_c``. A censored gap that ends with the cell empty (``count == 0``) is
-counted as the 0 cars it saw, unless ``ArrivalsParams.impute_empty``: the bin rates,
-averaged over days, over-impute a cell's quiet spells several-fold. Its variance (for
-routing) is the Poisson variance of what a visit would settle: the expected arrivals since
-the latest visit.
+``integral lambda_c``; a cell's first visit also adds the cars parked at the start
+(``ArrivalsParams.start_cars``), which the running total counts. A censored gap that
+ends with the cell empty (``count == 0``) is counted as the 0 cars it saw, unless
+``ArrivalsParams.impute_empty``: the bin rates, averaged over days, over-impute a cell's
+quiet spells several-fold. Its variance (for routing) is the Poisson variance of what a
+visit would settle: the expected arrivals since the latest visit.
 
 Tests: ``tests/engine/test_forecast_arrivals.py``.
 """
@@ -72,6 +73,15 @@ class ArrivalsParams:
     weekend : bool
         Separate rates for weekend days (Saturdays and Sundays, local), after the weekday
         bins.
+    start_cars : bool
+        With ``fit(..., start_s=...)``: whether a cell's first visit adds the cars parked at
+        the start. The running total counts them, ``v0 + A``, and a first visit long after
+        the start no longer sees them. True (the default): the first visit's ``count`` is
+        imputed as ``p + E[A | A >= count - p]``, with ``p`` the cars parked at the start,
+        estimated by :func:`start_cars`, rounded to whole cars and at most ``count``.
+        False: ``E[A | A >= count]``, the arrivals alone. On the parking city's 2-week
+        flights this cut the total's error at 1 drone from 113.2 to 107.6 cars per cell
+        (2 drones 44.0 to 43.5, 4 drones 25.1 to 25.1; docs/scheduling.md).
     impute_empty : bool
         Whether a censored gap that ends with the cell empty (``count == new == 0``: the
         visit saw no car, so it says only ``A >= 0``) is imputed at its expected arrivals
@@ -91,8 +101,11 @@ class ArrivalsParams:
     iters: int = 15
     impute_empty: bool = False
     weekend: bool = False
+    start_cars: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.start_cars, bool):
+            raise ParamError(f"start_cars must be True or False, got {self.start_cars!r}")
         for name in ("prior_h", "scale_prior_h"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
@@ -133,6 +146,40 @@ def expected_arrivals(
     if not len(rate_per_s):
         return np.zeros(0)
     out: FloatArray = (rate_per_s * exposure(t0_s, t1_s, params)).sum(axis=1)
+    return out
+
+
+def start_cars(
+    start_s: float,
+    t_s: FloatArray,
+    rows: IntArray,
+    counts: FloatArray,
+    n_cells: int,
+    params: ArrivalsParams,
+) -> FloatArray:
+    """Each cell's cars parked at ``start_s``, estimated from its visits ``(n_cells,)``.
+
+    ``rows`` are the visits' cell indices (``0 .. n_cells - 1``). The estimate is the mean
+    count of the cell's visits in the start's bin of local time (the same day type with
+    ``params.weekend``). A cell with no visit in that bin gets its smallest count seen.
+
+    >>> p = ArrivalsParams(bins_per_day=4)  # 6-hour bins, UTC
+    >>> t = np.array([3600.0, 86400.0 + 7200.0, 12 * 3600.0, 13 * 3600.0])
+    >>> start_cars(0.0, t, np.array([0, 0, 1, 1]), np.array([4.0, 6.0, 9.0, 7.0]), 2, p)
+    array([5., 7.])
+    """
+
+    def bin_of(x: FloatArray) -> IntArray:
+        out: IntArray = np.argmax(exposure(x, x + 1.0, params), axis=1).astype(np.int64)
+        return out
+
+    b0 = int(bin_of(np.array([start_s]))[0])
+    inb = bin_of(t_s) == b0
+    n_in = np.bincount(rows[inb], minlength=n_cells)
+    s_in = np.bincount(rows[inb], weights=counts[inb], minlength=n_cells)
+    low = np.full(n_cells, np.inf)
+    np.minimum.at(low, rows, counts)
+    out: FloatArray = np.where(n_in > 0, s_in / np.maximum(n_in, 1), low)
     return out
 
 
@@ -208,9 +255,10 @@ class Arrivals:
 
         With ``start_s`` (when counting began), a cell's first visit closes a gap from
         ``start_s`` in which every car it sees is new, so it is imputed like a turned-over
-        gap, ``E[A | A >= count]`` under the fitted rates (the cars parked at the start
-        count as arrivals, as in the running total's truth); it does not enter the fit.
-        Without it the first visit counts its cars.
+        gap, ``E[A | A >= count]`` under the fitted rates. With ``params.start_cars`` the
+        cars parked at the start ``p`` are added, since the running total's truth counts
+        them: ``p + E[A | A >= count - p]``. The first gap does not enter the fit. Without
+        ``start_s`` the first visit counts its cars.
         """
         t, c, k = check_rows(times_s, cell_ids, counts)
         n = np.asarray(new, dtype=np.float64).reshape(-1)
@@ -241,7 +289,16 @@ class Arrivals:
             t_first = t[first]
             begin = np.minimum(float(start_s), t_first)
             lam0 = expected_arrivals(rate[idx[first]], begin, t_first, self.params)
-            contrib[first] = censored_mean(k[first], lam0)
+            if self.params.start_cars:
+                # The truth counts the cars parked at the start as arrivals: v0 + A, where
+                # the first visit's count k is at most v0 + A. v0 is estimated from the
+                # cell's visits at the start's time of day, in whole cars and at most k (a
+                # visit soon after the start sees about v0 itself).
+                v0 = start_cars(float(start_s), t, idx, k, len(cells), self.params)
+                parked = np.minimum(np.round(v0[idx[first]]), k[first])
+                contrib[first] = parked + censored_mean(k[first] - parked, lam0)
+            else:
+                contrib[first] = censored_mean(k[first], lam0)
         self._sum = np.bincount(idx, weights=contrib, minlength=len(cells)).astype(np.float64)
         last = np.ones(len(c), bool)
         last[:-1] = c[1:] != c[:-1]
