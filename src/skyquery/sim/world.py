@@ -414,7 +414,8 @@ class World:
             if not mask.any():
                 continue
             a = (mask.astype(np.float32) * np.float32(1.0 / 255.0) * wear)[..., None]
-            rgb = rgb * (1.0 - a) + np.asarray(_PAINT_RGB[colour], dtype=np.float32) * a
+            blend = rgb * (1.0 - a) + np.asarray(_PAINT_RGB[colour], dtype=np.float32) * a
+            rgb = blend.astype(np.float32, copy=False)
         self._draw_marker(rgb, tx0, ty1)
         return np.clip(rgb, 0.0, 255.0).astype(np.uint8)
 
