@@ -171,6 +171,9 @@ def main() -> None:
     targets = []
     ratios = {}
     for obj in params.objectives:
+        if not {"ForecastRates", "TTLRates"} <= set(params.policies):
+            console.print(f"{obj}: no drone ratio (it needs both ForecastRates and TTLRates)")
+            continue
         r = result.ratio(obj)
         ratios[obj] = r.to_dict()
         value = r.ratio if r.ratio == r.ratio else 0.0

@@ -41,6 +41,20 @@ def test_drones_ratio_hand_case() -> None:
     assert r3.ratio == 2.5
 
 
+def test_ratio_without_the_baseline_is_a_clear_error() -> None:
+    """A run without TTLRates has no drone ratio: one line naming what is missing."""
+    from skyquery.pipeline.schedule.experiment import ExperimentResult
+
+    res = ExperimentResult(
+        (1, 2), {"ForecastRates": {"total": [3.0, 2.0]}, "PredictOnly": {"total": [4.0, 3.0]}},
+        {}, "test",
+    )  # fmt: skip
+    with pytest.raises(ParamError, match=r"needs TTLRates runs of 'total', got runs of "
+                       r"\['ForecastRates', 'PredictOnly'\]"):  # fmt: skip
+        res.ratio("total")
+    assert "ratios" not in res.to_dict()
+
+
 def test_jobs_share_ttl_flights_with_predictonly() -> None:
     """Per fleet: one TTL run scored two ways, one ConstRates, one ForecastRates per objective."""
     js = jobs(ExperimentParams(drones=(2,), sim=ScheduleParams()))

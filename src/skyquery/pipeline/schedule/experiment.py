@@ -160,6 +160,12 @@ class ExperimentResult:
 
     def ratio(self, objective: str, baseline: str = "TTLRates") -> RatioResult:
         """Drones the baseline needs over drones ForecastRates needs, for ``objective``."""
+        for policy in (baseline, "ForecastRates"):
+            if objective not in self.errors.get(policy, {}):
+                raise ParamError(
+                    f"the drone ratio needs {policy} runs of {objective!r}, got runs of "
+                    f"{sorted(p for p, e in self.errors.items() if objective in e)}"
+                )
         return drones_ratio(
             self.drones,
             self.errors[baseline][objective],
