@@ -214,11 +214,13 @@ def test_rerouting_respects_battery_and_claims() -> None:
         ({"recharge_s": -1.0}, "recharge_s must be a finite number >= 0"),
         ({"ttl": 0}, "ttl must be an integer >= 1"),
         ({"solver": "gurobi"}, "solver must be one of"),
-        ({"seed": -1}, "seed must be an integer >= 0"),
+        ({"seed": -1}, "seed must be a non-negative integer, got -1"),
+        ({"seed": True}, "seed must be a non-negative integer, got True"),
+        ({"time_limit_s": float("inf")}, "time_limit_s must be a finite number"),
         ({"route_iterations": 0}, "route_iterations must be an integer >= 1 or None, got 0"),
         (
             {"solver": "ortools"},
-            "route_iterations needs the pyvrp solver, got solver 'ortools'",
+            "route_iterations applies to the pyvrp solver only, got solver 'ortools'",
         ),
     ],
 )

@@ -215,6 +215,11 @@ def test_degenerate_inputs_give_an_empty_plan_with_reason(build, reason: str) ->
         (lambda: solve(_problem(), "gurobi"), ParamError, r"solver must be one of"),
         (lambda: solve(_problem(), "pyvrp", 0.0), ParamError, r"time_limit_s must be > 0"),
         (
+            lambda: solve(_problem(), "pyvrp", seed=True),
+            ParamError,
+            r"seed must be a non-negative integer, got True",
+        ),
+        (
             lambda: solve(_problem(), "pyvrp", max_iterations=0),
             ParamError,
             r"max_iterations must be an integer >= 1 or None, got 0",

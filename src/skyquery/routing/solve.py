@@ -78,7 +78,7 @@ class RouteParams:
             raise ParamError(f"time_limit_s must be a finite number, got {self.time_limit_s!r}")
         if self.time_limit_s <= 0:
             raise ParamError(f"time_limit_s must be > 0, got {self.time_limit_s!r}")
-        if not isinstance(self.seed, int) or self.seed < 0:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParamError(f"seed must be a non-negative integer, got {self.seed!r}")
         it = self.max_iterations
         if it is not None:

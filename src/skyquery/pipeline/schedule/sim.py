@@ -52,7 +52,7 @@ from skyquery.pipeline.schedule.program import (
 )
 from skyquery.pipeline.schedule.truth import GroundTruth
 from skyquery.routing import Cells, Drone, RoutingProblem, solve
-from skyquery.routing.solve import SOLVERS
+from skyquery.routing.solve import RouteParams
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -210,18 +210,10 @@ class ScheduleParams:
             raise ParamError(f"retire_span_s must be a number >= 0, got {rs!r}")
         if rs < 0:
             raise ParamError(f"retire_span_s must be a number >= 0, got {rs!r}")
-        if self.solver not in SOLVERS:
-            raise ParamError(f"solver must be one of {list(SOLVERS)}, got {self.solver!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ParamError(f"seed must be an integer >= 0, got {self.seed!r}")
-        it = self.route_iterations
-        if it is not None:
-            if isinstance(it, bool) or not isinstance(it, int) or it < 1:
-                raise ParamError(f"route_iterations must be an integer >= 1 or None, got {it!r}")
-            if self.solver != "pyvrp":
-                raise ParamError(
-                    f"route_iterations needs the pyvrp solver, got solver {self.solver!r}"
-                )
+        try:  # the routing settings are checked where they are defined
+            RouteParams(self.solver, self.time_limit_s, self.seed, self.route_iterations)
+        except ParamError as e:  # our name for RouteParams.max_iterations
+            raise ParamError(str(e).replace("max_iterations", "route_iterations")) from None
 
     def dwell_s(self, cell_m: float) -> float:
         """Extra flight time of sweeping a ``cell_m`` cell with the ``fov_m`` camera."""
