@@ -29,7 +29,9 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Simulate a flight over the procedural city, ingest it, print a summary, draw PNGs.
 
-        The closed loop (analytics, routing, web UI) joins this demo with later issues.
+        The closed loop (detection, the program's priorities routed into flights by the
+        fleet controller, the web UI) joins this demo with later issues; routing runs
+        today as `skyquery route` and `skyquery schedule-sim`.
 
         Example:
 
@@ -74,6 +76,7 @@ def register(app: typer.Typer) -> None:
         table.add_row(f"frame {s.frame_idx} with boxes", str(s.frame_png))
         console.print(table)
         console.print(
-            "Not yet in the demo: detection, the analytics program, routing and the web UI "
-            "(they arrive with their issues)."
+            "Not yet in the demo: detection, the analytics program, the fleet controller and "
+            "the web UI (they arrive with their issues). Routing runs today: skyquery route, "
+            "skyquery schedule-sim."
         )
