@@ -439,6 +439,7 @@ def plot(result: ExperimentResult, path: str | Path) -> Path:
             label += " (log scale)"
         ax.set_xlabel(label)
         ax.set_ylabel("drones")
+        ax.set_yticks(list(result.drones))  # fleets are whole drones
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
     sep = " " if len(objs) > 1 else "\n"
