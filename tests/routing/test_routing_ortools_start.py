@@ -91,6 +91,7 @@ def test_multi_start_keeps_the_best_start(monkeypatch: pytest.MonkeyPatch) -> No
 
     monkeypatch.setattr(ortools_mod, "STARTS", ("A", "B", "C"))
     monkeypatch.setattr(ortools_mod, "_search", search)
+    monkeypatch.setattr(ortools_mod, "run_with_deadline", lambda fn, _s: fn())  # in-process
     routes = ortools_mod.solve_ortools(sp, 0.35)
     assert seen == ["A", "B", "C"]
     assert sorted(routes[0]) == [0, 2]  # "B" (prize 5), then the final insertion adds cell 2
@@ -107,5 +108,6 @@ def test_a_tiny_budget_runs_fewer_starts(monkeypatch: pytest.MonkeyPatch) -> Non
 
     monkeypatch.setattr(ortools_mod, "STARTS", ("A", "B", "C"))
     monkeypatch.setattr(ortools_mod, "_search", search)
+    monkeypatch.setattr(ortools_mod, "run_with_deadline", lambda fn, _s: fn())  # in-process
     assert sorted(ortools_mod.solve_ortools(sp, 0.25)[0]) == [0, 2]  # all from the insertion
     assert seen == ["A", "B"]

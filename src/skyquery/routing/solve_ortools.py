@@ -51,6 +51,7 @@ from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 from ortools.util import optional_boolean_pb2
 
 from skyquery.routing.solve import IntArray, ScaledProblem
+from skyquery.routing.watchdog import run_with_deadline
 
 #: Best insertion costs about n^3 model evaluations: at 600 cells it does not finish in
 #: 3 s, so larger problems use neither it nor a multi-start.
@@ -117,16 +118,35 @@ def solve_ortools(
         return time_limit_s - (time.perf_counter() - t0)
 
     if initial is not None and any(initial):
-        best = _search(sp, LARGE_START, left_s(), initial)
+        best = _guarded_search(sp, LARGE_START, left_s(), initial)
     else:
         starts = STARTS if sp.n_cells <= MULTI_START_MAX_CELLS else (LARGE_START,)
         starts = starts[: max(1, min(len(starts), int(time_limit_s / MIN_START_S)))]
         best = [[] for _ in range(sp.n_drones)]
         for i, strategy in enumerate(starts):
-            routes = _search(sp, strategy, left_s() / (len(starts) - i), None)
+            routes = _guarded_search(sp, strategy, left_s() / (len(starts) - i), None)
             if _value(sp, routes) > _value(sp, best):
                 best = routes
     return insert_remaining(sp, best)
+
+
+def _guarded_search(
+    sp: ScaledProblem, strategy: str, limit_s: float, initial: list[list[int]] | None
+) -> list[list[int]]:
+    """:func:`_search` in a child process that is killed ``deadline_s(limit_s)`` later.
+
+    OR-Tools can loop forever inside a local-search operator (see
+    :mod:`skyquery.routing.watchdog`); a search that overruns gives no routes, and the
+    other starts and :func:`insert_remaining` still make the plan.
+    """
+    routes = run_with_deadline(lambda: _search(sp, strategy, limit_s, initial), deadline_s(limit_s))
+    return routes if routes is not None else [[] for _ in range(sp.n_drones)]
+
+
+def deadline_s(limit_s: float) -> float:
+    """How long a search with a ``limit_s`` budget may take before it is stopped: the
+    budget, plus half of it and 0.5 s for the model build and the fork."""
+    return max(limit_s, 0.0) * 1.5 + 0.5
 
 
 def _value(sp: ScaledProblem, routes: list[list[int]]) -> tuple[int, int]:
