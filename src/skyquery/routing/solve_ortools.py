@@ -40,6 +40,13 @@ reaches more optima in the same wall time.
 
 Optionally the search starts from given routes (``initial``, e.g. PyVRP's), read with
 ``ReadAssignmentFromRoutes``; the ``"best"`` solver uses that.
+
+Each search runs in a forked child that is killed at a hard deadline (``deadline_s``,
+:mod:`skyquery.routing.watchdog`). On an idle machine OR-Tools looped forever inside a
+local-search operator on 7 of the 147 Chao TOP instances (the all-unperformed start, 2 s);
+the earlier benchmark runs were on loaded machines, where the search stopped before it
+got there. A stopped start gives no routes; the other starts and the insertion pass
+still make the plan.
 """
 
 from __future__ import annotations
