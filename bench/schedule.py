@@ -59,6 +59,7 @@ from rich.table import Table
 
 from _common import results_path, target, write_results
 from skyquery.cli.progress import progress_bar
+from skyquery.errors import ParamError
 from skyquery.pipeline.schedule import (
     ExperimentParams,
     ScheduleParams,
@@ -171,10 +172,11 @@ def main() -> None:
     targets = []
     ratios = {}
     for obj in params.objectives:
-        if not {"ForecastRates", "TTLRates"} <= set(params.policies):
-            console.print(f"{obj}: no drone ratio (it needs both ForecastRates and TTLRates)")
+        try:
+            r = result.ratio(obj)
+        except ParamError as e:  # --policies without ForecastRates or TTLRates
+            console.print(f"{obj}: no drone ratio ({e})")
             continue
-        r = result.ratio(obj)
         ratios[obj] = r.to_dict()
         value = r.ratio if r.ratio == r.ratio else 0.0
         console.print(

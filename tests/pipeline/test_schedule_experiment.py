@@ -17,7 +17,7 @@ from skyquery.pipeline.schedule import (
     drones_needed,
     drones_ratio,
 )
-from skyquery.pipeline.schedule.experiment import jobs
+from skyquery.pipeline.schedule.experiment import ExperimentResult, jobs
 
 
 def test_drones_needed_interpolates_a_monotone_curve() -> None:
@@ -43,8 +43,6 @@ def test_drones_ratio_hand_case() -> None:
 
 def test_ratio_without_the_baseline_is_a_clear_error() -> None:
     """A run without TTLRates has no drone ratio: one line naming what is missing."""
-    from skyquery.pipeline.schedule.experiment import ExperimentResult
-
     res = ExperimentResult(
         (1, 2), {"ForecastRates": {"total": [3.0, 2.0]}, "PredictOnly": {"total": [4.0, 3.0]}},
         {}, "test",

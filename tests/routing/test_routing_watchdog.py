@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
@@ -63,6 +64,6 @@ def test_ortools_hang_instance_returns_on_time(shared_data: Path) -> None:
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True
     )
-    score, wall_s = (float(x) for x in out.stdout.strip().splitlines()[-1][1:-1].split(","))
+    score, wall_s = json.loads(out.stdout.strip().splitlines()[-1])
     assert score == 160.0
     assert wall_s < 3.0 + deadline_s(3.0)
