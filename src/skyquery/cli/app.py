@@ -72,28 +72,60 @@ for _name in COMMAND_MODULES:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns (and, as a script, exits with) the exit code."""
+    """Run the CLI; returns (and, as a script, exits with) the exit code.
+
+    Ctrl-C anywhere in a command exits 130 with one ``error: interrupted`` line (the
+    shell's convention for SIGINT); the commands that write folders write them under a
+    temporary name, so an interrupted one leaves nothing that looks complete.
+    """
     args = list(sys.argv[1:] if argv is None else argv)
     _state["debug"] = "--debug" in args
+    try:
+        return _finish(_dispatch(args), argv)
+    except KeyboardInterrupt:
+        # typer turns Ctrl-C inside a command into Exit(130); this catches the rest
+        # (while the command is being set up, or while an error is printed).
+        return _finish(_interrupted(), argv)
+
+
+def _dispatch(args: list[str]) -> int:
     command = typer.main.get_command(app)
     try:
-        command.main(args=args, prog_name="skyquery", standalone_mode=False)
+        rv = command.main(args=args, prog_name="skyquery", standalone_mode=False)
     except typer.Exit as e:
-        return _finish(int(e.exit_code or 0), argv)
+        rv = int(e.exit_code or 0)
+    except click_exc.NoArgsIsHelpError as e:
+        # ``skyquery`` alone: the help, as ``skyquery --help`` prints it, not an error.
+        typer.echo(e.ctx.get_help())
+        return 0
     except click_exc.UsageError as e:
         typer.echo(f"error: {e.format_message()}", err=True)
-        return _finish(2, argv)
+        return 2
     except typer.Abort:
         typer.echo("error: aborted", err=True)
-        return _finish(1, argv)
+        return 1
     except SkyQueryError as e:
         if _state["debug"]:
             raise
         typer.echo(f"error: {e}", err=True)
-        return _finish(2, argv)
+        return 2
     except BrokenPipeError:
-        return _finish(0, argv)
-    return _finish(0, argv)
+        return 0
+    # Outside standalone mode typer *returns* the code of an Exit raised inside a
+    # command (130 for Ctrl-C) instead of raising it; a command itself returns None.
+    code = rv if isinstance(rv, int) and not isinstance(rv, bool) else 0
+    if code == EXIT_INTERRUPTED:
+        return _interrupted()
+    return code
+
+
+#: The exit code of a command stopped by Ctrl-C (128 + SIGINT), as shells report it.
+EXIT_INTERRUPTED = 130
+
+
+def _interrupted() -> int:
+    typer.echo("error: interrupted (Ctrl-C)", err=True)
+    return EXIT_INTERRUPTED
 
 
 def _finish(code: int, argv: Sequence[str] | None) -> int:

@@ -1,0 +1,46 @@
+"""Ctrl-C and the bare command: exit codes and the one line a user sees."""
+
+from __future__ import annotations
+
+import sys
+import types
+
+import pytest
+
+import skyquery.flight.telemetry as telemetry_pkg
+from skyquery.cli import entry
+
+
+def _interrupt(*_args: object, **_kwargs: object) -> None:
+    raise KeyboardInterrupt
+
+
+def test_ctrl_c_in_a_command_exits_130_with_one_line(cli, test_data, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Ctrl-C inside a command exits 130 (not 0) and prints one error line, no traceback."""
+    monkeypatch.setattr(telemetry_pkg, "read_telemetry", _interrupt)
+    code, out, err = cli("telemetry", test_data / "telemetry_basic.csv")
+    assert code == 130
+    assert out == ""
+    assert err.strip().splitlines() == ["error: interrupted (Ctrl-C)"]
+
+
+def test_ctrl_c_while_the_cli_imports_exits_130(monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    """Ctrl-C while the console script is still importing the CLI exits 130 with one line."""
+
+    class _Importing(types.ModuleType):
+        def __getattr__(self, name: str) -> object:
+            raise KeyboardInterrupt
+
+    monkeypatch.setitem(sys.modules, "skyquery.cli.app", _Importing("skyquery.cli.app"))
+    with pytest.raises(SystemExit) as exc:
+        entry.main()
+    assert exc.value.code == 130
+    assert capsys.readouterr().err == "error: interrupted (Ctrl-C)\n"
+
+
+def test_bare_command_prints_help_not_an_error(cli) -> None:  # type: ignore[no-untyped-def]
+    """`skyquery` alone prints the help on stdout and exits 0, with no `error:` prefix."""
+    code, out, err = cli()
+    assert code == 0
+    assert out.startswith("Usage: skyquery")
+    assert "simulate" in out and "error" not in err
