@@ -72,7 +72,7 @@ def test_auto_reads_the_dji_flight_log(shared_data: Path) -> None:
             "no_such_file.srt",
             "auto",
             TelemetryError,
-            r"no_such_file\.srt: expected a telemetry file or photo folder, found nothing",
+            r"no_such_file\.srt: expected a telemetry file or photo folder, got a missing path",
         ),
         (
             "telemetry_basic.csv",
@@ -87,3 +87,21 @@ def test_errors(test_data: Path, name: str, fmt: str, err: type[Exception], matc
     """Unknown content, missing paths and bad format names raise with the path and the finding."""
     with pytest.raises(err, match=match):
         read_telemetry(test_data / name, format=fmt)
+
+
+def test_dji_binary_flight_record_is_named_not_dumped(tmp_path: Path) -> None:
+    """A DJI binary flight record is refused in words, with what to convert it to, no raw bytes."""
+    rec = tmp_path / "DJIFlightRecord_2015-12-29_[19-05-48].txt"
+    rec.write_bytes(b"\x9c\x01\x00\x00\x00\x00\x00\xbe\x01\x04\x00\x012J\xa7A\tO" * 20)
+    with pytest.raises(TelemetryError) as e:
+        read_telemetry(rec)
+    assert str(e.value) == (
+        f"{rec}: expected a DJI SRT, a telemetry CSV, a GPX or JPEG photos, found a DJI binary "
+        "flight record, which SkyQuery cannot read: convert it with a flight-log tool (DatCon "
+        "for .DAT, djiparsetxt or an online log viewer for .txt) to a CSV with the columns "
+        "t,lon,lat,alt_m,yaw_deg"
+    )
+    other = tmp_path / "blob"
+    other.write_bytes(bytes(range(256)))
+    with pytest.raises(TelemetryError, match=r"found a file without an extension of binary data$"):
+        read_telemetry(other)

@@ -307,6 +307,6 @@ def test_bad_parameters_raise() -> None:
 def test_missing_file_names_the_path(tmp_path: Path) -> None:
     """A path that does not exist raises TelemetryError naming it."""
     with pytest.raises(
-        TelemetryError, match=r"nope\.SRT: expected a telemetry file, found no such"
+        TelemetryError, match=r"nope\.SRT: expected a telemetry file, got a missing path"
     ):
         read_srt(tmp_path / "nope.SRT")

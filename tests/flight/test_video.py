@@ -13,6 +13,7 @@ from skyquery.errors import VideoError
 from skyquery.flight.video import (
     ImageFolderSource,
     VideoSource,
+    creation_time_s,
     open_frames,
     probe_video,
     sample_mask,
@@ -98,16 +99,20 @@ def test_sample_mask(fps: float, sample: float | None, expected: list[int]) -> N
 
 def test_missing_video(tmp_path: Path) -> None:
     """A missing file gives one line naming it."""
-    with pytest.raises(VideoError, match=r"video .*nope.mp4 does not exist"):
+    with pytest.raises(VideoError, match=r"expected a video file at .*nope.mp4, got a missing"):
         probe_video(tmp_path / "nope.mp4")
 
 
 def test_garbage_video(tmp_path: Path) -> None:
-    """Random bytes named .mp4 are reported as not a readable video."""
+    """Random bytes named .mp4 name the file and FFmpeg's reason, not PyAV's errno."""
     p = tmp_path / "video.mp4"
     p.write_bytes(np.random.default_rng(0).integers(0, 256, 5000, dtype=np.uint8).tobytes())
-    with pytest.raises(VideoError, match=r"video .*video.mp4 is not a readable video"):
+    with pytest.raises(VideoError) as e:
         probe_video(p)
+    assert str(e.value) == (
+        f"expected a video file that PyAV/FFmpeg can decode at {p}, "
+        "got: Invalid data found when processing input"
+    )
 
 
 def test_truncated_video_keeps_good_frames(video: Path, tmp_path: Path) -> None:
@@ -167,3 +172,25 @@ def test_image_folder_errors(tmp_path: Path, setup: str, match: str) -> None:
         cv2.imwrite(str(d / "000000.png"), _frame_image(0))
     with pytest.raises(VideoError, match=match):
         open_frames(d, fps=None if setup == "no_fps" else 5.0)
+
+
+def _video_with_metadata(path: Path, metadata: dict[str, str]) -> Path:
+    with av.open(str(path), "w") as c:
+        c.metadata.update(metadata)
+        s = c.add_stream("libx264", rate=10)
+        s.width, s.height, s.pix_fmt = W, H, "yuv420p"
+        for pkt in s.encode(av.VideoFrame.from_ndarray(_frame_image(0), format="bgr24")):
+            c.mux(pkt)
+        for pkt in s.encode():
+            c.mux(pkt)
+    return path
+
+
+def test_creation_time_from_container_metadata(tmp_path: Path) -> None:
+    """creation_time 2023-05-21T14:30:15Z is Unix 1684679415; none or garbage gives None."""
+    p = _video_with_metadata(tmp_path / "a.mp4", {"creation_time": "2023-05-21T14:30:15.000000Z"})
+    assert creation_time_s(p) == 1684679415.0
+    assert creation_time_s(_video_with_metadata(tmp_path / "b.mp4", {})) is None
+    (tmp_path / "c.mp4").write_bytes(b"not a video")
+    assert creation_time_s(tmp_path / "c.mp4") is None
+    assert creation_time_s(tmp_path / "missing.mp4") is None

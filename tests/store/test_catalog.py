@@ -106,7 +106,7 @@ def test_open_errors(tmp_path: Path) -> None:
     junk.write_bytes(b"not a database at all" * 100)
     with pytest.raises(StoreError, match=r"store .*junk\.duckdb cannot be opened"):
         Catalog.open(junk)
-    with pytest.raises(StoreError, match=r"expected a store at .*none\.duckdb, found no such file"):
+    with pytest.raises(StoreError, match=r"store file at .*none\.duckdb, got a missing path"):
         Catalog.open(tmp_path / "none.duckdb", read_only=True)
 
 

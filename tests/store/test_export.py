@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -160,3 +161,41 @@ def test_export_unknown_flight(stored: Catalog, tmp_path: Path) -> None:
     """Exporting an unknown flight is a NotFoundError."""
     with pytest.raises(NotFoundError, match="'nope'"):
         export_table(stored, "frames", tmp_path / "x.geojson", "geojson", flight_id="nope")
+
+
+def test_failed_export_leaves_nothing(
+    stored: Catalog, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A writer that fails half-way leaves no file and removes the folders the export made."""
+    from skyquery.store.export import GeoRows
+
+    def half_then_fail(self: GeoRows, path: Path) -> None:
+        Path(path).write_text('{"type": "FeatureCol')
+        raise OSError("disk full")
+
+    monkeypatch.setattr(GeoRows, "to_geojson", half_then_fail)
+    (tmp_path / "keep").mkdir()
+    out = tmp_path / "keep" / "new" / "deeper" / "t.geojson"
+    with pytest.raises(OSError, match="disk full"):
+        export_table(stored, "telemetry", out, "geojson")
+    assert list((tmp_path / "keep").iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda p: p.mkdir(), r"expected --out to name a file, got the folder"),
+        (lambda p: p.write_text("mine"), r"expected --out to name a new file, got the existing"),
+    ],
+)
+def test_export_out_checks(
+    stored: Catalog, tmp_path: Path, make: Callable[[Path], object], message: str
+) -> None:
+    """A folder or an existing file at the output path is a ParamError before any write."""
+    out = tmp_path / "t.geojson"
+    make(out)
+    before = out.read_text() if out.is_file() else None
+    with pytest.raises(ParamError, match=message):
+        export_table(stored, "telemetry", out, "geojson")
+    assert (out.read_text() if out.is_file() else None) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.geojson"]

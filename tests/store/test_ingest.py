@@ -14,6 +14,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
+from media_helpers import write_test_video
 from skyquery.errors import (
     FlightConflictError,
     FlightFormatError,
@@ -118,7 +119,25 @@ def _moved_region(d: Path) -> None:
     (d / "flight.json").write_text(json.dumps(j))
 
 
+def _simulated_short_video(d: Path) -> None:
+    # An interrupted simulation: flight.json and telemetry for 2 s, but 0.5 s of video.
+    _edit_json("extra", {"simulator": {"world_seed": 0, "seed": 0}})(d)
+    write_test_video(d / "video.mp4", n_frames=5)
+
+
+def _layer_without_world_file(d: Path) -> None:
+    (d / "layers").mkdir()
+    (d / "layers" / "roads.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(20))
+
+
 BAD_INPUTS = [
+    (
+        _simulated_short_video,
+        TelemetryCoverageError,
+        r"expected the video .*video\.mp4 to run as long as telemetry .*telemetry\.csv "
+        r"\(2\.000 s from the first frame, tolerance 1 s\), got 0\.500 s",
+    ),
+    (_layer_without_world_file, ParamError, r"expected a world file roads\.pgw beside layer"),
     (_no_video, FlightFormatError, r"expected a video \(video\.mp4\).*found neither"),
     (_corrupt_video, VideoError, r"video .*video\.mp4"),
     (
@@ -250,3 +269,27 @@ def test_ingest_params_checked() -> None:
     """A negative tolerance is a ParamError."""
     with pytest.raises(ParamError, match=r"coverage_tolerance_s must be a finite number >= 0"):
         IngestParams(coverage_tolerance_s=-1.0)
+
+
+def test_short_video_of_a_real_flight_log_is_fine(
+    tmp_path: Path, flight_dir: FlightDirMaker
+) -> None:
+    """Telemetry longer than the video is normal for a flight log: only SRT/simulated must match."""
+    d = flight_dir("log")
+    write_test_video(d / "video.mp4", n_frames=10)  # 1 s of video, 2 s of telemetry.csv
+    with Catalog.open(tmp_path / "p.duckdb") as cat:
+        assert ingest_flight_dir(cat, d).media.duration_s == 1.0
+
+
+def test_dateless_srt_in_a_flight_dir_starts_at_start_t(
+    tmp_path: Path, flight_dir: FlightDirMaker, test_data: Path
+) -> None:
+    """An SRT without dates in a flight directory is put on flight.json's start_t (frame 0)."""
+    d = flight_dir("srt")
+    (d / "telemetry.csv").unlink()
+    shutil.copy(test_data / "srt_no_date.SRT", d / "DJI_0001.SRT")
+    with Catalog.open(tmp_path / "p.duckdb") as cat:
+        ingest_flight_dir(cat, d)
+        tel = cat.get_telemetry("flightdir_basic")
+    assert tel.clock == "absolute"
+    assert tel.t.tolist() == [1700000000.0, 1700000001.0, 1700000002.0]

@@ -15,12 +15,16 @@ from rich.progress import (
 
 def progress_bar() -> Progress:
     """A rich progress bar on stderr; it hides itself when stderr is not a terminal."""
+    console = Console(stderr=True)
     return Progress(
         TextColumn("[progress.description]{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
         TimeRemainingColumn(),
-        console=Console(stderr=True),
+        console=console,
         transient=False,
+        # Off a terminal (a pipe, a log, CI) a bar is only noise in front of the one
+        # ``error:`` line or the data, so it is not drawn at all.
+        disable=not console.is_terminal,
     )

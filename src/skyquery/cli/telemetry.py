@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import io
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from enum import StrEnum
 from pathlib import Path
 
@@ -20,6 +22,23 @@ class _Format(StrEnum):
     exif = "exif"
 
 
+@contextmanager
+def telemetry_warnings() -> Iterator[None]:
+    """Show each TelemetryWarning raised inside as one ``warning: ...`` line on stderr.
+
+    The lines come when the block ends without an error (an error's one line is
+    then all that is printed); other warnings go back to Python's machinery.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TelemetryWarning)
+        yield
+    for w in caught:
+        if issubclass(w.category, TelemetryWarning):
+            typer.echo(f"warning: {w.message}", err=True)
+        else:  # not ours: hand it back to the normal warning machinery
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+
+
 def register(app: typer.Typer) -> None:
     """Add the ``telemetry`` command to ``app``."""
 
@@ -31,29 +50,41 @@ def register(app: typer.Typer) -> None:
         format: _Format = typer.Option(
             _Format.auto, "--format", "-f", help="The input format; auto detects it."
         ),
+        start: str | None = typer.Option(
+            None,
+            "--start",
+            help=(
+                "When a file without dates started recording: ISO 8601 "
+                "(2023-05-21T14:30:15Z; no zone means UTC) or Unix seconds."
+            ),
+        ),
     ) -> None:
         """Print telemetry as CSV: t,lon,lat,alt_m,yaw_deg, then the format's extra columns.
 
         t is Unix seconds (UTC), alt_m metres above take-off, yaw_deg degrees
-        clockwise from north (empty when unknown). Skipped blocks are reported
-        on stderr as warnings.
+        clockwise from north (empty when unknown). A file without dates (older
+        DJI SRTs, the DJI flight-log CSV) takes its start from --start, else the
+        creation time of the video beside it (same name, .MP4/.MOV), else a date
+        in its name (DJI_20230521143015_0001.SRT); with none of them t is
+        seconds since the recording started, and a warning says so. Skipped
+        blocks are reported on stderr as warnings.
 
         Example:
 
           skyquery telemetry DJI_0001.SRT > telemetry.csv
 
+          skyquery telemetry DJI_0001.SRT --start 2023-05-21T14:30:15Z
+
           skyquery telemetry photos/ --format exif
         """
-        from skyquery.flight.telemetry import read_telemetry, write_csv
+        from skyquery.flight.telemetry import parse_start, read_telemetry, resolve_clock, write_csv
+        from skyquery.flight.telemetry.clock import relative_clock_message
 
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", TelemetryWarning)
-            tel = read_telemetry(file, format=format.value)
-        for w in caught:
-            if issubclass(w.category, TelemetryWarning):
-                typer.echo(f"warning: {w.message}", err=True)
-            else:  # not ours: hand it back to the normal warning machinery
-                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        start_t = None if start is None else parse_start(start)
+        with telemetry_warnings():
+            tel = resolve_clock(read_telemetry(file, format=format.value), file, start_t=start_t)
+            if tel.clock == "relative":
+                warnings.warn(relative_clock_message(tel), TelemetryWarning, stacklevel=1)
         buf = io.StringIO()
         write_csv(tel, buf)
         typer.echo(buf.getvalue(), nl=False)

@@ -106,6 +106,7 @@ def interpolate(tel: Telemetry, t_s: npt.ArrayLike, *, extrapolate_s: float = 0.
         yaw_deg=arc(tel.yaw_deg),
         extra={k: (arc(v) if k.endswith("yaw_deg") else lin(v)) for k, v in tel.extra.items()},
         source=tel.source,
+        clock=tel.clock,
     )
 
 

@@ -1,8 +1,10 @@
 """The flight model: columnar telemetry, per-frame metadata and the flight record.
 
 Telemetry is normalised at the reader boundary: time in seconds since the Unix
-epoch (UTC), WGS84 lon/lat, altitude in metres above the take-off point, yaw in
-degrees clockwise from north (NaN when the source has none). Conversion to the
+epoch (UTC) -- or, when no source gave a date, seconds since the recording
+started, marked ``Telemetry.clock == "relative"`` -- WGS84 lon/lat, altitude in
+metres above the take-off point, yaw in degrees clockwise from north (NaN when
+the source has none). Conversion to the
 internal heading (radians counter-clockwise from east) happens once, in
 :meth:`Telemetry.yaw_rad`.
 """
@@ -24,6 +26,10 @@ FloatArray = npt.NDArray[np.float64]
 
 #: The normalised columns every reader fills, in CSV order.
 CORE_COLUMNS: tuple[str, ...] = ("t", "lon", "lat", "alt_m", "yaw_deg")
+
+#: What ``Telemetry.t`` counts: Unix seconds (``"absolute"``), or seconds since the
+#: recording started, when no source gave a date (``"relative"``).
+CLOCKS: tuple[str, ...] = ("absolute", "relative")
 
 
 class TelemetrySample(NamedTuple):
@@ -54,6 +60,10 @@ class Telemetry:
         Further columns of the same length (``pitch_deg``, ``speed_mps``, ...).
     source : str
         Where the samples came from (a path or a description), for messages.
+    clock : {"absolute", "relative"}
+        ``"absolute"``: ``t`` is Unix seconds. ``"relative"``: no source gave a
+        date, so ``t`` is seconds since the recording started (see
+        :meth:`anchored`).
 
     Examples
     --------
@@ -70,8 +80,13 @@ class Telemetry:
     yaw_deg: FloatArray
     extra: Mapping[str, FloatArray] = field(default_factory=dict)
     source: str = ""
+    clock: str = "absolute"
 
     def __post_init__(self) -> None:
+        if self.clock not in CLOCKS:
+            raise ParamError(
+                f"telemetry clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}"
+            )
         n = len(self.t)
         for name in CORE_COLUMNS[1:]:
             col = getattr(self, name)
@@ -105,6 +120,7 @@ class Telemetry:
         extra: Mapping[str, npt.ArrayLike] | None = None,
         source: str = "",
         sort: bool = True,
+        clock: str = "absolute",
     ) -> Telemetry:
         """Build from array-likes; sorts by time and drops exact duplicate times."""
         t_a = np.asarray(t, dtype=np.float64)
@@ -133,7 +149,7 @@ class Telemetry:
             t_a = t_a[idx]
             cols = {k: v[idx] for k, v in cols.items()}
             ex = {k: v[idx] for k, v in ex.items()}
-        return cls(t=t_a, extra=ex, source=source, **cols)
+        return cls(t=t_a, extra=ex, source=source, clock=clock, **cols)
 
     @classmethod
     def empty(cls, source: str = "") -> Telemetry:
@@ -155,6 +171,7 @@ class Telemetry:
             yaw_deg=self.yaw_deg[idx],
             extra={k: v[idx] for k, v in self.extra.items()},
             source=self.source,
+            clock=self.clock,
         )
 
     def rows(self) -> Iterator[TelemetrySample]:
@@ -184,8 +201,11 @@ class Telemetry:
         """Heading in radians counter-clockwise from east (the paper's alpha)."""
         return yaw_deg_cw_north_to_rad_ccw_east(self.yaw_deg)
 
-    def shifted(self, dt_s: float) -> Telemetry:
-        """The same samples with every time moved by ``dt_s`` seconds."""
+    def shifted(self, dt_s: float, *, clock: str | None = None) -> Telemetry:
+        """The same samples with every time moved by ``dt_s`` seconds.
+
+        ``clock`` sets the result's :attr:`clock` (default: unchanged).
+        """
         return Telemetry(
             t=self.t + float(dt_s),
             lon=self.lon,
@@ -194,7 +214,38 @@ class Telemetry:
             yaw_deg=self.yaw_deg,
             extra=dict(self.extra),
             source=self.source,
+            clock=self.clock if clock is None else clock,
         )
+
+    def anchored(self, start_t: float) -> Telemetry:
+        """A relative clock put on Unix time: ``t`` becomes ``start_t + t``.
+
+        Parameters
+        ----------
+        start_t : float
+            Unix time (UTC seconds) of the recording's ``t = 0``.
+
+        Raises
+        ------
+        ParamError
+            The clock is already absolute (anchoring it again would move every
+            sample by decades), or ``start_t`` is not finite.
+
+        Examples
+        --------
+        >>> rel = Telemetry.from_columns(t=[0.0, 1.0], lon=[8.0, 8.0], lat=[50.0, 50.0],
+        ...                              alt_m=[60.0, 60.0], clock="relative")
+        >>> rel.anchored(1700000000.0).t.tolist(), rel.anchored(1700000000.0).clock
+        ([1700000000.0, 1700000001.0], 'absolute')
+        """
+        if self.clock != "relative":
+            raise ParamError(
+                f"expected telemetry with a relative clock to anchor{self._where()}, "
+                "got one that is already in Unix seconds"
+            )
+        if not np.isfinite(start_t):
+            raise ParamError(f"expected a finite start time, got {start_t!r}")
+        return self.shifted(float(start_t), clock="absolute")
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from fractions import Fraction
 from pathlib import Path
 from types import TracebackType
@@ -101,11 +102,13 @@ class VideoSource:
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         if not self.path.is_file():
-            raise VideoError(f"video {self.path} does not exist")
+            raise VideoError(f"expected a video file at {self.path}, got a missing path")
         try:
             self._container: Any = av.open(str(self.path), "r")
         except (av.FFmpegError, UnicodeDecodeError, OSError) as e:
-            raise VideoError(f"video {self.path} is not a readable video ({_msg(e)})") from e
+            raise VideoError(
+                f"expected a video file that PyAV/FFmpeg can decode at {self.path}, got: {_msg(e)}"
+            ) from e
         if not self._container.streams.video:
             self._container.close()
             raise VideoError(f"{self.path} has no video stream")
@@ -175,6 +178,11 @@ class VideoSource:
                 last_good = idx
                 yield idx, frame
         except av.FFmpegError as e:
+            if last_good < 0:
+                raise VideoError(
+                    f"expected a video file that PyAV/FFmpeg can decode at {self.path}, "
+                    f"got: {_msg(e)}"
+                ) from e
             raise VideoError(
                 f"video {self.path} is corrupt after frame {last_good} ({_msg(e)})"
             ) from e
@@ -296,10 +304,52 @@ def probe_video(path: str | Path, fps: float | None = None) -> VideoInfo:
         for _ in src.iter_frames(end_s=1.0 / src.info.fps):
             break
         else:
-            raise VideoError(f"video {path} has no decodable frame")
+            raise VideoError(
+                f"expected a video file that PyAV/FFmpeg can decode at {path}, "
+                "got: no decodable frame"
+            )
         return src.info
 
 
+def creation_time_s(path: str | Path) -> float | None:
+    """The video's creation time from its container metadata, in Unix seconds, or None.
+
+    MP4 and MOV files carry ``creation_time`` (ISO 8601, UTC) in the container
+    or in the video stream; a file without one, or one PyAV cannot open, gives
+    None. Nothing is decoded.
+
+    Examples
+    --------
+    >>> creation_time_s("DJI_0001.MP4")  # doctest: +SKIP
+    1684679415.0
+    """
+    p = Path(path)
+    if not p.is_file():
+        return None
+    try:
+        with av.open(str(p), "r") as c:
+            tags = [dict(c.metadata)] + [dict(s.metadata) for s in c.streams.video]
+    except (av.FFmpegError, UnicodeDecodeError, OSError):
+        return None
+    for t in tags:
+        text = str(t.get("creation_time", "")).strip()
+        if not text:
+            continue
+        try:
+            when = datetime.fromisoformat(text)
+        except ValueError:
+            continue
+        if when.tzinfo is None:  # FFmpeg writes UTC; a bare time means UTC too
+            when = when.replace(tzinfo=UTC)
+        return when.timestamp()
+    return None
+
+
 def _msg(e: BaseException) -> str:
+    # PyAV's errors read "[Errno 1094995529] Invalid data ...: 'path'"; the reason
+    # alone (strerror) is what a user can act on.
+    reason = getattr(e, "strerror", None)
+    if isinstance(e, av.FFmpegError) and reason:
+        return str(reason)
     s = str(e).strip().splitlines()
     return s[0] if s else type(e).__name__

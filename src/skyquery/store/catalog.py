@@ -171,10 +171,9 @@ class Catalog:
             was written by a newer schema.
         """
         p = str(path)
+        check_store_path(p, must_exist=read_only)
         if p != ":memory:" and not read_only:
             Path(p).parent.mkdir(parents=True, exist_ok=True)
-        if read_only and p != ":memory:" and not Path(p).is_file():
-            raise StoreError(f"expected a store at {p}, found no such file")
         try:
             con = duckdb.connect(p, read_only=read_only)
         except duckdb.Error as e:
@@ -313,11 +312,17 @@ class Catalog:
             ).fetchall()
         finally:
             cur.close()
-        arrays = {k: _f64(v) for k, v in cols.items()}
+        a = {k: _f64(v) for k, v in cols.items()}
         return Telemetry(
-            **arrays,
+            t=a["t"],
+            lon=a["lon"],
+            lat=a["lat"],
+            alt_m=a["alt_m"],
+            yaw_deg=a["yaw_deg"],
             extra={str(n): np.asarray(v, dtype=np.float64) for n, v in extra_rows},
             source=f"{self.path}:{flight_id}",
+            # Ingest marks a flight stored without any date in flight.json's extra.
+            clock=str(self.get_flight(flight_id).extra.get("clock", "absolute")),
         )
 
     def get_telemetry_local(self, flight_id: str) -> dict[str, npt.NDArray[Any]]:
@@ -468,6 +473,31 @@ class Catalog:
                 c.close()
         if row is None:
             raise NotFoundError(f"expected a flight {flight_id!r} in store {self.path}, found none")
+
+
+def check_store_path(path: str | Path, *, must_exist: bool = False) -> None:
+    """Check, without touching anything, that ``path`` can be (or is) a store file.
+
+    Raises
+    ------
+    StoreError
+        ``path`` is a folder, lies below a file, or is missing when ``must_exist``.
+    """
+    p = str(path)
+    if p == ":memory:":
+        return
+    file = Path(p)
+    if file.is_dir():
+        raise StoreError(f"expected a store file at {p}, got a folder")
+    if must_exist and not file.is_file():
+        raise StoreError(f"expected a store file at {p}, got a missing path")
+    for parent in file.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise StoreError(
+                    f"expected a store file at {p}, got a path below the file {parent}"
+                )
+            break
 
 
 def first_row(cur: duckdb.DuckDBPyConnection, sql: str, params: list[Any] | None = None) -> Any:

@@ -17,7 +17,11 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import uuid
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -142,26 +146,87 @@ def export_table(
     flight_id: str | None = None,
     *,
     track: bool = False,
+    overwrite: bool = False,
 ) -> int:
     """Write one table (all flights, or one) to ``path`` in ``fmt``; returns the row count.
+
+    Every check runs before anything is written. The file is written under a
+    temporary name beside ``path`` and renamed into place, so a failed export
+    leaves no half-written file; missing parent folders are created, and
+    removed again when the export fails.
 
     Parameters
     ----------
     table : {"telemetry", "frames", "detections"}
+    path : str or path
+        The file to write: not a folder, and not an existing file unless ``overwrite``.
     fmt : {"geojson", "geoparquet", "csv"}
     track : bool
         For telemetry: one LineString per flight instead of one Point per sample.
+    overwrite : bool
+        Replace an existing file at ``path``.
+
+    Raises
+    ------
+    ParamError
+        An unknown table or format, or a ``path`` that is a folder, an
+        existing file (without ``overwrite``) or below a file.
+    NotFoundError
+        ``flight_id`` is not in the store.
     """
     if fmt not in EXPORT_FORMATS:
         raise ParamError(f"export format must be one of {', '.join(EXPORT_FORMATS)}, got {fmt!r}")
+    if table not in EXPORT_TABLES:
+        raise ParamError(f"export table must be one of {', '.join(EXPORT_TABLES)}, got {table!r}")
+    out = check_out_file(path, overwrite=overwrite)
     rows = export_rows(cat, table, flight_id, track=track)
-    if fmt == "geojson":
-        rows.to_geojson(path)
-    elif fmt == "geoparquet":
-        rows.to_geoparquet(path)
-    else:
-        rows.to_csv(path)
+    writers = {"geojson": rows.to_geojson, "geoparquet": rows.to_geoparquet, "csv": rows.to_csv}
+    _write_atomically(out, writers[fmt])
     return len(rows)
+
+
+def check_out_file(path: str | Path, *, overwrite: bool = False) -> Path:
+    """Check that ``path`` can take a new output file, without writing anything.
+
+    Raises
+    ------
+    ParamError
+        ``path`` is a folder, an existing file (unless ``overwrite``), or lies
+        below an existing file.
+    """
+    out = Path(path)
+    if out.is_dir():
+        raise ParamError(f"expected --out to name a file, got the folder {out}")
+    if out.exists() and not overwrite:
+        raise ParamError(
+            f"expected --out to name a new file, got the existing file {out} "
+            "(give --overwrite to replace it)"
+        )
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ParamError(
+                    f"expected --out inside a folder, got {out}, whose {parent} is a file"
+                )
+            break
+    return out
+
+
+def _write_atomically(out: Path, write: Callable[[Path], object]) -> None:
+    """``write`` to a temporary file beside ``out``, then rename; undo everything on failure."""
+    created = [p for p in reversed(out.parents) if not p.exists()]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # A fresh name rather than mkstemp, so the file gets the usual permissions, not 0600.
+    tmp = out.parent / f".{out.name}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp"
+    try:
+        write(tmp)
+        os.replace(tmp, out)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        for d in reversed(created):  # only the folders this export made
+            with contextlib.suppress(OSError):
+                d.rmdir()
+        raise
 
 
 def export_rows(

@@ -13,10 +13,12 @@ is cleaned up and redone by the next ingest.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
 import os
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +32,7 @@ from skyquery.errors import (
     ParamError,
     StoreError,
     TelemetryCoverageError,
+    TelemetryWarning,
 )
 from skyquery.flight.io import FLIGHT_JSON, read_flight_dir
 from skyquery.flight.model import Flight, Telemetry
@@ -43,6 +46,7 @@ from skyquery.store.catalog import (
     media_info_from,
     now_t,
 )
+from skyquery.store.layers import LAYERS_DIR, RegionLayer, put_region_layers, read_layers_dir
 
 #: Test hook: when set to a stage name, the ingest process exits abruptly there.
 TEST_EXIT_ENV = "SKYQUERY_TEST_INGEST_EXIT"
@@ -50,6 +54,9 @@ TEST_EXIT_ENV = "SKYQUERY_TEST_INGEST_EXIT"
 TEST_EXIT_STAGES: tuple[str, ...] = ("after_telemetry", "before_commit")
 
 Progress = Callable[[str], None]
+
+#: The horizontal field of view a bare video's camera gets when none is given (degrees).
+DEFAULT_FOV_X_DEG = 63.0
 
 
 @dataclass(frozen=True)
@@ -100,6 +107,7 @@ class PreparedIngest:
     content_hash: str
     origin: str
     telemetry_path: str | None
+    layers: tuple[RegionLayer, ...] = ()
 
 
 def ingest_flight_dir(
@@ -156,18 +164,91 @@ def ingest_flight(
 def prepare_flight_dir(
     path: str | Path, params: IngestParams | None = None, progress: Progress | None = None
 ) -> PreparedIngest:
-    """Read and check a flight directory for ingest (no store is touched)."""
+    """Read and check a flight directory for ingest (no store is touched).
+
+    Telemetry without dates (a relative clock) is put on flight.json's
+    ``start_t``: its ``t = 0`` is frame 0. When the telemetry is the video's own
+    record (an SRT) or the flight is simulated, the video must also run as long
+    as the telemetry: a video cut short by an interrupted recording or
+    simulation is refused rather than stored as a complete flight. The
+    directory's ``layers/`` are read and checked here and stored by
+    :func:`commit_ingest`.
+    """
     step = progress or _no_progress
     step("reading flight directory")
     fd = read_flight_dir(path)
-    return prepare_flight(
+    telemetry = fd.telemetry
+    if telemetry.clock == "relative":
+        telemetry = telemetry.anchored(fd.flight.start_t)
+    layers_dir = fd.root / LAYERS_DIR
+    layers = tuple(read_layers_dir(layers_dir)) if layers_dir.is_dir() else ()
+    whole_video = fd.telemetry_path.suffix.lower() == ".srt" or "simulator" in fd.flight.extra
+    prepared = prepare_flight(
         fd.flight,
-        fd.telemetry,
+        telemetry,
         fd.media_path,
         telemetry_path=fd.telemetry_path,
         params=params,
         progress=progress,
         origin=str(fd.root / FLIGHT_JSON),
+        video_spans_telemetry=whole_video,
+    )
+    return dataclasses.replace(prepared, layers=layers)
+
+
+def prepare_video(
+    video: str | Path,
+    telemetry_path: str | Path,
+    *,
+    flight_id: str | None = None,
+    drone: str = "",
+    fov_x_deg: float = DEFAULT_FOV_X_DEG,
+    region_name: str | None = None,
+    anchor_lonlat: tuple[float, float] | None = None,
+    start: str | float | None = None,
+    telemetry_offset_s: float = 0.0,
+    fps: float | None = None,
+    params: IngestParams | None = None,
+    progress: Progress | None = None,
+) -> PreparedIngest:
+    """Read and check a bare video (or frames folder) and its telemetry file for ingest.
+
+    ``start`` (ISO 8601 or Unix seconds) is the Unix time of frame 0. For
+    telemetry without dates it also anchors the telemetry's clock; without
+    it the clock comes from the video's creation time or a date in the file
+    names (:func:`skyquery.flight.telemetry.clock.resolve_clock`). When no
+    source has a date, the flight is stored on the relative clock and a
+    :class:`~skyquery.errors.TelemetryWarning` says so. Other parameters as
+    in :func:`flight_from_video`. No store is touched.
+    """
+    from skyquery.flight.telemetry import parse_start, read_telemetry, resolve_clock
+    from skyquery.flight.telemetry.clock import relative_clock_message
+
+    step = progress or _no_progress
+    start_t = None if start is None else parse_start(start)
+    step("reading telemetry")
+    telemetry = read_telemetry(telemetry_path)
+    if telemetry.clock == "relative":
+        media = Path(video)
+        telemetry = resolve_clock(
+            telemetry, telemetry_path, start_t=start_t, video=media if media.is_file() else None
+        )
+        if telemetry.clock == "relative":
+            warnings.warn(relative_clock_message(telemetry), TelemetryWarning, stacklevel=2)
+    flight = flight_from_video(
+        video,
+        telemetry,
+        flight_id=flight_id,
+        drone=drone,
+        fov_x_deg=fov_x_deg,
+        region_name=region_name,
+        anchor_lonlat=anchor_lonlat,
+        start_t=start_t,
+        telemetry_offset_s=telemetry_offset_s,
+        fps=fps,
+    )
+    return prepare_flight(
+        flight, telemetry, video, telemetry_path=telemetry_path, params=params, progress=progress
     )
 
 
@@ -180,8 +261,14 @@ def prepare_flight(
     params: IngestParams | None = None,
     progress: Progress | None = None,
     origin: str | None = None,
+    video_spans_telemetry: bool = False,
 ) -> PreparedIngest:
-    """Probe the media, check telemetry coverage and build the rows (no store is touched)."""
+    """Probe the media, check telemetry coverage and build the rows (no store is touched).
+
+    With ``video_spans_telemetry`` the video must also run until the
+    telemetry's last sample (within the tolerance), as it does when the
+    telemetry was recorded with the video.
+    """
     p = params or IngestParams()
     step = progress or _no_progress
     media = Path(media_path)
@@ -189,6 +276,8 @@ def prepare_flight(
     step("probing video")
     info = _probe(media, flight)
     check_coverage(flight, telemetry, info, p.coverage_tolerance_s, tel_src)
+    if video_spans_telemetry:
+        check_video_length(flight, telemetry, info, p.coverage_tolerance_s, tel_src)
     step("converting telemetry")
     return PreparedIngest(
         flight=flight,
@@ -233,6 +322,8 @@ def commit_ingest(
                 cur.execute(f"DELETE FROM {t} WHERE flight_id = ?", [flight.id])
             cur.execute("DELETE FROM flights WHERE id = ?", [flight.id])
         _put_region(cur, flight.region, cat.path)
+        if prepared.layers:
+            put_region_layers(cur, flight.region.name, list(prepared.layers), flight.id)
         cur.register("_tel_in", prepared.telemetry_rows)
         cur.execute(
             "INSERT INTO telemetry SELECT ?, t, lon, lat, alt_m, yaw_deg, x_m, y_m, yaw_rad "
@@ -287,7 +378,7 @@ def flight_from_video(
     *,
     flight_id: str | None = None,
     drone: str = "",
-    fov_x_deg: float = 63.0,
+    fov_x_deg: float = DEFAULT_FOV_X_DEG,
     region_name: str | None = None,
     anchor_lonlat: tuple[float, float] | None = None,
     start_t: float | None = None,
@@ -320,6 +411,8 @@ def flight_from_video(
         start_t=t0,
         fps=float(info.fps),
         telemetry_offset_s=float(telemetry_offset_s),
+        # Kept in flight.json's content so the store says that start_t is not Unix time.
+        extra={"clock": "relative"} if telemetry.clock == "relative" else {},
     )
 
 
@@ -343,6 +436,26 @@ def check_coverage(
             f"telemetry {source} covers {a:.3f} s to {b:.3f} s from the first frame, "
             f"but the video {info.path} runs 0 s to {info.duration_s:.3f} s "
             f"(tolerance {tolerance_s:g} s)"
+        )
+
+
+def check_video_length(
+    flight: Flight, telemetry: Telemetry, info: MediaInfo, tolerance_s: float, source: str
+) -> None:
+    """Check that the video runs until the telemetry's last sample, within ``tolerance_s``.
+
+    Raises
+    ------
+    TelemetryCoverageError
+        The video is shorter, as an interrupted recording or simulation leaves it.
+    """
+    _, t1 = telemetry.span_s
+    b = t1 + flight.telemetry_offset_s - flight.start_t
+    if info.duration_s < b - tolerance_s:
+        raise TelemetryCoverageError(
+            f"expected the video {info.path} to run as long as telemetry {source} "
+            f"({b:.3f} s from the first frame, tolerance {tolerance_s:g} s), got "
+            f"{info.duration_s:.3f} s: an interrupted recording or simulation leaves a short video"
         )
 
 

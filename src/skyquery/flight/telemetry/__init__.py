@@ -3,9 +3,15 @@
 Every reader returns :class:`skyquery.flight.model.Telemetry`: ``t`` in Unix
 seconds (UTC), WGS84 ``lon``/``lat``, ``alt_m`` above take-off, ``yaw_deg``
 clockwise from north (NaN when unknown) and the format's numeric extras.
-:func:`read_telemetry` picks the reader.
+:func:`read_telemetry` picks the reader. Files without dates give
+``Telemetry.clock == "relative"``; :func:`resolve_clock` anchors them.
 """
 
+from skyquery.flight.telemetry.clock import ClockStart as ClockStart
+from skyquery.flight.telemetry.clock import date_from_name as date_from_name
+from skyquery.flight.telemetry.clock import find_start as find_start
+from skyquery.flight.telemetry.clock import parse_start as parse_start
+from skyquery.flight.telemetry.clock import resolve_clock as resolve_clock
 from skyquery.flight.telemetry.csv import read_csv as read_csv
 from skyquery.flight.telemetry.csv import read_dji_log_csv as read_dji_log_csv
 from skyquery.flight.telemetry.csv import write_csv as write_csv

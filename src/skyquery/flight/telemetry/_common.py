@@ -28,7 +28,7 @@ def read_text(path: PathLike) -> str:
     try:
         raw = p.read_bytes()
     except FileNotFoundError as e:
-        raise TelemetryError(f"{p}: expected a telemetry file, found no such file") from e
+        raise TelemetryError(f"{p}: expected a telemetry file, got a missing path") from e
     except IsADirectoryError as e:
         raise TelemetryError(f"{p}: expected a telemetry file, found a folder") from e
     except OSError as e:

@@ -9,9 +9,10 @@ present on every row. Rows are sorted by time on reading.
 
 The DJI flight-log CSV (``Id,Time(seconds),Time(text),Latitude,Longitude``)
 carries seconds since the log started and a position, nothing else. Its
-``t`` is therefore relative (shift it with :meth:`Telemetry.shifted` once the
-start is known), and ``alt_m`` and ``yaw_deg`` are NaN: the log has no
-altitude, and guessing one would put cameras at a wrong height silently.
+``t`` is therefore relative (``Telemetry.clock == "relative"``;
+:func:`skyquery.flight.telemetry.clock.resolve_clock` anchors it), and
+``alt_m`` and ``yaw_deg`` are NaN: the log has no altitude, and guessing one
+would put cameras at a wrong height silently.
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ def read_csv(path: PathLike) -> Telemetry:
 def read_dji_log_csv(path: PathLike) -> Telemetry:
     """Read a DJI flight-log CSV (``Id,Time(seconds),Time(text),Latitude,Longitude``).
 
-    ``t`` is seconds since the log started; ``alt_m`` and ``yaw_deg`` are NaN
+    ``t`` is seconds since the log started (a relative clock); ``alt_m`` and ``yaw_deg`` are NaN
     (the format has neither). Non-numeric columns such as ``Time(text)`` are
     ignored.
     """
@@ -109,6 +110,7 @@ def read_dji_log_csv(path: PathLike) -> Telemetry:
         lat=cols["Latitude"],
         alt_m=np.full(t.shape, np.nan),
         source=source,
+        clock="relative",
     )
 
 

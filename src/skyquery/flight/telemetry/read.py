@@ -10,7 +10,9 @@ it, from the first bytes of the file:
   ``t,lon,lat``, the DJI flight-log CSV when it has ``Time(seconds)``.
 
 Anything else raises :class:`~skyquery.errors.TelemetryError` naming the
-path and what was found there.
+path and what was found there: the first characters of a text file, or, for
+binary data, what it is (a DJI binary flight record ``.txt``/``.DAT`` gets what
+to convert it to) -- never the raw bytes.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ TelemetryFormat = Literal["auto", "srt", "csv", "gpx", "exif"]
 TELEMETRY_FORMATS: tuple[str, ...] = ("auto", "srt", "csv", "gpx", "exif")
 
 _SNIFF_BYTES = 4096
+_KNOWN = "a DJI SRT, a telemetry CSV, a GPX or JPEG photos"
 _SRT_HEAD = re.compile(
     r"^\s*\d+\s*\n\s*(\d+:\d{2}:\d{2}[,.]\d+\s*-->|\d{4}[-.]\d{1,2}[-.]\d{1,2} )"
 )
@@ -68,7 +71,7 @@ def read_telemetry(path: PathLike, format: str = "auto") -> Telemetry:
         )
     p = Path(path)
     if not p.exists():
-        raise TelemetryError(f"{p}: expected a telemetry file or photo folder, found nothing")
+        raise TelemetryError(f"{p}: expected a telemetry file or photo folder, got a missing path")
     kind = detect_format(p) if format == "auto" else format
     if kind == "srt":
         return read_srt(p)
@@ -101,6 +104,8 @@ def detect_format(path: PathLike) -> str:
     head = _head(p)
     if head.startswith(b"\xff\xd8\xff"):
         return "exif"
+    if _is_binary(head):
+        raise TelemetryError(f"{p}: expected {_KNOWN}, found {_binary_kind(p)}")
     text = head.decode("utf-8-sig", errors="replace").replace("\r\n", "\n").replace("\r", "\n")
     if "<gpx" in text[:1000]:
         return "gpx"
@@ -113,9 +118,29 @@ def detect_format(path: PathLike) -> str:
     found = f"a {suffix!r} file" if suffix else "a file without an extension"
     start = first[:40].strip()
     found += f" starting with {start!r}" if start else " that is empty"
-    raise TelemetryError(
-        f"{p}: expected a DJI SRT, a telemetry CSV, a GPX or JPEG photos, found {found}"
-    )
+    raise TelemetryError(f"{p}: expected {_KNOWN}, found {found}")
+
+
+def _is_binary(head: bytes) -> bool:
+    """True for bytes no text telemetry holds: a NUL, or mostly control bytes."""
+    if not head:
+        return False
+    if b"\0" in head:
+        return True
+    control = sum(1 for b in head if b < 32 and b not in (9, 10, 13))
+    return control > len(head) // 10
+
+
+def _binary_kind(p: Path) -> str:
+    """What a binary file is, in words, with what to do about it."""
+    if p.name.lower().startswith("djiflightrecord") or p.suffix.lower() in (".txt", ".dat"):
+        return (
+            "a DJI binary flight record, which SkyQuery cannot read: convert it with a "
+            "flight-log tool (DatCon for .DAT, djiparsetxt or an online log viewer for .txt) "
+            "to a CSV with the columns t,lon,lat,alt_m,yaw_deg"
+        )
+    what = f"a {p.suffix!r} file" if p.suffix else "a file without an extension"
+    return f"{what} of binary data"
 
 
 def _head(p: Path) -> bytes:

@@ -42,9 +42,12 @@ Time
     3. otherwise (no cue, e.g. ``mavic_2_style``) the whole-second date-time.
 
     When no block has a date-time, ``t`` is seconds since the start of the
-    video and :attr:`SrtTelemetry.time_absolute` is False; shift it with
-    :meth:`Telemetry.shifted` once the start is known. The cue start of every
-    block is kept as the extra column ``video_t_s``.
+    video, ``Telemetry.clock`` is ``"relative"`` and
+    :attr:`SrtTelemetry.time_absolute` is False;
+    :func:`skyquery.flight.telemetry.clock.resolve_clock` finds the start
+    elsewhere (the video's creation time, a date in the file name,
+    ``--start``). The cue start of every block is kept as the extra column
+    ``video_t_s``.
 
 Altitude
     ``alt_m`` is height above take-off: ``rel_alt``, ``H`` or the barometer
@@ -280,6 +283,7 @@ def parse_srt(
         yaw_deg=wrap_deg(yaw),
         extra=extra,
         source=source,
+        clock="absolute" if bool(np.any(has_date)) else "relative",
     )
     layouts = tuple(dict.fromkeys(b.layout for b in good))
     return SrtTelemetry(
