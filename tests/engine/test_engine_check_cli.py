@@ -8,11 +8,31 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "programs"
 
 
 def test_check_paper_programs(cli) -> None:  # type: ignore[no-untyped-def]
-    """The three paper programs, in project order, check clean."""
+    """The three paper programs, in project order, check ok; hazards.sky's re-binding of
+    'stopped' is a warning on stderr with file:line:col."""
     code, out, err = cli(
         "check", *(EXAMPLES / f"{n}.sky" for n in ("parking", "pedestrians", "hazards"))
     )
-    assert (code, out, err) == (0, "ok: 21 statements in 3 programs\n", "")
+    assert (code, out) == (0, "ok: 21 statements in 3 programs\n")
+    first = f"{EXAMPLES / 'parking.sky'}:3:1"
+    assert err.splitlines() == [
+        f"warning: {EXAMPLES / 'hazards.sky'}:{k}:1: 'stopped' is defined again (first at "
+        f"{first}); later uses see this one"
+        for k in (2, 3)
+    ]
+
+
+def test_check_refuses_cells_under_a_decimetre(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """ToMatrix(t, Count, 0.01) is a located error at the cell argument, exit 2."""
+    p = tmp_path / "tiny.sky"
+    p.write_text(
+        "t = ObjectTracking(ObjectDetection(Video, 'm'))\nraw = ToMatrix(t, Count, 0.01)\n"
+    )
+    code, _, err = cli("check", p)
+    assert code == 2
+    assert err.splitlines()[0] == (
+        f"error: {p}:2:26: ToMatrix expects a cell of at least 0.1 m, got 0.01 m"
+    )
 
 
 def test_check_singular_wording(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -52,7 +72,10 @@ def test_check_missing_file(cli, tmp_path: Path) -> None:  # type: ignore[no-unt
     """A missing program file is a user error, exit 2."""
     code, _out, err = cli("check", tmp_path / "nope.sky")
     assert code == 2
-    assert err.startswith("error: expected a readable program file, found ")
+    nope = tmp_path / "nope.sky"
+    assert (
+        err.strip() == f"error: expected a program file (.sky), got {nope} (missing: no such file)"
+    )
 
 
 def test_check_help_has_example_and_store_note(cli) -> None:  # type: ignore[no-untyped-def]

@@ -133,9 +133,12 @@ def test_names_inside_call_in_predicate_are_operands() -> None:
 
 
 def test_load_project_file_errors(tmp_path: Path) -> None:
-    """A missing file is NotFoundError; bytes that are not UTF-8 are a located syntax error."""
-    with pytest.raises(NotFoundError, match="expected a readable program file, found"):
+    """A missing file or a folder is NotFoundError; bytes that are not UTF-8 are a located
+    syntax error."""
+    with pytest.raises(NotFoundError, match=r"expected a program file \(\.sky\), got .*missing"):
         load_project([tmp_path / "missing.sky"])
+    with pytest.raises(NotFoundError, match=r"expected a program file .*, got the folder"):
+        load_project([tmp_path])
     bad = tmp_path / "latin1.sky"
     bad.write_bytes(b"x = F(Video)\nm = Import('caf\xe9.png')\n")
     with pytest.raises(ProgramSyntaxError, match="expected UTF-8 text, found byte 0xe9") as info:

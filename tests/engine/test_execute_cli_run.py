@@ -1,4 +1,4 @@
-"""`skyquery run` runs programs flight by flight and writes GeoJSON, Parquet and CSV."""
+"""`skyquery run` runs programs flight by flight and writes Parquet (GeoJSON, CSV on request)."""
 
 from __future__ import annotations
 
@@ -28,11 +28,14 @@ def _inputs(tmp_path: Path) -> tuple[Path, Path, Path]:
 
 
 def test_run_writes_every_dataframe(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    """Each named dataframe becomes .geojson, .parquet and .csv; stdout lists the counts."""
+    """With --format, each named dataframe becomes .geojson, .parquet and .csv; stdout lists
+    the counts."""
     prog, det, foot = _inputs(tmp_path)
     out = tmp_path / "out"
-    code, stdout, _ = cli("run", prog, "--detections", det, "--footprints", foot, "--out", out)
-    assert code == 0
+    fmts = ("--format", "parquet,geojson,csv", "--anchor", "8.68,50.11")
+    code, stdout, err = cli("run", prog, "--detections", det, "--footprints", foot, "--out", out,
+                            *fmts)  # fmt: skip
+    assert code == 0, err
     assert stdout.splitlines() == [
         "cars\tDetections\t240",
         "parked\tSequences\t1",
@@ -64,3 +67,41 @@ def test_check_reports_type_errors(cli, tmp_path: Path) -> None:  # type: ignore
         err.splitlines()[0]
         == f"error: {p}:2:12: Select expects Sequences, got Detections from 'cars'"
     )
+
+
+def test_run_writes_only_parquet_by_default(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Without --format, run writes NAME.parquet (and a Sequences' detections) and nothing else."""
+    prog, det, foot = _inputs(tmp_path)
+    out = tmp_path / "out"
+    code, _, err = cli("run", prog, "--detections", det, "--footprints", foot, "--out", out)
+    assert code == 0, err
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".skyquery-run.json", "cars.parquet", "parked.detections.parquet", "parked.parquet",
+        "raw.parquet",
+    ]  # fmt: skip
+
+
+def test_run_geojson_keeps_the_map_columns(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """GeoJSON properties are the map's columns: no detection-id lists, paths or pixel boxes."""
+    prog, det, foot = _inputs(tmp_path)
+    out = tmp_path / "out"
+    code, _, err = cli("run", prog, "--detections", det, "--footprints", foot, "--out", out,
+                       "--format", "geojson", "--anchor", "8.68,50.11")  # fmt: skip
+    assert code == 0, err
+    parked = json.loads((out / "parked.geojson").read_text())["features"][0]["properties"]
+    assert sorted(parked) == sorted(["id", "flight_id", "cls", "start_t", "end_t", "duration_s",
+                                     "length", "displacement_m"])  # fmt: skip
+    car = json.loads((out / "cars.geojson").read_text())["features"][0]["properties"]
+    assert sorted(car) == sorted(["id", "flight_id", "frame_idx", "t", "cls", "score", "model"])
+    cell = json.loads((out / "raw.geojson").read_text())["features"][0]["properties"]
+    assert sorted(cell) == ["flight_id", "i", "j", "t", "value"]
+    assert not (out / "raw.parquet").exists()
+
+
+def test_run_detections_need_footprints(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """--detections without --footprints is one error line (it used to find nothing)."""
+    prog, det, _ = _inputs(tmp_path)
+    code, _, err = cli("run", prog, "--detections", det, "--out", tmp_path / "o")
+    assert code == 2
+    assert err.startswith("error: expected --footprints FRAMES.parquet with --detections")
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "o").exists()

@@ -112,8 +112,20 @@ def test_paper_projects_share_subexpressions() -> None:
         (
             HEAD + "m = ToMatrix(car_traj, Count, 0)",
             ProgramTypeError,
-            "p.sky:3:5: ToMatrix: cell must be a finite number of metres > 0, got 0.0",
-            None,
+            "p.sky:3:31: ToMatrix expects a cell of at least 0.1 m, got 0 m",
+            "hint: cells are metres on the ground: 5 to 64 m suit cars and pedestrians",
+        ),
+        (
+            HEAD + "m = ToMatrix(car_traj, Count, 0.01)",
+            ProgramTypeError,
+            "p.sky:3:31: ToMatrix expects a cell of at least 0.1 m, got 0.01 m",
+            "hint: cells are metres on the ground: 5 to 64 m suit cars and pedestrians",
+        ),
+        (
+            HEAD + "m = Import('lanes.png', cell=0.05)",
+            ProgramTypeError,
+            "p.sky:3:30: Import expects a cell of at least 0.1 m, got 0.05 m",
+            "hint: cells are metres on the ground: 5 to 64 m suit cars and pedestrians",
         ),
         (
             HEAD + "r, c = ForecastRates(ToMatrix(car_traj, Count), Gaussian)",
@@ -170,11 +182,57 @@ def test_missing_import_file(tmp_path: Path) -> None:
     with pytest.raises(ProgramFileError) as info:
         plan_project(load_project([prog]), check_files=True)
     lines = str(info.value).split("\n")
-    assert (
-        lines[0] == f"{prog}:1:12: expected an Import file at {tmp_path / 'crosswalk.png'}, "
-        "found no such file"
+    assert lines[0] == (
+        f"{prog}:1:12: expected an Import file 'crosswalk.png' in the program's folder "
+        f"({tmp_path}), found it in none"
     )
     assert lines[-1] == "hint: did you mean 'crosswalks.png'?"
+
+
+def test_import_searches_the_layer_folders_in_order(tmp_path: Path) -> None:
+    """A relative Import resolves in the program's folder, then each search dir in order;
+    missing everywhere, the error lists every place searched."""
+    from skyquery.engine.plan import SearchDir
+
+    prog_dir, a, b = tmp_path / "prog", tmp_path / "a", tmp_path / "b"
+    for d in (prog_dir, a, b):
+        d.mkdir()
+    (b / "lanes.png").write_bytes(b"")
+    prog = prog_dir / "p.sky"
+    prog.write_text("c = Import('lanes.png')\n")
+    dirs = [SearchDir(a, "the layers of flight a"), SearchDir(b, "the layers of flight b")]
+    plan = plan_project(load_project([prog]), check_files=True, search_dirs=dirs)
+    assert plan.nodes[0].params.base_dir == str(b)
+    (a / "lanes.png").write_bytes(b"")
+    plan = plan_project(load_project([prog]), check_files=True, search_dirs=dirs)
+    assert plan.nodes[0].params.base_dir == str(a)
+    (prog_dir / "lanes.png").write_bytes(b"")
+    plan = plan_project(load_project([prog]), check_files=True, search_dirs=dirs)
+    assert plan.nodes[0].params.base_dir == str(prog_dir)
+    prog.write_text("c = Import('roads.png')\n")
+    with pytest.raises(ProgramFileError) as info:
+        plan_project(load_project([prog]), check_files=True, search_dirs=dirs)
+    assert str(info.value).split("\n")[0] == (
+        f"{prog}:1:12: expected an Import file 'roads.png' in the program's folder "
+        f"({prog_dir}), the layers of flight a, the layers of flight b, found it in none"
+    )
+
+
+def test_import_location_is_not_in_the_state_key(tmp_path: Path) -> None:
+    """The same program with its layer found in another folder keeps its node keys (state)."""
+    from skyquery.engine.plan import SearchDir
+
+    keys = []
+    for name in ("x", "y"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "lanes.png").write_bytes(b"")
+        plan = plan_project(
+            parse_project([("p.sky", "c = Import('lanes.png')\n")]),
+            search_dirs=[SearchDir(tmp_path / name, name)],
+        )
+        assert plan.nodes[0].params.base_dir == str(tmp_path / name)
+        keys.append(plan.nodes[0].key)
+    assert keys[0] == keys[1]
 
 
 def test_reassignment_uses_the_previous_definition() -> None:

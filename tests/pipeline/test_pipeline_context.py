@@ -11,6 +11,7 @@ import shapely
 
 from media_helpers import write_test_video
 from skyquery.engine.execute import STATE_PREFIX
+from skyquery.errors import StoreError
 from skyquery.flight.model import Flight, Telemetry
 from skyquery.geo.camera import Intrinsics
 from skyquery.geo.crs import Region
@@ -118,8 +119,9 @@ def test_run_store_processes_only_the_new_flight(cli, tmp_path: Path, video: Pat
     code, _, err = cli("run", prog, "--store", fresh, "--out", tmp_path / "o3")
     assert "processed 3 new flights (3 in all)" in err
     for name in ("cars", "tracks", "parked", "raw"):
-        a = (tmp_path / "o2" / f"{name}.csv").read_text()
-        assert a == (tmp_path / "o3" / f"{name}.csv").read_text(), name
+        # repr: NaN pixel boxes compare equal as text.
+        a = repr(pq.read_table(tmp_path / "o2" / f"{name}.parquet").to_pylist())
+        assert a == repr(pq.read_table(tmp_path / "o3" / f"{name}.parquet").to_pylist()), name
     code, _, err = cli("run", prog, "--store", db, "--out", tmp_path / "o4")
     assert "processed 0 new flights (3 in all)" in err
 
@@ -144,6 +146,142 @@ def test_check_store_resolves_models_and_imports(cli, tmp_path: Path, video: Pat
     imp.write_text("lanes = Import('cycling-lanes.png')\n")
     code, _, err = cli("check", imp, "--store", db)
     assert code == 2
-    assert err.splitlines()[0].startswith(f"error: {imp}:1:16: expected an Import file at ")
+    assert err.splitlines()[0] == (
+        f"error: {imp}:1:16: expected an Import file 'cycling-lanes.png' in the program's "
+        f"folder ({tmp_path}), found it in none"
+    )
     code, _, err = cli("check", imp)
     assert code == 0
+
+
+def _state(db: Path) -> dict[str, bytes]:
+    with Catalog.open(db) as cat:
+        st = StoreState(cat)
+        return {k: st.get(k) or b"" for k in st.keys()}  # noqa: SIM118
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def test_run_store_failure_leaves_state_and_outputs_alone(
+    cli, tmp_path: Path, video: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:  # type: ignore[no-untyped-def]
+    """A writer that fails mid-way leaves the store's state and --out as they were, and a
+    rerun then processes the new flight."""
+    from skyquery.engine import outputs
+
+    prog = tmp_path / "parking.sky"
+    prog.write_text(PROGRAM)
+    db = make_store(tmp_path / "a.duckdb", 1, video)
+    out = tmp_path / "out"
+    code, _, err = cli("run", prog, "--store", db, "--out", out)
+    assert code == 0, err
+    with Catalog.open(db) as cat:
+        add_flight(cat, 1, video)
+    state0, files0 = _state(db), _files(out)
+    real = outputs.write_frame
+    calls: list[str] = []
+
+    def failing(frame, name, fmt, folder, region):  # type: ignore[no-untyped-def]
+        calls.append(name)
+        if name == "parked":  # the third of four: some files are already written
+            raise OSError(28, "No space left on device")
+        real(frame, name, fmt, folder, region)
+
+    monkeypatch.setattr(outputs, "write_frame", failing)
+    code, _, err = cli("run", prog, "--store", db, "--out", out)
+    assert code == 2 and "No space left on device" in err
+    assert calls == ["cars", "tracks", "parked"]
+    assert _state(db) == state0
+    assert _files(out) == files0 and sorted(p.name for p in out.iterdir()) == sorted(
+        [".skyquery-run.json", "cars.parquet", "tracks.parquet", "tracks.detections.parquet",
+         "parked.parquet", "parked.detections.parquet", "raw.parquet"]
+    )  # fmt: skip
+    monkeypatch.setattr(outputs, "write_frame", real)
+    code, _, err = cli("run", prog, "--store", db, "--out", out)
+    assert code == 0, err
+    assert "processed 1 new flight (2 in all)" in err
+    assert [r["length"] for r in pq.read_table(out / "parked.parquet").to_pylist()] == [40]
+
+
+def test_run_store_failed_commit_restores_the_outputs(
+    cli, tmp_path: Path, video: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:  # type: ignore[no-untyped-def]
+    """When the state commit fails after the new files are in place, the old files return."""
+    prog = tmp_path / "parking.sky"
+    prog.write_text(PROGRAM)
+    db = make_store(tmp_path / "a.duckdb", 1, video)
+    out = tmp_path / "out"
+    assert cli("run", prog, "--store", db, "--out", out)[0] == 0
+    with Catalog.open(db) as cat:
+        add_flight(cat, 1, video)
+    state0, files0 = _state(db), _files(out)
+
+    def broken(self, items):  # type: ignore[no-untyped-def]
+        raise StoreError("store a.duckdb: commit failed: disk I/O error")
+
+    monkeypatch.setattr(StoreState, "put_many", broken)
+    code, _, err = cli("run", prog, "--store", db, "--out", out)
+    assert code == 2 and "commit failed" in err
+    assert _state(db) == state0 and _files(out) == files0
+
+
+def test_run_store_finds_the_flights_layers_and_maps_models(
+    cli, tmp_path: Path, video: Path
+) -> None:  # type: ignore[no-untyped-def]
+    """With --store, Import finds layers/ beside a stored flight's video, and --model serves
+    a program's model name from a stored model; check --store takes the same --model."""
+    import shutil
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "engine"))
+    from _flight_dirs import LAYERS, write_layer
+
+    own = tmp_path / "f0"
+    own.mkdir()
+    shutil.copy(video, own / "video.mp4")
+    for name, mask in LAYERS.items():
+        write_layer(own / "layers", name, mask)
+    with Catalog.open(tmp_path / "p.duckdb") as cat:
+        add_flight(cat, 0, own / "video.mp4")
+    prog = tmp_path / "lanes.sky"
+    prog.write_text("lanes = Import('cycling-lanes.png', cell=10)\n"
+                    "cars = ObjectDetection(Video, 'my_cars')\n")  # fmt: skip
+    code, _, err = cli("check", prog, "--store", tmp_path / "p.duckdb")
+    assert code == 2 and "hint: use --model my_cars=groundtruth" in err
+    code, out, err = cli("check", prog, "--store", tmp_path / "p.duckdb", "--model",
+                         "my_cars=car_model")  # fmt: skip
+    assert code == 0, err
+    code, out, err = cli("run", prog, "--store", tmp_path / "p.duckdb", "--out", tmp_path / "o",
+                         "--model", "my_cars=car_model")  # fmt: skip
+    assert code == 0, err
+    assert out.splitlines() == ["lanes\tMatrix\t16", "cars\tDetections\t40"]
+    lanes = pq.read_table(tmp_path / "o" / "lanes.parquet").to_pylist()
+    assert sorted((r["i"], r["j"]) for r in lanes if r["value"] == 1.0) == [
+        (i, 3) for i in range(4)
+    ]
+
+
+def test_run_store_falls_back_to_the_regions_stored_layers(
+    cli, tmp_path: Path, video: Path
+) -> None:  # type: ignore[no-untyped-def]
+    """An Import in neither the program's folder nor a flight's layers/ comes from the
+    store's layers of the region."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "engine"))
+    from _flight_dirs import LAYERS, write_layer
+
+    layers = pytest.importorskip("skyquery.store.layers")
+    src = tmp_path / "drawn"
+    write_layer(src, "crosswalks", LAYERS["crosswalks"])
+    db = make_store(tmp_path / "p.duckdb", 1, video)
+    with Catalog.open(db) as cat:
+        layers.store_flight_layers(cat, "lot", src)
+    prog = tmp_path / "cw.sky"
+    prog.write_text("cw = Import('crosswalks.png', cell=10)\n")
+    code, _, err = cli("run", prog, "--store", db, "--out", tmp_path / "o")
+    assert code == 0, err
+    cw = pq.read_table(tmp_path / "o" / "cw.parquet").to_pylist()
+    assert sorted((r["i"], r["j"]) for r in cw if r["value"] == 1.0) == [(1, 0), (1, 1)]

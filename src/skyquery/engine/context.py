@@ -275,6 +275,97 @@ class MemoryState:
 
 
 @dataclass
+class StagedState:
+    """A :class:`StateStore` that keeps every ``put`` aside until :meth:`commit`.
+
+    ``skyquery run --store`` writes its outputs before the state moves on: the executor
+    saves into this, the outputs are written, and only then does :meth:`commit` hand the
+    new values to the underlying store, in one transaction when the store has
+    ``put_many`` (:class:`skyquery.store.state.StoreState` does). Until then ``get`` sees
+    the staged values first, so the run itself reads what it wrote.
+
+    Examples
+    --------
+    >>> base = MemoryState()
+    >>> st = StagedState(base)
+    >>> st.put("k", b"1")
+    >>> st.get("k"), base.get("k")
+    (b'1', None)
+    >>> st.commit(); base.get("k")
+    b'1'
+    """
+
+    inner: StateStore
+    pending: dict[str, bytes] = field(default_factory=dict)
+
+    def get(self, key: str) -> bytes | None:
+        """The staged value at ``key``, else the underlying store's."""
+        return self.pending[key] if key in self.pending else self.inner.get(key)
+
+    def put(self, key: str, value: bytes) -> None:
+        """Stage ``value`` at ``key``."""
+        if not isinstance(value, bytes):
+            raise ParamError(f"state values must be bytes, got {type(value).__name__}")
+        self.pending[key] = value
+
+    def commit(self) -> None:
+        """Write every staged value to the underlying store (all at once when it can)."""
+        put_many = getattr(self.inner, "put_many", None)
+        if put_many is not None:
+            put_many(dict(self.pending))
+        else:
+            for k, v in self.pending.items():
+                self.inner.put(k, v)
+        self.pending.clear()
+
+
+@dataclass
+class AliasedDetections:
+    """A :class:`DetectionSource` that also serves ``aliases`` (program name -> model).
+
+    ``skyquery run --model car_model=groundtruth`` runs a program that names
+    ``'car_model'`` on the ground truth until that model is registered.
+
+    Examples
+    --------
+    >>> src = AliasedDetections(MemoryDetections(Detections.empty()), {"car_model": "m"})
+    >>> sorted(src.models())
+    []
+    """
+
+    source: DetectionSource
+    aliases: Mapping[str, str]
+
+    def models(self) -> Collection[str]:
+        """The source's models and each alias whose model the source has."""
+        have = list(self.source.models())
+        return [*have, *(a for a, m in self.aliases.items() if m in have and a not in have)]
+
+    def detections(self, model: str, flight_ids: Sequence[str]) -> Detections:
+        """The detections of ``model`` (or of the model it is an alias of)."""
+        return self.source.detections(self.aliases.get(model, model), flight_ids)
+
+
+def parse_model_aliases(items: Sequence[str]) -> dict[str, str]:
+    """``["car_model=groundtruth"]`` as ``{"car_model": "groundtruth"}``.
+
+    Examples
+    --------
+    >>> parse_model_aliases(["car_model=groundtruth", "ped_model = groundtruth"])
+    {'car_model': 'groundtruth', 'ped_model': 'groundtruth'}
+    """
+    out: dict[str, str] = {}
+    for item in items:
+        name, eq, model = item.partition("=")
+        if not eq or not name.strip() or not model.strip():
+            raise ParamError(
+                f"expected --model NAME=MODEL (e.g. car_model=groundtruth), got {item!r}"
+            )
+        out[name.strip()] = model.strip()
+    return out
+
+
+@dataclass
 class MemoryCrops:
     """A :class:`CropProvider` from ready crops keyed by ``(flight_id, frame_idx, box_px)``.
 

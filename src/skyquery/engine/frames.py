@@ -356,11 +356,11 @@ class Detections(_Columns):
         )
 
     def to_geojson(self, region: Region) -> dict[str, Any]:
-        """A GeoJSON FeatureCollection (WGS84) of the boxes, columns as properties."""
-        props = self.to_arrow().drop_columns(
-            [c for c in self.to_arrow().column_names if c.endswith("_m")]
+        """A GeoJSON FeatureCollection (WGS84) of the boxes with the columns a map shows
+        (:data:`GEOJSON_COLUMNS` and the one-value ``extra`` columns)."""
+        return _feature_collection(
+            self.boxes_m(), _map_columns(self.to_arrow(), "detections"), region
         )
-        return _feature_collection(self.boxes_m(), props, region)
 
     def to_csv(self, path: str | Path) -> None:
         """Write the columns as CSV."""
@@ -563,7 +563,10 @@ class Sequences:
         return np.repeat(np.arange(len(self), dtype=np.int64), self.length)
 
     def path(self) -> list[FloatArray]:
-        """Per sequence, the ``(n, 2)`` box centres in time order."""
+        """Per sequence, the ``(n, 2)`` box centres in time order (``[]`` with no sequences)."""
+        if len(self) == 0:
+            # np.split of no rows would give one empty piece: a path with no points.
+            return []
         d = self.detections
         xy = np.column_stack([d.x_m[self.members], d.y_m[self.members]])
         return np.split(xy, self.offsets[1:-1])
@@ -624,13 +627,16 @@ class Sequences:
         return out
 
     def to_geojson(self, region: Region) -> dict[str, Any]:
-        """A FeatureCollection of the paths (LineString; Point for one detection)."""
+        """A FeatureCollection of the paths (LineString; Point for one detection).
+
+        The properties are the columns a map shows (:data:`GEOJSON_COLUMNS`), not the
+        detection-id lists: those stay in the Parquet output.
+        """
         geoms = np.asarray(
             [shapely.LineString(p) if len(p) > 1 else shapely.Point(p[0]) for p in self.path()],
             dtype=object,
         )
-        props = self.to_arrow().drop_columns(["path_m"])
-        return _feature_collection(geoms, props, region)
+        return _feature_collection(geoms, _map_columns(self.to_arrow(), "sequences"), region)
 
     def to_csv(self, path: str | Path) -> None:
         """Write one row per sequence as CSV."""
@@ -768,9 +774,10 @@ class Matrix(_Columns):
         )
 
     def to_geojson(self, region: Region) -> dict[str, Any]:
-        """A FeatureCollection of cell squares (WGS84) with ``i, j, t, value``."""
+        """A FeatureCollection of cell squares (WGS84) with ``i, j, t, value`` (and the
+        one-value ``extra`` columns)."""
         geoms = self.grid.cell_polygons(self.cell_id) if len(self) else np.zeros(0, object)
-        return _feature_collection(geoms, self.to_arrow(), region)
+        return _feature_collection(geoms, _map_columns(self.to_arrow(), "matrix"), region)
 
     def to_csv(self, path: str | Path) -> None:
         """Write the rows as CSV."""
@@ -869,6 +876,42 @@ class Footprints(_Columns):
 
 #: Any dataframe an operator produces.
 Frame = Detections | Sequences | Matrix
+
+
+#: The fixed columns each frame type's GeoJSON keeps as properties: what a map shows. The
+#: ``extra`` columns of one value per row are kept too; lists (detection ids, paths, pixel
+#: boxes) are left to the Parquet output, where they cost a tenth as much.
+GEOJSON_COLUMNS: Mapping[str, tuple[str, ...]] = {
+    "detections": ("id", "flight_id", "frame_idx", "t", "cls", "score", "model"),
+    "sequences": ("id", "flight_id", "cls", "start_t", "end_t", "duration_s", "length",
+                  "displacement_m"),
+    "matrix": ("i", "j", "t", "value"),
+}  # fmt: skip
+
+#: Fixed columns of each type's Arrow table that GeoJSON leaves out.
+_NOT_ON_MAP: Mapping[str, frozenset[str]] = {
+    "detections": frozenset(
+        ["xmin_m", "ymin_m", "xmax_m", "ymax_m", "xmin_px", "ymin_px", "xmax_px", "ymax_px"]
+    ),
+    "sequences": frozenset(["detection_ids", "path_m"]),
+    "matrix": frozenset(["cell_id"]),
+}
+
+
+def _map_columns(table: pa.Table, kind: str) -> pa.Table:
+    """The columns of ``table`` that a GeoJSON map keeps: the fixed ones of ``kind`` and
+    every other column of one scalar value per row."""
+    keep = [
+        c
+        for c in table.column_names
+        if c in GEOJSON_COLUMNS[kind]
+        or (
+            c not in _NOT_ON_MAP[kind]
+            and not pa.types.is_nested(table.schema.field(c).type)
+            and not pa.types.is_binary(table.schema.field(c).type)
+        )
+    ]
+    return table.select(keep)
 
 
 def _feature_collection(

@@ -17,6 +17,10 @@ caret and, for near-miss names, a suggestion:
   or targets, a bad parameter value, matrices on different grids;
 * :class:`~skyquery.errors.ProgramFileError`: an ``Import`` file that does not exist (only
   when ``check_files`` is on).
+
+An ``Import`` path that is not absolute is looked up in the program's folder, then in each
+of the ``search_dirs`` given to :func:`plan_project` (the flights' ``layers/`` folders, the
+store's layers of the region), the first folder that has it winning.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-from collections.abc import Collection, Mapping
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -61,10 +65,24 @@ class PlanParams:
     default_cell_m: float = 5.0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.default_cell_m) and self.default_cell_m > 0):
+        if not (math.isfinite(self.default_cell_m) and self.default_cell_m >= MIN_CELL_M):
             raise ParamError(
-                f"default_cell_m must be a finite number > 0, got {self.default_cell_m!r}"
+                f"expected a default cell of at least {MIN_CELL_M} m (a finite number), "
+                f"got {self.default_cell_m!r}"
             )
+
+
+#: The smallest grid cell a program may ask for, in metres: below a decimetre no detector
+#: resolves anything, and a city-sized grid of such cells does not fit in memory.
+MIN_CELL_M = 0.1
+
+
+@dataclass(frozen=True)
+class SearchDir:
+    """A folder where relative ``Import`` paths are looked up, and how to name it to a user."""
+
+    path: Path
+    what: str
 
 
 @dataclass(frozen=True)
@@ -173,6 +191,8 @@ def plan_project(
     *,
     models: Collection[str] | None = None,
     check_files: bool = False,
+    search_dirs: Sequence[SearchDir] = (),
+    model_hint: str | None = None,
 ) -> Plan:
     """Type-check ``project`` and build its DAG.
 
@@ -187,7 +207,12 @@ def plan_project(
         the model check (no store to ask).
     check_files
         Check that every ``Import`` file exists (relative paths are relative to the
-        program's folder).
+        program's folder, then to each of ``search_dirs``).
+    search_dirs
+        More folders for relative ``Import`` paths, in order, after the program's folder.
+    model_hint
+        The hint of an unregistered-model error, with ``{model}`` for the model's name
+        (``skyquery run`` names its ``--model`` option); default: the nearest names.
 
     Returns
     -------
@@ -205,7 +230,10 @@ def plan_project(
     >>> [n.op for n in plan_project(p).nodes]
     ['ObjectDetection', 'ObjectTracking']
     """
-    return _Planner(project, params or PlanParams(), models, check_files).run()
+    planner = _Planner(project, params or PlanParams(), models, check_files)
+    planner.search_dirs = tuple(search_dirs)
+    planner.model_hint = model_hint
+    return planner.run()
 
 
 @dataclass
@@ -233,6 +261,8 @@ class _Planner:
         self.by_key: dict[tuple[Any, ...], int] = {}
         self.env: dict[str, Ref] = {}
         self.pi = 0
+        self.search_dirs: tuple[SearchDir, ...] = ()
+        self.model_hint: str | None = None
 
     # ---------------------------------------------------------------- errors
 
@@ -453,6 +483,14 @@ class _Planner:
                 )
         if "cell" in names and values.get("cell") is None:
             values["cell"] = float(self.params.default_cell_m)
+        elif "cell" in names and values["cell"] < MIN_CELL_M:
+            self.fail(
+                ProgramTypeError,
+                f"{c.func} expects a cell of at least {MIN_CELL_M} m, "
+                f"got {_show(values['cell'])} m",
+                given["cell"][0].span,
+                "cells are metres on the ground: 5 to 64 m suit cars and pedestrians",
+            )
         if c.func == "Import":
             values["base_dir"] = self.import_dir(values["path"], given["path"][1])
         try:
@@ -480,18 +518,32 @@ class _Planner:
         return tuple(out)
 
     def import_dir(self, path: str, span: ast.Span) -> str:
+        """The folder an Import path resolves against: the program's, else a search dir."""
         src = Path(self.project.programs[self.pi].source_name)
         base = str(src.parent) if src.parent != Path() or src.exists() else ""
         p = Path(path)
         full = p if p.is_absolute() else (Path(base) / p if base else p)
-        if self.check_files and not full.is_file():
+        if full.is_file() or p.is_absolute():
+            found = full.is_file()
+        else:
+            for d in self.search_dirs:
+                if (d.path / p).is_file():
+                    return str(d.path)
+            found = False
+        if self.check_files and not found:
+            places = [f"the program's folder ({full.parent})"] if not p.is_absolute() else []
+            places += [d.what for d in self.search_dirs] if not p.is_absolute() else []
+            where = f"in {', '.join(places)}" if places else f"at {full}"
+            names = [q.name for q in full.parent.glob("*")] if full.parent.is_dir() else []
+            for d in self.search_dirs:
+                names += [q.name for q in d.path.glob("*")] if d.path.is_dir() else []
             self.fail(
                 ProgramFileError,
-                f"expected an Import file at {full}, found no such file",
+                f"expected an Import file {path!r} {where}, found it in none"
+                if places
+                else f"expected an Import file {where}, found no such file",
                 span,
-                did_you_mean(p.name, [q.name for q in full.parent.glob("*")])
-                if full.parent.is_dir()
-                else None,
+                did_you_mean(p.name, names),
             )
         return base
 
@@ -524,11 +576,15 @@ class _Planner:
                     f"quote it: '{format_expr(e)}'" if isinstance(e, ast.Name) else None,
                 )
             if kind == "model" and self.models is not None and e.value not in self.models:
+                hint = did_you_mean(e.value, self.models)
+                if self.model_hint is not None:
+                    fix = self.model_hint.format(model=e.value)
+                    hint = fix if hint is None else f"{hint} or {fix}"
                 self.fail(
                     ProgramNameError,
                     f"expected a registered detection model, got unregistered model {e.value!r}",
                     e.span,
-                    did_you_mean(e.value, self.models),
+                    hint,
                 )
             return e.value
         if kind == "symbol":
@@ -620,7 +676,12 @@ class _Planner:
             in_keys = ",".join(
                 "video" if r.node < 0 else f"{self.nodes[r.node].key}.{r.port}" for r in inputs
             )
-            digest = hashlib.sha1(f"{op}|{params!r}|{in_keys}".encode()).hexdigest()[:16]
+            # Where an Import file was found is not part of the key: the state of a project
+            # must be found again when its layers are exported to a new folder next run.
+            keyed = (
+                dataclasses.replace(params, base_dir="") if hasattr(params, "base_dir") else params
+            )
+            digest = hashlib.sha1(f"{op}|{keyed!r}|{in_keys}".encode()).hexdigest()[:16]
             nid = len(self.nodes)
             self.nodes.append(Node(nid, op, params, inputs, types, f"{op}-{digest}", label))
             self.by_key[k] = nid

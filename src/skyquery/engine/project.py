@@ -97,6 +97,35 @@ class Project:
         return out
 
 
+def redefinitions(project: Project) -> list[str]:
+    """One ``file:line:col: ...`` line per name that a statement defines again.
+
+    Re-binding is allowed (``stopped = Select(stopped, ...)``), but it is easy to do by
+    mistake, so ``skyquery check`` and ``run`` print these as warnings.
+
+    Examples
+    --------
+    >>> p = parse_project([("a.sky", "x = F(Video)\nx = G(x)\n")])
+    >>> redefinitions(p)
+    ["a.sky:2:1: 'x' is defined again (first at a.sky:1:1); later uses see this one"]
+    """
+    first: dict[str, str] = {}
+    out: list[str] = []
+    for prog in project.programs:
+        for stmt in prog.statements:
+            spans = stmt.target_spans or tuple(stmt.span for _ in stmt.targets)
+            for target, span in zip(stmt.targets, spans, strict=True):
+                here = f"{prog.source_name}:{span.line}:{span.col}"
+                if target in first:
+                    out.append(
+                        f"{here}: '{target}' is defined again (first at {first[target]}); "
+                        "later uses see this one"
+                    )
+                else:
+                    first[target] = here
+    return out
+
+
 def parse_project(sources: Iterable[tuple[str, str]]) -> Project:
     """Parse ``(source_name, text)`` pairs in order and resolve names across them.
 
@@ -136,6 +165,12 @@ def load_project(paths: Iterable[str | Path]) -> Project:
     """
     pairs: list[tuple[str, str]] = []
     for path in map(Path, paths):
+        if path.is_dir():
+            raise NotFoundError(f"expected a program file (.sky), got the folder {path}")
+        if not path.exists():
+            raise NotFoundError(
+                f"expected a program file (.sky), got {path} (missing: no such file)"
+            )
         try:
             data = path.read_bytes()
         except OSError as e:

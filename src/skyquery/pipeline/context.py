@@ -8,15 +8,20 @@ engine's protocols (:mod:`skyquery.engine.context`) over a :class:`~skyquery.sto
   folder (beside the ingested video), with the configured noise;
 * :class:`StoreFootprints` serves the footprints of the ``frames`` table, or, for a flight
   without aligned frames, the simulator's ``groundtruth/footprints.csv``;
-* :class:`skyquery.store.state.StoreState` keeps the operator state in ``engine_state``.
+* :class:`skyquery.store.state.StoreState` keeps the operator state in ``engine_state``,
+  behind a :class:`~skyquery.engine.context.StagedState`: nothing reaches the store until
+  the run's outputs are written and ``ctx.state.commit()`` is called.
 
 :func:`store_context` puts them together. The grid extent is fixed the first time a
 project runs (saved in the state) so that matrices of later runs are on the same grid.
+:func:`run_store` is ``skyquery run --store``: every stored flight not processed before is
+one batch; the outputs and the new state are written together or not at all.
 """
 
 from __future__ import annotations
 
 import json
+import tempfile
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,13 +32,25 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import shapely
 
-from skyquery.engine.context import MemoryContext
-from skyquery.engine.frames import Detections, Footprints
+from skyquery.engine.context import AliasedDetections, DetectionSource, MemoryContext, StagedState
+from skyquery.engine.execute import Executor
+from skyquery.engine.frames import Detections, Footprints, Frame
 from skyquery.engine.ops.detection import (
     GROUNDTRUTH,
     GroundTruthParams,
     GroundTruthSource,
     read_groundtruth,
+)
+from skyquery.engine.outputs import check_out_dir, output_files, write_outputs
+from skyquery.engine.plan import PlanParams, SearchDir, plan_project
+from skyquery.engine.project import Project
+from skyquery.engine.runner import (
+    MODEL_HINT,
+    Progress,
+    RunParams,
+    check_grid_sizes,
+    kinds,
+    run_batches,
 )
 from skyquery.errors import NotFoundError, ParamError
 from skyquery.geo.crs import Region
@@ -180,7 +197,7 @@ def store_context(
     base_dir
         Where relative Import paths are looked up when the program gives no folder.
     """
-    state = StoreState(catalog)
+    state = StagedState(StoreState(catalog))
     foot = StoreFootprints(catalog)
     flights = [r.id for r in catalog.list_flights()]
     saved = state.get(BOUNDS_KEY)
@@ -212,3 +229,88 @@ def store_context(
     )
     ctx.footprints = foot
     return ctx
+
+
+def layer_dirs(catalog: Catalog, flight_ids: Sequence[str]) -> list[SearchDir]:
+    """The ``layers/`` folder of each flight's directory that has one, in flight order."""
+    out = []
+    for f in flight_ids:
+        d = flight_dir(catalog, f)
+        if d is not None and (d / "layers").is_dir():
+            out.append(SearchDir(d / "layers", f"the layers of flight {f} ({d / 'layers'})"))
+    return out
+
+
+def store_search_dirs(catalog: Catalog, region: Region, dest: Path) -> list[SearchDir]:
+    """Where a stored project's Import files are looked up after the program's folder:
+    each flight's ``layers/``, then the store's layers of ``region`` (exported to ``dest``)."""
+    flights = [r.id for r in catalog.list_flights()]
+    return [*layer_dirs(catalog, flights), *_region_layers(catalog, region, dest)]
+
+
+def _region_layers(catalog: Catalog, region: Region, dest: Path) -> list[SearchDir]:
+    """The store's layers of ``region`` exported into ``dest`` (none when the store has no
+    layer support)."""
+    try:
+        from skyquery.store.layers import export_region_layers  # type: ignore[import-not-found,unused-ignore]
+    except ImportError:  # pragma: no cover - the store's layers module is optional
+        return []
+    if not export_region_layers(catalog, region.name, dest):
+        return []
+    return [SearchDir(dest, f"the store's layers of region {region.name!r}")]
+
+
+def run_store(
+    project: Project,
+    store: Path,
+    out: Path,
+    params: RunParams,
+    groundtruth: GroundTruthParams,
+    progress: Progress | None = None,
+) -> tuple[dict[str, Frame], int, int]:
+    """``skyquery run --store``: the stored flights not processed before, one batch each.
+
+    The outputs go to ``out`` and the operator state to the store together: a failure
+    at any point leaves both as they were, so a rerun processes the same flights.
+
+    Returns
+    -------
+    (frames, new, total)
+        Every named dataframe, the flights processed now, and all processed so far.
+    """
+    if store.is_dir():
+        raise ParamError(f"expected --store to name a store file, got the folder {store}")
+    if not store.is_file():
+        raise ParamError(f"expected a store at {store}, found no such file")
+    with Catalog.open(store) as cat, tempfile.TemporaryDirectory(prefix="skyquery-layers-") as tmp:
+        ctx = store_context(cat, bounds_m=params.bounds_m, groundtruth=groundtruth)
+        source: DetectionSource = ctx.detections
+        if params.models:
+            source = AliasedDetections(source, params.models)
+            ctx.detections = source
+        flights = [r.id for r in cat.list_flights()]
+        regions = {f: cat.get_flight_record(f).region for f in flights}
+        if len(set(regions.values())) > 1:
+            a, b = list(dict.fromkeys(regions.values()))[:2]
+            raise ParamError(
+                f"expected the flights of store {store} to be of one region, got {a!r} and "
+                f"{b!r}; run each region on its own (--bounds and state are per region)"
+            )
+        dirs = store_search_dirs(cat, ctx.region, Path(tmp))
+        plan = plan_project(
+            project,
+            PlanParams(default_cell_m=params.cell_m),
+            models=source.models(),
+            check_files=True,
+            search_dirs=dirs,
+            model_hint=MODEL_HINT,
+        )
+        check_out_dir(out, output_files(kinds(plan), params.formats))
+        check_grid_sizes(plan, ctx.bounds_m, params.max_cells)
+        ex = Executor(plan, ctx, persist=True)
+        todo = [f for f in flights if f not in ex.flights]
+        frames = run_batches(ex, todo, progress)
+        staged = ctx.state
+        commit = staged.commit if isinstance(staged, StagedState) else None
+        write_outputs(frames, out, ctx.region, params.formats, commit=commit)
+        return frames, len(todo), len(ex.flights)

@@ -62,6 +62,16 @@ class StoreState:
                 "INSERT OR REPLACE INTO engine_state VALUES (?, ?, ?)", [key, value, now_t()]
             )
 
+    def put_many(self, items: dict[str, bytes]) -> None:
+        """Store every ``key: value`` of ``items`` in one transaction: all or none."""
+        bad = [k for k, v in items.items() if not isinstance(v, bytes)]
+        if bad:
+            raise ParamError(f"state values must be bytes, got another type at {bad[0]!r}")
+        t = now_t()
+        with self.catalog.transaction() as cur:
+            for key, value in items.items():
+                cur.execute("INSERT OR REPLACE INTO engine_state VALUES (?, ?, ?)", [key, value, t])
+
     def keys(self) -> list[str]:
         """Every stored key, sorted."""
         rows = self.catalog.query("SELECT key FROM engine_state ORDER BY key")

@@ -25,6 +25,7 @@ from skyquery.engine.context import VideoBatch
 from skyquery.engine.frames import Detections, Footprints
 from skyquery.engine.registry import Operator, Video, operator, param
 from skyquery.errors import FlightFormatError, NotFoundError, ParamError
+from skyquery.geo.crs import Region
 
 #: The name of the built-in ground-truth detection source.
 GROUNDTRUTH = "groundtruth"
@@ -109,6 +110,8 @@ class GroundTruthParams:
         fp = self.false_positives_per_frame
         if not (math.isfinite(fp) and fp >= 0):
             raise ParamError(f"false_positives_per_frame must be finite and >= 0, got {fp!r}")
+        if not (isinstance(self.seed, int) and 0 <= self.seed < 2**63):
+            raise ParamError(f"expected a seed in [0, 2**63), got {self.seed!r}")
 
 
 @dataclass
@@ -122,11 +125,14 @@ class GroundTruthSource:
     footprints : Footprints
         Frames of the same flights (false positives are placed in them).
     params : GroundTruthParams
+    regions : dict
+        The region of each flight (from its flight.json), by flight id.
     """
 
     truth: Detections
     footprints: Footprints = field(default_factory=Footprints.empty)
     params: GroundTruthParams = field(default_factory=GroundTruthParams)
+    regions: dict[str, Region] = field(default_factory=dict)
 
     def models(self) -> Collection[str]:
         """Only ``'groundtruth'``."""
@@ -182,14 +188,37 @@ class GroundTruthSource:
         cls, dirs: Sequence[str | Path], params: GroundTruthParams | None = None
     ) -> GroundTruthSource:
         """Read ``groundtruth/`` of simulated flight directories."""
-        truths, foots = [], []
+        truths, foots, regions = [], [], {}
         for d in map(Path, dirs):
             truth, foot = read_groundtruth(d)
             truths.append(truth)
             foots.append(foot)
+            region = flight_region(d)
+            if region is not None and len(foot):
+                regions[str(foot.flight_id[0])] = region
         return cls(
-            Detections.concat(truths), Footprints.concat(foots), params or GroundTruthParams()
+            Detections.concat(truths),
+            Footprints.concat(foots),
+            params or GroundTruthParams(),
+            regions,
         )
+
+
+def flight_region(flight_dir: str | Path) -> Region | None:
+    """The region of a flight directory's ``flight.json`` (None when it names none)."""
+    p = Path(flight_dir) / "flight.json"
+    try:
+        d = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:
+        raise FlightFormatError(f"expected a readable JSON flight.json at {p}, got: {e}") from None
+    if not isinstance(d, dict) or "region" not in d:
+        return None
+    try:
+        return Region.from_dict(d["region"])
+    except (AttributeError, KeyError, TypeError, ValueError) as e:
+        raise FlightFormatError(
+            f"expected a region with name, lon and lat in {p}, got {d['region']!r} ({e})"
+        ) from None
 
 
 def read_groundtruth(flight_dir: str | Path) -> tuple[Detections, Footprints]:
