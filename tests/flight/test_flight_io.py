@@ -12,7 +12,7 @@ import pytest
 
 from media_helpers import write_test_video as make_video
 from skyquery.errors import FlightFormatError
-from skyquery.flight.io import read_flight_dir, write_flight_dir
+from skyquery.flight.io import is_partial, read_flight_dir, staged_dir, write_flight_dir
 from skyquery.flight.model import Flight, Telemetry
 from skyquery.geo.camera import Intrinsics
 from skyquery.geo.crs import Region
@@ -221,3 +221,55 @@ def test_write_bad_arguments(tmp_path: Path, kwargs: dict[str, object], message:
     with pytest.raises(FlightFormatError, match=message):
         write_flight_dir(tmp_path / "w", _flight(), _telemetry(), **kwargs)  # type: ignore[arg-type]
     assert not (tmp_path / "w").exists()
+
+
+def test_partial_folder_is_refused(tmp_path: Path, test_data: Path) -> None:
+    """A writer's leftover ``.NAME.partial-PID.x`` folder never reads as a flight."""
+    d = basic_dir(tmp_path, test_data)
+    partial = tmp_path / ".flight.partial-4242.ab12cd34"
+    d.rename(partial)
+    with pytest.raises(FlightFormatError, match=r"expected a complete flight directory, got .*"
+                       r"partial-4242.*interrupted writer"):  # fmt: skip
+        read_flight_dir(partial)
+
+
+def test_promised_files_must_all_be_there(tmp_path: Path, test_data: Path) -> None:
+    """A flight.json listing groundtruth/poses.csv is refused while that file is missing."""
+    d = basic_dir(tmp_path, test_data)
+    meta = json.loads((d / "flight.json").read_text())
+    meta.setdefault("extra", {})["files"] = ["video.mp4", "telemetry.csv", "groundtruth/poses.csv"]
+    (d / "flight.json").write_text(json.dumps(meta))
+    with pytest.raises(FlightFormatError, match=r"lists, got no groundtruth/poses.csv \(an incomp"):
+        read_flight_dir(d)
+    (d / "groundtruth").mkdir()
+    (d / "groundtruth/poses.csv").write_text("frame_idx\n")
+    assert read_flight_dir(d).groundtruth_dir == d / "groundtruth"
+    meta["extra"]["files"] = "video.mp4"
+    (d / "flight.json").write_text(json.dumps(meta))
+    with pytest.raises(FlightFormatError, match=r"expected extra.files to be a list"):
+        read_flight_dir(d)
+
+
+def test_staged_dir_renames_on_success_and_cleans_up_on_interrupt(tmp_path: Path) -> None:
+    """The body writes to a hidden sibling; success renames it, KeyboardInterrupt removes it."""
+    dest = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt), staged_dir(dest) as tmp:
+        assert tmp.parent == tmp_path and tmp.name.startswith(".out.partial-")
+        assert is_partial(tmp)
+        (tmp / "a.txt").write_text("half")
+        raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+    with staged_dir(dest) as tmp:
+        (tmp / "a.txt").write_text("whole")
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+    assert (dest / "a.txt").read_text() == "whole" and not is_partial(dest)
+
+
+def test_write_restates_the_promised_files(tmp_path: Path) -> None:
+    """A flight whose extra lists files is written with the list of what was really written."""
+    video = make_video(tmp_path / "src.mp4")
+    f = _flight()
+    f = Flight.from_dict({**f.to_dict(), "extra": {"files": ["video.mp4", "layers/roads.png"]}})
+    write_flight_dir(tmp_path / "w", f, _telemetry(), video_src=video)
+    fd = read_flight_dir(tmp_path / "w")
+    assert fd.flight.extra["files"] == ["telemetry.csv", "video.mp4"]

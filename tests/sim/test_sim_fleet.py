@@ -50,9 +50,11 @@ def test_fleet_writes_one_directory_per_flight_and_the_world_truth_once(
     px, py = world.pad_center_m
     route = Route(np.array([[px, py], [px + 40.0, py]]))
     res = run_fleet(world, [route], _params(), tmp_path)
-    assert [f.flight_id for f in res.flights] == ["sim-d1-s001", "sim-d2-s001", "sim-d1-s002",
-                                                  "sim-d2-s002"]  # fmt: skip
     summary = json.loads((tmp_path / "scenario.json").read_text())
+    pre = summary["id_prefix"]
+    assert [f.flight_id for f in res.flights] == [f"{pre}-d1-s001", f"{pre}-d2-s001",
+                                                  f"{pre}-d1-s002", f"{pre}-d2-s002"]  # fmt: skip
+    assert summary["simulator"] == "skyquery"
     assert [f["dir"] for f in summary["flights"]] == [f"flights/{f.flight_id}" for f in res.flights]
     assert (tmp_path / "world/parked_intervals.csv").is_file()
     for f in res.flights:
@@ -83,7 +85,8 @@ def test_random_visits_are_seeded_per_drone_and_sortie() -> None:
     [
         ({"n_drones": 0}, "n_drones must be an integer in"),
         ({"hours": 30.0}, "hours must be in"),
-        ({"id_prefix": "a/b"}, "id_prefix must be non-empty"),
+        ({"id_prefix": "a/b"}, "expected fleet id_prefix of 1-64 letters"),
+        ({"seed": -1}, "fleet seed must be an integer in"),
     ],
 )
 def test_fleet_params_reject_bad_values(kw: dict[str, object], match: str) -> None:

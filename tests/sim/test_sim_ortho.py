@@ -122,18 +122,13 @@ def aukerman(shared_data: Path) -> World:
     )
 
 
-def test_example_aukerman_world_refers_to_the_shared_file(shared_data: Path) -> None:
-    """examples/worlds/aukerman_park.json loads the shared mosaic through ../shared/data."""
-    if shared_data.resolve() != (ROOT.parent / "shared/data").resolve():
-        pytest.skip("the example's relative path assumes ../shared/data beside the project")
-    import os
-
-    cwd = os.getcwd()
-    os.chdir(ROOT)
-    try:
-        w = load_world("examples/worlds/aukerman_park.json")
-    finally:
-        os.chdir(cwd)
+def test_example_aukerman_world_refers_to_the_shared_file(
+    shared_data: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """examples/worlds/aukerman_park.json loads the real mosaic via $SKYQUERY_SHARED_DATA."""
+    monkeypatch.setenv("SKYQUERY_SHARED_DATA", str(shared_data))
+    monkeypatch.chdir(tmp_path)
+    w = load_world(ROOT / "examples/worlds/aukerman_park.json")
     assert w.ortho is not None and w.ortho.photo.rgba.shape == (810, 1053, 4)
     assert w.ortho.photo.bounds_m == pytest.approx((-236.925, -182.25, 236.925, 182.25))
 

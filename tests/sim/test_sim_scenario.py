@@ -27,6 +27,8 @@ GT_FILES = (
     "groundtruth/world/parked_intervals.csv",
     "groundtruth/world/jaywalks.csv",
     "groundtruth/world/cycle_lane_stops.csv",
+    "layers/crosswalks.png",
+    "layers/cycling-lanes.pgw",
 )
 
 

@@ -11,15 +11,26 @@ A flight directory holds::
 telemetry; it does not decode the video (:func:`skyquery.flight.video.probe_video`
 does that, at ingest). :func:`write_flight_dir` writes a directory atomically:
 everything goes to a temporary sibling folder, which is renamed into place.
+:func:`staged_dir` is that mechanism on its own, for writers that make a directory's files
+themselves (the simulator): the temporary folder is named ``.<name>.partial-<pid>...``
+beside the target, and is removed when the writer fails or is interrupted.
+
+A writer may promise files in flight.json: ``extra["files"]`` lists paths relative to the
+directory (``["video.mp4", "telemetry.csv", "groundtruth/poses.csv", ...]``). The reader
+refuses a directory that lacks any promised file, and any leftover ``.partial-`` folder, so
+that a half-written flight is never taken for a complete one.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
+import re
+import secrets
 import shutil
-import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +45,11 @@ FRAMES_DIR = "frames"
 GROUNDTRUTH_DIR = "groundtruth"
 FLIGHT_JSON = "flight.json"
 TELEMETRY_CSV = "telemetry.csv"
+#: The ``flight.json`` ``extra`` key that lists the files a complete directory holds.
+FILES_KEY = "files"
+#: Marks a folder that a writer has not finished: ``.<name>.partial-<pid>.<random>``.
+PARTIAL_TAG = ".partial-"
+_PARTIAL_RE = re.compile(r"^\..+\.partial-\d+(\..*)?$")
 
 
 @dataclass(frozen=True)
@@ -105,8 +121,9 @@ def read_flight_dir(path: str | Path, *, require_media: bool = True) -> FlightDi
     Raises
     ------
     FlightFormatError
-        The folder is missing, flight.json is missing or not a JSON object with
-        the flight fields, there is no video and no ``frames/`` (unless
+        The folder is missing or is a writer's unfinished ``.partial-`` folder, flight.json
+        is missing or not a JSON object with the flight fields, a file that flight.json's
+        ``extra["files"]`` promises is missing, there is no video and no ``frames/`` (unless
         ``require_media`` is false), or both, or
         there is no telemetry file or more than one.
     TelemetryError
@@ -119,9 +136,15 @@ def read_flight_dir(path: str | Path, *, require_media: bool = True) -> FlightDi
     ('f001', 300, 'video')
     """
     root = Path(path)
+    if is_partial(root):
+        raise FlightFormatError(
+            f"expected a complete flight directory, got {root}, which an interrupted writer "
+            "left unfinished (delete it and write the flight again)"
+        )
     if not root.is_dir():
         raise FlightFormatError(f"expected a flight directory at {root}, found none")
     flight = _read_flight_json(root / FLIGHT_JSON)
+    _check_promised_files(root, flight)
     video_path, frames_dir = _find_media(root, require_media)
     telemetry_path = _find_telemetry(root)
     telemetry = _read_telemetry(telemetry_path)
@@ -196,12 +219,7 @@ def write_flight_dir(
     if groundtruth_src is not None and not Path(groundtruth_src).is_dir():
         raise FlightFormatError(f"writing {dest}: groundtruth folder {groundtruth_src} not found")
 
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
-    try:
-        (tmp / FLIGHT_JSON).write_text(
-            json.dumps(flight.to_dict(), indent=2, sort_keys=True) + "\n", encoding="utf-8"
-        )
+    with staged_dir(dest) as tmp:
         _write_telemetry(telemetry, tmp / TELEMETRY_CSV)
         if video_src is not None:
             src = Path(video_src)
@@ -212,11 +230,53 @@ def write_flight_dir(
                 shutil.copyfile(f, tmp / FRAMES_DIR / f"{i:06d}{f.suffix.lower()}")
         if groundtruth_src is not None:
             shutil.copytree(groundtruth_src, tmp / GROUNDTRUTH_DIR)
-        _replace_dir(tmp, dest)
+        if FILES_KEY in flight.extra:
+            # A copied flight promises what this directory holds, not what its source did.
+            files = sorted(f.relative_to(tmp).as_posix() for f in tmp.rglob("*") if f.is_file())
+            flight = dataclasses.replace(flight, extra={**flight.extra, FILES_KEY: files})
+        write_flight_json(flight, tmp / FLIGHT_JSON)
+    return dest
+
+
+def write_flight_json(flight: Flight, path: str | Path) -> None:
+    """Write ``flight`` as ``flight.json`` (sorted keys, two-space indent, final newline)."""
+    Path(path).write_text(
+        json.dumps(flight.to_dict(), indent=2, sort_keys=True) + "\n", encoding="utf-8"
+    )
+
+
+def is_partial(path: str | Path) -> bool:
+    """Whether ``path`` names a writer's unfinished folder (``.<name>.partial-<pid>...``)."""
+    return bool(_PARTIAL_RE.match(Path(path).name))
+
+
+@contextmanager
+def staged_dir(dest: str | Path) -> Iterator[Path]:
+    """Build a directory under a temporary name beside ``dest``; rename it into place at the end.
+
+    Yields an empty folder ``.<dest name>.partial-<pid>.<random>`` in ``dest``'s parent
+    (created with its parents). When the ``with`` body finishes, the folder is renamed to
+    ``dest``; an existing ``dest`` is moved aside first and removed only once the new one is
+    in place, so a reader sees the old directory or the new one, never a mix. When the body
+    raises (``KeyboardInterrupt`` included), the temporary folder is removed, ``dest`` is
+    left as it was, and the exception propagates.
+
+    The caller decides whether an existing ``dest`` may be replaced, before entering.
+
+    Examples
+    --------
+    >>> with staged_dir("flights/f001") as tmp:      # doctest: +SKIP
+    ...     (tmp / "flight.json").write_text("{}")
+    """
+    target = Path(dest)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _new_sibling(target, f"{PARTIAL_TAG}{os.getpid()}")
+    try:
+        yield tmp
+        _replace_dir(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return dest
 
 
 # ----- reading ------------------------------------------------------------------------
@@ -242,6 +302,24 @@ def _read_flight_json(p: Path) -> Flight:
         raise
     except ValueError as e:  # GeoError / ParamError from the model's own checks
         raise FlightFormatError(f"{p}: {e}") from e
+
+
+def _check_promised_files(root: Path, flight: Flight) -> None:
+    promised = flight.extra.get(FILES_KEY)
+    if promised is None:
+        return
+    if not isinstance(promised, list) or not all(isinstance(f, str) for f in promised):
+        raise FlightFormatError(
+            f"{root / FLIGHT_JSON}: expected extra.{FILES_KEY} to be a list of file names, "
+            f"got {promised!r}"
+        )
+    missing = [f for f in promised if not (root / f).is_file()]
+    if missing:
+        more = f" and {len(missing) - 1} more" if len(missing) > 1 else ""
+        raise FlightFormatError(
+            f"expected the files that {root / FLIGHT_JSON} lists, got no {missing[0]}{more} "
+            "(an incomplete flight directory: write it again)"
+        )
 
 
 def _find_media(root: Path, required: bool = True) -> tuple[Path | None, Path | None]:
@@ -319,12 +397,28 @@ def _write_telemetry(tel: Telemetry, p: Path) -> None:
     write_csv(tel, p)
 
 
+def _new_sibling(dest: Path, tag: str) -> Path:
+    """Create a fresh empty folder ``.<name><tag>.<random>`` beside ``dest``.
+
+    ``os.mkdir`` rather than ``tempfile.mkdtemp``: the folder becomes the result, so it
+    takes the user's umask instead of mkdtemp's private mode 0700.
+    """
+    for _ in range(100):
+        cand = dest.parent / f".{dest.name}{tag}.{secrets.token_hex(4)}"
+        try:
+            cand.mkdir()
+        except FileExistsError:
+            continue
+        return cand
+    raise FileExistsError(f"cannot create a temporary folder beside {dest}")  # pragma: no cover
+
+
 def _replace_dir(tmp: Path, dest: Path) -> None:
     """Rename ``tmp`` to ``dest``; an existing ``dest`` is moved aside first, then removed."""
     if not dest.exists():
         os.replace(tmp, dest)
         return
-    old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".old", dir=dest.parent))
+    old = _new_sibling(dest, f".old-{os.getpid()}")
     os.replace(dest, old / dest.name)
     try:
         os.replace(tmp, dest)

@@ -9,11 +9,18 @@ and the world's ground truth is written once.
 
 Output (``out_dir``)::
 
-    scenario.json            the parameters and one entry per flight (id, drone, times, dir)
+    scenario.json            "simulator": "skyquery", the id prefix, the parameters and one
+                             entry per flight (id, drone, times, dir)
     world/                   spots.csv, lots.csv, parked_intervals.csv, jaywalks.csv,
                              cycle_lane_stops.csv, over the whole scenario window
+    world/layers/            the world's layer masks (skyquery.sim.layers), drawn once
     flights/<flight_id>/     a flight directory (see skyquery.sim.scenario), without
-                             groundtruth/world/
+                             groundtruth/world/, its layers/ hard-linked to world/layers/
+
+Flight ids are ``<prefix>-d<drone>-s<sortie>``; the prefix is derived from the inputs and
+the output folder unless given, so two fleets (or a fleet and a single flight) never share
+an id. The whole folder is built under a temporary name and renamed into place at the end:
+an error or Ctrl-C leaves nothing at ``out_dir``.
 
 Fast mode (``render=False``, the default here) is what makes hours of a fleet affordable:
 poses, footprints and per-frame objects are written, video is not.
@@ -31,10 +38,17 @@ from typing import Protocol
 import numpy as np
 
 from skyquery.errors import ParamError
+from skyquery.flight.io import staged_dir
 from skyquery.sim.agents import Agents, AgentsParams
 from skyquery.sim.drone import DroneParams, Route, Trajectory
+from skyquery.sim.ids import check_flight_id, derived_id
+from skyquery.sim.layers import LAYERS_DIR, write_layers
+from skyquery.sim.outdir import FLEET_MARK, SCENARIO_JSON, check_out_dir
 from skyquery.sim.scenario import DEFAULT_START_T, ScenarioParams, run_flight, write_world_truth
 from skyquery.sim.world import World
+
+#: A sortie with less time than this left before the window closes is not flown.
+MIN_SORTIE_S = 30.0
 
 
 class RouteSource(Protocol):
@@ -130,8 +144,9 @@ class FleetParams:
         Shared by every drone.
     agents : AgentsParams or None
         The world's agents (seeded from ``seed`` when None).
-    id_prefix : str
-        Flight ids are ``<id_prefix>-d<drone>-s<sortie>``.
+    id_prefix : str or None
+        Flight ids are ``<id_prefix>-d<drone>-s<sortie>``. None (the default) derives a
+        prefix ``sim-<hash>`` from the inputs and the output folder.
     """
 
     seed: int = 0
@@ -147,7 +162,7 @@ class FleetParams:
     crf: int = 23
     drone: DroneParams = field(default_factory=DroneParams)
     agents: AgentsParams | None = None
-    id_prefix: str = "sim"
+    id_prefix: str | None = None
 
     def __post_init__(self) -> None:
         if not (1 <= int(self.n_drones) <= 100) or int(self.n_drones) != self.n_drones:
@@ -164,11 +179,10 @@ class FleetParams:
             v = float(getattr(self, name))
             if not (math.isfinite(v) and 0.0 <= v <= 600.0):
                 raise ParamError(f"fleet {name} must be in [0, 600], got {v!r}")
-        if not self.id_prefix or any(c in self.id_prefix for c in "/\\ "):
-            raise ParamError(
-                "fleet id_prefix must be non-empty without slashes or spaces, "
-                f"got {self.id_prefix!r}"
-            )
+        if not (isinstance(self.seed, int) and 0 <= self.seed < 2**53):
+            raise ParamError(f"fleet seed must be an integer in [0, 2**53), got {self.seed!r}")
+        if self.id_prefix is not None:
+            check_flight_id(self.id_prefix, "fleet id_prefix")
 
 
 @dataclass(frozen=True)
@@ -205,7 +219,7 @@ def plan_sorties(
     for k in range(int(params.n_drones)):
         t = params.start_t + k * params.stagger_minutes * 60.0
         sortie = 0
-        while end - t >= 30.0:
+        while end - t >= MIN_SORTIE_S:
             route = routes.next_route(k, sortie, t, world.pad_center_m)
             dur = Trajectory(route, params.drone).duration_s
             dur = min(dur, params.sortie_max_minutes * 60.0, end - t)
@@ -222,6 +236,8 @@ def run_fleet(
     params: FleetParams,
     out_dir: str | Path,
     on_flight: Callable[[int, int], None] | None = None,
+    *,
+    overwrite: bool = False,
 ) -> FleetResult:
     """Fly a fleet over ``world`` and write one flight directory per sortie.
 
@@ -234,9 +250,13 @@ def run_fleet(
     params : FleetParams
         Drones, window, fast mode.
     out_dir : path
-        Created (with parents); see the module docstring for the layout.
+        Created (with parents) when complete; see the module docstring for the layout. It
+        must not exist or be empty, unless ``overwrite`` is true and it is a simulator
+        output (:func:`skyquery.sim.outdir.check_out_dir`).
     on_flight : callable, optional
         Called as ``on_flight(done, total)`` after each flight.
+    overwrite : bool
+        Replace an existing simulator output at ``out_dir``.
 
     Returns
     -------
@@ -244,7 +264,26 @@ def run_fleet(
     """
     source: RouteSource = FixedRoutes(tuple(routes)) if isinstance(routes, Sequence) else routes
     out = Path(out_dir)
-    (out / "flights").mkdir(parents=True, exist_ok=True)
+    check_out_dir(out, overwrite)
+    prefix = params.id_prefix or derived_id(
+        "sim", world.params, world.ortho is not None, source, params, out.absolute()
+    )
+    with staged_dir(out) as tmp:
+        flights = _write_fleet(world, source, params, prefix, tmp, out, on_flight)
+    return FleetResult(out, tuple(flights))
+
+
+def _write_fleet(
+    world: World,
+    source: RouteSource,
+    params: FleetParams,
+    prefix: str,
+    tmp: Path,
+    out: Path,
+    on_flight: Callable[[int, int], None] | None,
+) -> list[FleetFlight]:
+    """Write the fleet into the (empty, temporary) folder ``tmp`` that becomes ``out``."""
+    (tmp / "flights").mkdir()
     window_s = params.hours * 3600.0
     agents = Agents(
         world.plan,
@@ -252,11 +291,12 @@ def run_fleet(
         params.start_t,
         window_s + 1.0,
     )
-    write_world_truth(world, agents, out / "world")
+    write_world_truth(world, agents, tmp / "world")
+    write_layers(world, tmp / "world" / LAYERS_DIR)
     schedule = plan_sorties(world, source, params)
     flights: list[FleetFlight] = []
     for i, (k, sortie, t0, dur, route) in enumerate(schedule):
-        fid = f"{params.id_prefix}-d{k + 1}-s{sortie + 1:03d}"
+        fid = f"{prefix}-d{k + 1}-s{sortie + 1:03d}"
         sp = ScenarioParams(
             seed=params.seed * 1000 + i,
             minutes=dur / 60.0,
@@ -265,15 +305,27 @@ def run_fleet(
             render=params.render,
             camera_scale=params.camera_scale,
             flight_id=fid,
-            drone_name=f"{params.id_prefix}-drone-{k + 1}",
+            drone_name=f"{prefix}-drone-{k + 1}",
             drone=params.drone,
             crf=params.crf,
         )
-        res = run_flight(world, route, sp, out / "flights" / fid, agents=agents, world_truth=False)
-        flights.append(FleetFlight(fid, k, sortie, t0, t0 + dur, res.out_dir, res.n_frames))
+        res = run_flight(
+            world,
+            route,
+            sp,
+            tmp / "flights" / fid,
+            agents=agents,
+            world_truth=False,
+            layers_src=tmp / "world" / LAYERS_DIR,
+        )
+        flights.append(
+            FleetFlight(fid, k, sortie, t0, t0 + dur, out / "flights" / fid, res.n_frames)
+        )
         if on_flight is not None:
             on_flight(i + 1, len(schedule))
     summary = {
+        "simulator": FLEET_MARK,
+        "id_prefix": prefix,
         "params": _jsonable(asdict(params)),
         "world_seed": world.params.seed,
         "flights": [
@@ -289,10 +341,10 @@ def run_fleet(
             for f in flights
         ],
     }
-    (out / "scenario.json").write_text(
+    (tmp / SCENARIO_JSON).write_text(
         json.dumps(summary, indent=2, sort_keys=True) + "\n", encoding="utf-8"
     )
-    return FleetResult(out, tuple(flights))
+    return flights
 
 
 def _jsonable(d: object) -> object:

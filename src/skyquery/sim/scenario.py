@@ -3,7 +3,8 @@
 Output (``out_dir``)::
 
     flight.json              skyquery.flight.model.Flight.to_dict(); extra["render"] says
-                             whether video.mp4 was written, extra["simulator"] the seeds
+                             whether video.mp4 was written, extra["simulator"] the seeds,
+                             extra["files"] every other file of the directory
     video.mp4                H.264 (libx264, yuv420p); absent in fast mode
     telemetry.csv            t,lon,lat,alt_m,yaw_deg,speed_mps,battery_pct (noisy, 10 Hz),
                              written by skyquery.flight.telemetry.csv.write_csv
@@ -14,6 +15,13 @@ Output (``out_dir``)::
     groundtruth/world/       spots.csv, lots.csv, parked_intervals.csv, jaywalks.csv,
                              cycle_lane_stops.csv (the events the applications must find;
                              a fleet scenario writes these once, beside its flights)
+    layers/                  roads, crosswalks, cycling-lanes, parking-stalls: 0/255 PNG
+                             masks with .pgw world files (skyquery.sim.layers)
+
+The directory is built under a temporary name beside ``out_dir`` and renamed into place when
+complete (:func:`skyquery.flight.io.staged_dir`): an error or Ctrl-C leaves no flight
+directory and no temporary folder. ``out_dir`` must be new or empty, or, with
+``overwrite=True``, a directory the simulator wrote (:mod:`skyquery.sim.outdir`).
 
 A rendered directory reads with :func:`skyquery.flight.io.read_flight_dir` and ingests with
 :func:`skyquery.store.ingest.ingest_flight_dir`. A fast-mode directory has no video, so it
@@ -26,7 +34,6 @@ same seed gives the same bytes. The video is not compared byte for byte (x264 th
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -36,13 +43,16 @@ import numpy as np
 import numpy.typing as npt
 
 from skyquery.errors import ParamError
-from skyquery.flight.io import FLIGHT_JSON, TELEMETRY_CSV
+from skyquery.flight.io import FILES_KEY, FLIGHT_JSON, TELEMETRY_CSV, staged_dir, write_flight_json
 from skyquery.flight.model import Flight, Telemetry
 from skyquery.flight.telemetry.csv import write_csv
 from skyquery.geo.camera import Camera, Pose
 from skyquery.sim.agents import Agents, AgentsParams
 from skyquery.sim.drone import DroneParams, Route, Trajectory, simulate_telemetry
+from skyquery.sim.ids import check_flight_id, derived_id
+from skyquery.sim.layers import LAYERS_DIR, link_layers, write_layers
 from skyquery.sim.objects import CLASSES
+from skyquery.sim.outdir import check_out_dir
 from skyquery.sim.render import Renderer, RenderParams, VideoWriter, object_boxes_px, paper_camera
 from skyquery.sim.world import World
 
@@ -70,7 +80,10 @@ class ScenarioParams:
         False is the fast mode: no video, but poses, footprints and all ground truth.
     camera_scale : float
         Scales the paper's 1920 x 1080 camera (e.g. 1/6 for quick tests).
-    flight_id, drone_name : str
+    flight_id : str or None
+        Written to flight.json. None (the default) derives a unique one from the inputs
+        and the output folder (:func:`skyquery.sim.ids.derived_id`).
+    drone_name : str
         Written to flight.json.
     drone, agents, render_params : params
         The drone, its agents and its camera's sensor effects.
@@ -82,7 +95,7 @@ class ScenarioParams:
     fps: float = 30.0
     render: bool = True
     camera_scale: float = 1.0
-    flight_id: str = "sim-0001"
+    flight_id: str | None = None
     drone_name: str = "sim-drone-1"
     drone: DroneParams = field(default_factory=DroneParams)
     agents: AgentsParams | None = None
@@ -98,6 +111,10 @@ class ScenarioParams:
             raise ParamError(f"camera_scale must be in [0.05, 2], got {self.camera_scale!r}")
         if not math.isfinite(self.start_t):
             raise ParamError(f"scenario start_t must be finite, got {self.start_t!r}")
+        if not (isinstance(self.seed, int) and 0 <= self.seed < 2**63):
+            raise ParamError(f"scenario seed must be an integer in [0, 2**63), got {self.seed!r}")
+        if self.flight_id is not None:
+            check_flight_id(self.flight_id)
 
 
 @dataclass(frozen=True)
@@ -108,6 +125,7 @@ class FlightResult:
     n_frames: int
     n_object_rows: int
     telemetry: Telemetry
+    flight_id: str
 
 
 def run_flight(
@@ -119,6 +137,8 @@ def run_flight(
     *,
     agents: Agents | None = None,
     world_truth: bool = True,
+    overwrite: bool = False,
+    layers_src: Path | None = None,
 ) -> FlightResult:
     """Fly ``route`` over ``world`` and write the flight directory ``out_dir``.
 
@@ -131,7 +151,9 @@ def run_flight(
     params : ScenarioParams
         Duration, seeds, fast mode, camera.
     out_dir : path
-        Created (with parents); existing files in it are overwritten.
+        Created (with parents) when complete. It must not exist or be empty, unless
+        ``overwrite`` is true and it is a directory the simulator wrote, which is then
+        replaced whole (once the new one is complete).
     on_frame : callable, optional
         Called as ``on_frame(done, total)`` after each frame (for progress bars).
     agents : Agents, optional
@@ -139,47 +161,87 @@ def run_flight(
         flight's time window. By default the flight draws its own from ``params``.
     world_truth : bool
         Write ``groundtruth/world/`` (a fleet writes it once for all its flights instead).
+    overwrite : bool
+        Replace an existing simulator output at ``out_dir``.
+    layers_src : Path, optional
+        A folder of layer files (written by :func:`skyquery.sim.layers.write_layers`) to
+        hard-link into ``layers/`` instead of drawing them again (a fleet's sorties).
 
     Returns
     -------
     FlightResult
+
+    Raises
+    ------
+    ParamError
+        ``out_dir`` may not be written (see :func:`skyquery.sim.outdir.check_out_dir`), or
+        ``agents`` do not cover the flight; raised before anything is written.
     """
     out = Path(out_dir)
-    gt = out / "groundtruth"
-    gt.mkdir(parents=True, exist_ok=True)
+    check_out_dir(out, overwrite)
     duration_s = params.minutes * 60.0
+    flight_id = params.flight_id or derived_id(
+        "sim", world.params, world.ortho is not None, route, params, out.absolute()
+    )
     if agents is not None and not (
         agents.start_t <= params.start_t and params.start_t + duration_s <= agents.end_t
     ):
         raise ParamError(
             f"the agents cover {agents.start_t:.3f} to {agents.end_t:.3f} s, but flight "
-            f"{params.flight_id} runs {params.start_t:.3f} to {params.start_t + duration_s:.3f} s"
+            f"{flight_id} runs {params.start_t:.3f} to {params.start_t + duration_s:.3f} s"
         )
-    traj = Trajectory(route, params.drone)
-    tel, _ = simulate_telemetry(
-        traj, world.region, duration_s, params.start_t, params.seed, source=str(out)
-    )
-    intr = paper_camera(params.camera_scale)
+    with staged_dir(out) as tmp:
+        n_frames, n_rows, tel = _write_flight(
+            world, route, params, flight_id, tmp, str(out), on_frame, agents, world_truth
+        )
+        if layers_src is None:
+            write_layers(world, tmp / LAYERS_DIR)
+        else:
+            link_layers(layers_src, tmp / LAYERS_DIR, sorted(p.name for p in layers_src.iterdir()))
+        _write_flight_json(world, params, flight_id, tmp)
+    return FlightResult(out, n_frames, n_rows, tel, flight_id)
+
+
+def _write_flight_json(world: World, params: ScenarioParams, flight_id: str, d: Path) -> None:
+    """flight.json, last: it lists every other file, which the reader then requires."""
+    files = sorted(p.relative_to(d).as_posix() for p in d.rglob("*") if p.is_file())
     flight = Flight(
-        id=params.flight_id,
+        id=flight_id,
         drone=params.drone_name,
         region=world.region,
-        camera=intr,
+        camera=paper_camera(params.camera_scale),
         start_t=params.start_t,
         fps=params.fps,
         extra={
             "simulator": {"world_seed": world.params.seed, "seed": params.seed},
             "render": params.render,
+            FILES_KEY: files,
         },
     )
-    # The same serialisation as skyquery.flight.io.write_flight_dir.
-    (out / FLIGHT_JSON).write_text(
-        json.dumps(flight.to_dict(), indent=2, sort_keys=True) + "\n", encoding="utf-8"
+    write_flight_json(flight, d / FLIGHT_JSON)
+
+
+def _write_flight(
+    world: World,
+    route: Route,
+    params: ScenarioParams,
+    flight_id: str,
+    out: Path,
+    source: str,
+    on_frame: Callable[[int, int], None] | None,
+    agents: Agents | None,
+    world_truth: bool,
+) -> tuple[int, int, Telemetry]:
+    """Telemetry, ground truth and video into the (empty, temporary) folder ``out``."""
+    gt = out / "groundtruth"
+    gt.mkdir()
+    duration_s = params.minutes * 60.0
+    traj = Trajectory(route, params.drone)
+    tel, _ = simulate_telemetry(
+        traj, world.region, duration_s, params.start_t, params.seed, source=source
     )
+    intr = paper_camera(params.camera_scale)
     write_csv(tel, out / TELEMETRY_CSV)
-    if not params.render:
-        # A stale video from an earlier rendered run would contradict "render": false.
-        (out / "video.mp4").unlink(missing_ok=True)
 
     n_frames = math.floor(duration_s * params.fps + 1e-9)
     t_rel = np.arange(n_frames, dtype=np.float64) / params.fps
@@ -287,7 +349,7 @@ def run_flight(
     )
     obj = np.vstack(rows) if rows else np.zeros((0, 12))
     _write_objects(gt / "objects.csv", obj)
-    return FlightResult(out, n_frames, len(obj), tel)
+    return n_frames, len(obj), tel
 
 
 def _write_csv(path: Path, header: str, cols: list[npt.ArrayLike], fmt: list[str]) -> None:

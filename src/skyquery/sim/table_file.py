@@ -20,6 +20,10 @@ def read_table_file(path: str | Path, what: str = "world") -> dict[str, Any]:
         raw = p.read_bytes()
     except FileNotFoundError as e:
         raise ParamError(f"expected a {what} file at {p}, found none") from e
+    except IsADirectoryError as e:
+        raise ParamError(f"expected a {what} file at {p}, got a folder") from e
+    except OSError as e:
+        raise ParamError(f"expected a readable {what} file at {p}, got: {e.strerror}") from e
     if p.suffix.lower() == ".toml":
         try:
             d: Any = tomllib.loads(raw.decode("utf-8"))

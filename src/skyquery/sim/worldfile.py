@@ -13,17 +13,21 @@ photo's extent, padded to the 500 m minimum with grass), plus the keys of
 :class:`~skyquery.sim.ortho.OrthoParams` (``image``, ``image_resolution_m``, ``detail``,
 ``nodata_white``, ``layers``, ``layers_crs``, ``lot_kind``, ``pad_xy_m``)::
 
-    {"kind": "orthophoto", "image": "../shared/data/imagery/aukerman_orthomosaic.png",
+    {"kind": "orthophoto", "image": "$SKYQUERY_SHARED_DATA/imagery/aukerman_orthomosaic.png",
      "image_resolution_m": 0.45, "pad_xy_m": [-21, -29]}
 
-Relative paths in a world file are looked up beside the world file first, then in the
-current directory (so a path relative to the project root works when the command runs
-there, as the shipped examples assume).
+A path (``image`` or a ``layers`` value) that starts with ``$SKYQUERY_SHARED_DATA`` (or
+``${SKYQUERY_SHARED_DATA}``) resolves in the shared data folder: the environment variable's
+value, or ``../shared/data`` beside the project when it is unset (:func:`shared_data_dir`).
+Other relative paths are looked up beside the world file first, then in the current
+directory.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +48,39 @@ _ORTHO_WORLD_KEYS = (
     "size_m",
 )
 _MIN_SIZE_M = 500.0
+#: The environment variable that names the shared data folder.
+SHARED_DATA_ENV = "SKYQUERY_SHARED_DATA"
+_SHARED_PREFIX = re.compile(r"^\$(\{SKYQUERY_SHARED_DATA\}|SKYQUERY_SHARED_DATA)(?=[/\\]|$)")
+#: The project root of a source checkout (src/skyquery/sim/worldfile.py -> 3 levels up).
+_PROJECT_ROOT = Path(__file__).resolve().parents[3]
+
+
+def shared_data_dir() -> Path:
+    """``$SKYQUERY_SHARED_DATA``, or ``../shared/data`` beside the project when it is unset."""
+    env = os.environ.get(SHARED_DATA_ENV)
+    return Path(env) if env else _PROJECT_ROOT.parent / "shared" / "data"
+
+
+def expand_shared(path: str, source: str = "world") -> str:
+    """``path`` with a leading ``$SKYQUERY_SHARED_DATA`` replaced by :func:`shared_data_dir`.
+
+    Raises
+    ------
+    ParamError
+        The path names the shared folder but no file is there.
+    """
+    m = _SHARED_PREFIX.match(path)
+    if m is None:
+        return path
+    full = shared_data_dir() / path[m.end() :].lstrip("/\\")
+    if not full.exists():
+        how = (
+            f"${SHARED_DATA_ENV} = {os.environ[SHARED_DATA_ENV]}"
+            if os.environ.get(SHARED_DATA_ENV)
+            else f"${SHARED_DATA_ENV} is unset, so ../shared/data beside the project"
+        )
+        raise ParamError(f"{source}: expected {path} at {full} ({how}), got no such file")
+    return str(full)
 
 
 def read_world_file(path: str | Path) -> dict[str, Any]:
@@ -81,6 +118,13 @@ def world_from_dict(
             f"{source}: expected orthophoto world keys among {sorted(known - {'kind'})}, "
             f"got unknown {unknown}"
         )
+    d = dict(d)
+    if isinstance(d.get("image"), str):
+        d["image"] = expand_shared(d["image"], source)
+    if isinstance(d.get("layers"), dict):
+        d["layers"] = {
+            k: expand_shared(v, source) if isinstance(v, str) else v for k, v in d["layers"].items()
+        }
     try:
         op = OrthoParams(**{k: v for k, v in d.items() if k in ortho_keys})
     except TypeError as e:
