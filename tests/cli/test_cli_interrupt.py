@@ -44,3 +44,47 @@ def test_bare_command_prints_help_not_an_error(cli) -> None:  # type: ignore[no-
     assert code == 0
     assert out.startswith("Usage: skyquery")
     assert "simulate" in out and "error" not in err
+
+
+def test_sigint_during_simulate_leaves_no_flight_directory(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A real SIGINT mid-simulate exits 130 with one line and leaves no folder, whole or partial."""
+    import signal
+    import subprocess
+    import time
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "skyquery.cli.entry",
+            "simulate",
+            "--world",
+            str(root / "examples" / "worlds" / "city_small.json"),
+            "--route",
+            str(root / "examples" / "worlds" / "routes" / "survey_200m.json"),
+            "--minutes",
+            "5",
+            "--scale",
+            "0.1",
+            "--out",
+            str(tmp_path / "f"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    # Wait until the flight is being written (its hidden folder exists), then interrupt.
+    while not any(tmp_path.glob(".f.partial-*")) and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    assert any(tmp_path.glob(".f.partial-*")), "simulate never started writing"
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert [ln for ln in err.splitlines() if ln.strip()] == ["error: interrupted (Ctrl-C)"]
+    assert list(tmp_path.iterdir()) == []
