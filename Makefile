@@ -1,19 +1,38 @@
 # Two commands do all the set-up: `make demo` and `make test`.
-# The first use creates .venv and installs the package with its dev
-# dependencies; the stamp file makes later runs reinstall nothing.
+# The first use creates .venv and installs exactly what requirements-dev.lock
+# pins (every package, pip and the build back end included, each checked
+# against its hashes), then SkyQuery itself, editable, with nothing more; the
+# stamp file makes later runs reinstall nothing until the lock or
+# pyproject.toml changes. `make lock` upgrades the lock (see there).
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+LOCK := requirements-dev.lock
 LINT_DIRS := src tests $(wildcard bench)
 
-.PHONY: demo test lint bench format clean
+.PHONY: demo test lint bench format clean lock
 
-$(STAMP): pyproject.toml
+# --no-build-isolation: the build back end (setuptools, wheel) comes from the
+# lock too, not from a fresh download. pip check fails when pyproject.toml asks
+# for something the lock lacks: run `make lock UPGRADE=` then.
+$(STAMP): $(LOCK) pyproject.toml
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet --require-hashes -r $(LOCK)
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(BIN)/python -m pip check
 	@touch $(STAMP)
+
+# Re-resolve pyproject.toml's ranges (with the dev extra and the build
+# requirements) to the newest releases and write them, with every file's hash,
+# to the lock. `make lock UPGRADE=` only adds what a changed pyproject.toml needs
+# and keeps the other pins; `make lock UPGRADE="-P numpy"` upgrades one package.
+# The index and find-links come from pip's configuration, not from the lock.
+UPGRADE ?= --upgrade
+lock: $(STAMP)
+	$(BIN)/pip-compile --quiet $(UPGRADE) --generate-hashes --allow-unsafe \
+		--extra dev --strip-extras --all-build-deps \
+		--no-emit-index-url --no-emit-find-links --output-file $(LOCK) pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/skyquery demo
