@@ -6,20 +6,25 @@ import io
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
-from enum import StrEnum
 from pathlib import Path
 
 import typer
 
 from skyquery.errors import TelemetryWarning
+from skyquery.flight.telemetry.formats import AUTO, FORMATS, format_names, formats_in_words
 
 
-class _Format(StrEnum):
-    auto = "auto"
-    srt = "srt"
-    csv = "csv"
-    gpx = "gpx"
-    exif = "exif"
+def _format_option(value: str) -> str:
+    """``--format``'s value when it names a row of the formats table (or auto)."""
+    if value not in format_names():
+        raise typer.BadParameter(f"expected one of {', '.join(format_names())}, got {value!r}")
+    return value
+
+
+def _format_help() -> str:
+    """The help of ``--format``: auto, then one line per row of the formats table."""
+    rows = "; ".join(f"{f.name}: {f.doc.rstrip('.')}" for f in FORMATS.values())
+    return f"The input format: {AUTO} detects it; {rows}."
 
 
 @contextmanager
@@ -45,10 +50,15 @@ def register(app: typer.Typer) -> None:
     @app.command("telemetry")
     def telemetry(
         file: Path = typer.Argument(
-            ..., help="A DJI .SRT, a telemetry or DJI flight-log CSV, a .gpx, or a JPEG folder."
+            ..., help=f"The telemetry: {formats_in_words()} (a folder of them)."
         ),
-        format: _Format = typer.Option(
-            _Format.auto, "--format", "-f", help="The input format; auto detects it."
+        format: str = typer.Option(
+            AUTO,
+            "--format",
+            "-f",
+            parser=_format_option,
+            metavar=f"<{'|'.join(format_names())}>",
+            help=_format_help(),
         ),
         start: str | None = typer.Option(
             None,
@@ -82,7 +92,7 @@ def register(app: typer.Typer) -> None:
 
         start_t = None if start is None else parse_start(start)
         with telemetry_warnings():
-            tel = resolve_clock(read_telemetry(file, format=format.value), file, start_t=start_t)
+            tel = resolve_clock(read_telemetry(file, format=format), file, start_t=start_t)
             if tel.clock == "relative":
                 warnings.warn(relative_clock_message(tel), TelemetryWarning, stacklevel=1)
         buf = io.StringIO()

@@ -37,6 +37,16 @@ def read_text(path: PathLike) -> str:
     return text.replace("\r\n", "\n").replace("\r", "\n")
 
 
+def read_head(path: PathLike, size_bytes: int = 4096) -> bytes:
+    """The first ``size_bytes`` bytes of a file, for telling formats apart."""
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            return fh.read(size_bytes)
+    except OSError as e:
+        raise TelemetryError(f"{p}: expected a readable file, got {e.strerror}") from e
+
+
 def check_finite(name: str, value: float | None, *, allow_none: bool = False) -> None:
     """Raise ParamError unless ``value`` is a finite number (or None when allowed)."""
     if value is None and allow_none:

@@ -29,12 +29,14 @@ import pyarrow.csv as pacsv
 
 from skyquery.errors import TelemetryError
 from skyquery.flight.model import CORE_COLUMNS, Telemetry
-from skyquery.flight.telemetry._common import FloatArray, PathLike, read_text
+from skyquery.flight.telemetry._common import FloatArray, PathLike, read_head, read_text
 
 __all__ = [
     "DJI_LOG_COLUMNS",
+    "looks_like_csv",
     "read_csv",
     "read_dji_log_csv",
+    "read_telemetry_csv",
     "write_csv",
 ]
 
@@ -43,6 +45,33 @@ DJI_LOG_COLUMNS: tuple[str, ...] = ("Time(seconds)", "Latitude", "Longitude")
 
 _FORMATS = {"t": "%.6f", "lon": "%.8f", "lat": "%.8f"}
 _DEFAULT_FORMAT = "%.10g"
+
+
+def looks_like_csv(head: str) -> bool:
+    """True when a file's first line is the header of either CSV this module reads."""
+    names = set(_first_line_names(head))
+    return {"t", "lon", "lat"} <= names or set(DJI_LOG_COLUMNS) <= names
+
+
+def read_telemetry_csv(path: PathLike) -> Telemetry:
+    """Read either telemetry CSV, told apart by the header.
+
+    A header with ``Time(seconds),Latitude,Longitude`` and no ``t`` is the DJI
+    flight log (:func:`read_dji_log_csv`); anything else is SkyQuery's CSV
+    (:func:`read_csv`), whose errors then say what its header lacks.
+
+    Examples
+    --------
+    >>> tel = read_telemetry_csv("DJIFlightRecord_2023-05-21.csv")  # doctest: +SKIP
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise TelemetryError(f"{p}: expected a CSV file, found a folder")
+    head = read_head(p).decode("utf-8-sig", errors="replace")
+    names = set(_first_line_names(head))
+    if set(DJI_LOG_COLUMNS) <= names and "t" not in names:
+        return read_dji_log_csv(p)
+    return read_csv(p)
 
 
 def read_csv(path: PathLike) -> Telemetry:
@@ -155,6 +184,12 @@ def write_csv(telemetry: Telemetry, dest: PathLike | IO[str]) -> None:
 def _format_column(col: FloatArray, fmt: str) -> np.ndarray:
     s = np.char.mod(fmt, col)
     return np.where(np.isfinite(col), s, "")
+
+
+def _first_line_names(text: str) -> list[str]:
+    """The comma-separated names on the first non-empty line (CR and spaces stripped)."""
+    first = text.lstrip("\r\n").split("\n", 1)[0]
+    return [h.strip() for h in first.split(",")]
 
 
 def _header(source: str, text: str) -> list[str]:

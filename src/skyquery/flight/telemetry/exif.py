@@ -52,10 +52,12 @@ from skyquery.flight.telemetry._common import (
     wrap_deg,
 )
 
-__all__ = ["JPEG_SUFFIXES", "PhotoTelemetry", "read_exif", "read_photos"]
+__all__ = ["JPEG_MAGIC", "JPEG_SUFFIXES", "PhotoTelemetry", "read_exif", "read_photos"]
 
 #: File name endings (lower case) read as photos.
 JPEG_SUFFIXES: tuple[str, ...] = (".jpg", ".jpeg")
+#: The first bytes of every JPEG (SOI and the first marker's 0xFF).
+JPEG_MAGIC = b"\xff\xd8\xff"
 
 _NAN = float("nan")
 

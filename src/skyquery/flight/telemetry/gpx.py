@@ -35,9 +35,14 @@ from skyquery.flight.telemetry._common import (
     wrap_deg,
 )
 
-__all__ = ["read_gpx"]
+__all__ = ["looks_like_gpx", "read_gpx"]
 
 _NAN = float("nan")
+
+
+def looks_like_gpx(head: str) -> bool:
+    """True when a file's first characters are GPX: ``<gpx`` in its first 1000."""
+    return "<gpx" in head[:1000]
 
 
 def read_gpx(path: PathLike, *, ground_alt_m: float | None = None) -> Telemetry:

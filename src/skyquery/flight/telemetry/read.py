@@ -1,13 +1,15 @@
 """One entry point for every telemetry format, with auto-detection.
 
-``format="auto"`` decides from the path and, where the name does not settle
-it, from the first bytes of the file:
+The formats, and how each is recognised, are the rows of
+:data:`skyquery.flight.telemetry.formats.FORMATS`. ``format="auto"`` decides
+from the path and, where the name does not settle it, from the first bytes of
+the file; with today's rows:
 
 - a folder, ``.jpg``/``.jpeg``, or JPEG magic bytes: photo EXIF (:mod:`.exif`);
 - ``.srt``, or a subtitle cue (``-->``) or a DJI date-time block: DJI SRT;
 - ``.gpx``, or ``<gpx`` in the head: GPX;
-- ``.csv``/``.txt`` or a comma header: SkyQuery's CSV when the header has
-  ``t,lon,lat``, the DJI flight-log CSV when it has ``Time(seconds)``.
+- a comma header: SkyQuery's CSV when the header has ``t,lon,lat``, the DJI
+  flight-log CSV when it has ``Time(seconds)``.
 
 Anything else raises :class:`~skyquery.errors.TelemetryError` naming the
 path and what was found there: the first characters of a text file, or, for
@@ -17,33 +19,17 @@ to convert it to) -- never the raw bytes.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
-from typing import Literal
 
 from skyquery.errors import ParamError, TelemetryError
 from skyquery.flight.model import Telemetry
-from skyquery.flight.telemetry._common import PathLike
-from skyquery.flight.telemetry.csv import DJI_LOG_COLUMNS, read_csv, read_dji_log_csv
-from skyquery.flight.telemetry.exif import JPEG_SUFFIXES, read_exif
-from skyquery.flight.telemetry.gpx import read_gpx
-from skyquery.flight.telemetry.srt import read_srt
+from skyquery.flight.telemetry._common import PathLike, read_head
+from skyquery.flight.telemetry.formats import AUTO, FORMATS, format_names, formats_in_words
 
-__all__ = ["TELEMETRY_FORMATS", "TelemetryFormat", "detect_format", "read_telemetry"]
-
-TelemetryFormat = Literal["auto", "srt", "csv", "gpx", "exif"]
-
-#: The values ``read_telemetry`` accepts for ``format``.
-TELEMETRY_FORMATS: tuple[str, ...] = ("auto", "srt", "csv", "gpx", "exif")
-
-_SNIFF_BYTES = 4096
-_KNOWN = "a DJI SRT, a telemetry CSV, a GPX or JPEG photos"
-_SRT_HEAD = re.compile(
-    r"^\s*\d+\s*\n\s*(\d+:\d{2}:\d{2}[,.]\d+\s*-->|\d{4}[-.]\d{1,2}[-.]\d{1,2} )"
-)
+__all__ = ["detect_format", "read_telemetry"]
 
 
-def read_telemetry(path: PathLike, format: str = "auto") -> Telemetry:
+def read_telemetry(path: PathLike, format: str = AUTO) -> Telemetry:
     """Read any supported telemetry file (or photo folder) into normalised telemetry.
 
     Parameters
@@ -51,8 +37,10 @@ def read_telemetry(path: PathLike, format: str = "auto") -> Telemetry:
     path : str or path
         A DJI ``.SRT``, a telemetry or DJI flight-log CSV, a ``.gpx``, a JPEG
         or a folder of JPEGs.
-    format : {"auto", "srt", "csv", "gpx", "exif"}
-        ``"auto"`` detects the format (see the module docstring).
+    format : str
+        ``"auto"`` (detect it, see the module docstring) or a name in
+        :data:`~skyquery.flight.telemetry.formats.FORMATS`: ``"srt"``,
+        ``"csv"``, ``"gpx"``, ``"exif"``.
 
     Returns
     -------
@@ -65,60 +53,48 @@ def read_telemetry(path: PathLike, format: str = "auto") -> Telemetry:
     >>> tel = read_telemetry("DJI_0001.SRT")  # doctest: +SKIP
     >>> tel = read_telemetry("photos/", format="exif")  # doctest: +SKIP
     """
-    if format not in TELEMETRY_FORMATS:
+    if format != AUTO and format not in FORMATS:
         raise ParamError(
-            f"telemetry format must be one of {', '.join(TELEMETRY_FORMATS)}, got {format!r}"
+            f"telemetry format must be one of {', '.join(format_names())}, got {format!r}"
         )
     p = Path(path)
     if not p.exists():
         raise TelemetryError(f"{p}: expected a telemetry file or photo folder, got a missing path")
-    kind = detect_format(p) if format == "auto" else format
-    if kind == "srt":
-        return read_srt(p)
-    if kind == "gpx":
-        return read_gpx(p)
-    if kind == "exif":
-        return read_exif(p)
-    if p.is_dir():
-        raise TelemetryError(f"{p}: expected a {kind.upper()} file, found a folder")
-    if _is_dji_log(p):
-        return read_dji_log_csv(p)
-    return read_csv(p)
+    name = detect_format(p) if format == AUTO else format
+    return FORMATS[name].reader(p)
 
 
 def detect_format(path: PathLike) -> str:
-    """The format ``read_telemetry(path)`` would use: ``"srt"``, ``"csv"``, ``"gpx"`` or ``"exif"``.
+    """The format ``read_telemetry(path)`` would use: a name in ``FORMATS`` (``"srt"``, ...).
 
     Raises :class:`~skyquery.errors.TelemetryError` when the path is none of them.
     """
     p = Path(path)
+    rows = tuple(FORMATS.values())
     if p.is_dir():
-        return "exif"
+        for fmt in rows:
+            if fmt.folder:
+                return fmt.name
     suffix = p.suffix.lower()
-    if suffix in JPEG_SUFFIXES:
-        return "exif"
-    if suffix == ".srt":
-        return "srt"
-    if suffix == ".gpx":
-        return "gpx"
-    head = _head(p)
-    if head.startswith(b"\xff\xd8\xff"):
-        return "exif"
+    for fmt in rows:
+        if suffix in fmt.suffixes:
+            return fmt.name
+    head = read_head(p)
+    for fmt in rows:
+        if any(head.startswith(m) for m in fmt.magic):
+            return fmt.name
+    known = formats_in_words()
     if _is_binary(head):
-        raise TelemetryError(f"{p}: expected {_KNOWN}, found {_binary_kind(p)}")
+        raise TelemetryError(f"{p}: expected {known}, found {_binary_kind(p)}")
     text = head.decode("utf-8-sig", errors="replace").replace("\r\n", "\n").replace("\r", "\n")
-    if "<gpx" in text[:1000]:
-        return "gpx"
-    if _SRT_HEAD.match(text):
-        return "srt"
+    for fmt in rows:
+        if fmt.sniff is not None and fmt.sniff(text):
+            return fmt.name
     first = text.lstrip("\n").split("\n", 1)[0]
-    names = [h.strip() for h in first.split(",")]
-    if {"t", "lon", "lat"} <= set(names) or set(DJI_LOG_COLUMNS) <= set(names):
-        return "csv"
     found = f"a {suffix!r} file" if suffix else "a file without an extension"
     start = first[:40].strip()
     found += f" starting with {start!r}" if start else " that is empty"
-    raise TelemetryError(f"{p}: expected {_KNOWN}, found {found}")
+    raise TelemetryError(f"{p}: expected {known}, found {found}")
 
 
 def _is_binary(head: bytes) -> bool:
@@ -141,17 +117,3 @@ def _binary_kind(p: Path) -> str:
         )
     what = f"a {p.suffix!r} file" if p.suffix else "a file without an extension"
     return f"{what} of binary data"
-
-
-def _head(p: Path) -> bytes:
-    try:
-        with p.open("rb") as fh:
-            return fh.read(_SNIFF_BYTES)
-    except OSError as e:
-        raise TelemetryError(f"{p}: expected a readable file, got {e.strerror}") from e
-
-
-def _is_dji_log(p: Path) -> bool:
-    first = _head(p).decode("utf-8-sig", errors="replace").lstrip("\r\n").split("\n", 1)[0]
-    names = {h.strip() for h in first.split(",")}
-    return set(DJI_LOG_COLUMNS) <= names and "t" not in names

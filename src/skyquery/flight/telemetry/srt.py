@@ -99,10 +99,14 @@ from skyquery.flight.telemetry._common import (
     wrap_deg,
 )
 
-__all__ = ["SrtTelemetry", "parse_srt", "read_srt"]
+__all__ = ["SrtTelemetry", "looks_like_srt", "parse_srt", "read_srt"]
 
 _NAN = float("nan")
 
+#: How an SRT starts: a cue number, then a cue time (``00:00:00,000 -->``) or a DJI date.
+_SRT_HEAD = re.compile(
+    r"^\s*\d+\s*\n\s*(\d+:\d{2}:\d{2}[,.]\d+\s*-->|\d{4}[-.]\d{1,2}[-.]\d{1,2} )"
+)
 _BLOCK_SEP = re.compile(r"\n[ \t]*\n")
 _TAG = re.compile(r"<[^>]*>")
 _CUE = re.compile(r"(\d+):(\d{2}):(\d{2})[,.](\d{1,3})\s*-->[^\n]*")
@@ -179,6 +183,11 @@ class SrtTelemetry:
     layouts: tuple[str, ...]
     skipped_blocks: tuple[int, ...] = field(default=())
     repeated_time_blocks: tuple[int, ...] = field(default=())
+
+
+def looks_like_srt(head: str) -> bool:
+    """True when a file's first characters are an SRT: a cue number, then a cue time or a date."""
+    return _SRT_HEAD.match(head) is not None
 
 
 def read_srt(
