@@ -1,8 +1,12 @@
-"""Fixtures for the store tests: a small real video, a flight, its telemetry, a catalog."""
+"""Fixtures for the store tests: a small real video, a flight, its telemetry, a catalog,
+and a CLI process killed inside a store transaction."""
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -16,6 +20,9 @@ from skyquery.geo.crs import Region
 from skyquery.store.catalog import Catalog
 
 START_T = 1700000000.0
+
+#: The script that runs the CLI and kills it mid-transaction (see its docstring).
+KILL_SCRIPT = Path(__file__).resolve().parent / "kill_mid_transaction.py"
 
 
 @pytest.fixture(scope="session")
@@ -69,3 +76,25 @@ def flight_dir(tmp_path: Path, test_data: Path, video_2s: Path) -> Callable[[str
         return d
 
     return make
+
+
+@pytest.fixture()
+def killed_cli() -> Callable[..., subprocess.CompletedProcess[str]]:
+    """Run ``skyquery ARGS`` in a child process killed right after the store statement
+    ``kill_after`` (an SQL prefix) runs in a transaction; returns the finished process.
+
+    The child exits 75 and prints ``killed after '<sql>': telemetry=N flights=M`` (the
+    rows its open transaction held) on stderr when the kill happened.
+    """
+
+    def run(kill_after: str, *args: str | Path) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [sys.executable, str(KILL_SCRIPT), kill_after, *map(str, args)],
+            env=dict(os.environ),
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+
+    return run

@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -26,7 +24,6 @@ from skyquery.errors import (
 from skyquery.flight.model import Flight, Telemetry
 from skyquery.store.catalog import Catalog
 from skyquery.store.ingest import (
-    TEST_EXIT_ENV,
     IngestParams,
     flight_from_video,
     ingest_flight,
@@ -34,6 +31,7 @@ from skyquery.store.ingest import (
 )
 
 FlightDirMaker = Callable[[str], Path]
+KilledCli = Callable[..., "subprocess.CompletedProcess[str]"]
 TABLES = ("regions", "flights", "telemetry", "telemetry_extra", "frames", "detections")
 
 
@@ -180,24 +178,15 @@ def test_bad_input_leaves_store_unchanged(
     assert all(after[t].equals(before[t]) for t in TABLES)
 
 
-def _run_ingest(d: Path, db: Path, exit_at: str | None) -> subprocess.CompletedProcess[str]:
-    env = dict(os.environ)
-    env.pop(TEST_EXIT_ENV, None)
-    if exit_at:
-        env[TEST_EXIT_ENV] = exit_at
-    return subprocess.run(
-        [sys.executable, "-m", "skyquery.cli.app", "ingest", str(d), "--store", str(db)],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-
-
-@pytest.mark.parametrize("stage", ["after_telemetry", "before_commit"])
+@pytest.mark.parametrize(
+    ("kill_after", "held"),
+    [
+        ("INSERT INTO telemetry", "telemetry=22 flights=1"),
+        ("INSERT INTO flights", "telemetry=22 flights=2"),
+    ],
+)
 def test_killed_ingest_leaves_store_consistent(
-    tmp_path: Path, flight_dir: FlightDirMaker, stage: str
+    tmp_path: Path, flight_dir: FlightDirMaker, killed_cli: KilledCli, kill_after: str, held: str
 ) -> None:
     """A process killed mid-transaction leaves no partial flight, and a rerun completes it."""
     db = tmp_path / "p.duckdb"
@@ -209,8 +198,11 @@ def test_killed_ingest_leaves_store_consistent(
         ingest_flight_dir(cat, first)
     before = snapshot(db)
     d = flight_dir("f")
-    killed = _run_ingest(d, db, stage)
+    killed = killed_cli(kill_after, "ingest", d, "--store", db)
+    # The child died holding the new flight's rows in its open transaction ...
     assert killed.returncode == 75, killed.stderr
+    assert killed.stderr.splitlines()[-1] == f"killed after {kill_after!r}: {held}"
+    # ... and none of them reached the file.
     after = snapshot(db)
     assert all(after[t].equals(before[t]) for t in TABLES)
     with Catalog.open(db) as cat:
@@ -293,3 +285,9 @@ def test_dateless_srt_in_a_flight_dir_starts_at_start_t(
         tel = cat.get_telemetry("flightdir_basic")
     assert tel.clock == "absolute"
     assert tel.t.tolist() == [1700000000.0, 1700000001.0, 1700000002.0]
+
+
+def test_store_has_no_exit_hook() -> None:
+    """No store module ends the process: crashes are injected by the tests' kill script."""
+    store = Path(__file__).resolve().parents[2] / "src" / "skyquery" / "store"
+    assert [p.name for p in sorted(store.glob("*.py")) if "os._exit" in p.read_text()] == []

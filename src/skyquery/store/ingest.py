@@ -17,7 +17,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -47,11 +46,6 @@ from skyquery.store.catalog import (
     now_t,
 )
 from skyquery.store.layers import LAYERS_DIR, RegionLayer, put_region_layers, read_layers_dir
-
-#: Test hook: when set to a stage name, the ingest process exits abruptly there.
-TEST_EXIT_ENV = "SKYQUERY_TEST_INGEST_EXIT"
-#: The stages :data:`TEST_EXIT_ENV` can name, in the order they are reached.
-TEST_EXIT_STAGES: tuple[str, ...] = ("after_telemetry", "before_commit")
 
 Progress = Callable[[str], None]
 
@@ -331,7 +325,6 @@ def commit_ingest(
             [flight.id],
         )
         cur.unregister("_tel_in")
-        _test_exit("after_telemetry")
         if telemetry.extra:
             names = sorted(telemetry.extra)
             extra_tbl = pa.table(
@@ -368,7 +361,6 @@ def commit_ingest(
                 prepared.telemetry_path,
             ],
         )
-        _test_exit("before_commit")
     return IngestResult(flight.id, "stored", len(telemetry), info, chash)
 
 
@@ -534,9 +526,3 @@ def _byte_size(p: Path) -> int:
     if p.is_dir():
         return sum(f.stat().st_size for f in p.iterdir() if f.is_file())
     return p.stat().st_size
-
-
-def _test_exit(stage: str) -> None:
-    # Lets tests kill an ingest between two writes of its transaction, for real.
-    if os.environ.get(TEST_EXIT_ENV) == stage:
-        os._exit(75)
