@@ -63,8 +63,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import results_path, target, write_results
 from skyquery.engine import parse_project
 from skyquery.engine.context import DetectionSource, MemoryContext
+from skyquery.engine.dataframes import Detections, Matrix, Sequences
 from skyquery.engine.execute import Executor
-from skyquery.engine.frames import Detections, Matrix, Sequences
 from skyquery.engine.ops.detection import GroundTruthParams, GroundTruthSource
 from skyquery.engine.plan import PlanParams, plan_project
 from skyquery.geo.grid import Grid

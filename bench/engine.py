@@ -1,7 +1,7 @@
 """Claim: the parking program runs over >= 1,000,000 detections in <= 30 s, and folds in one
 new 20-minute flight in <= 3 s, on 2 cores.
 
-Data: :func:`skyquery.engine.synth.synth_parking`, a synthetic lot generated column-wise
+Data: ``synth_parking`` (``tests/engine/_synth_lot.py``), a synthetic lot generated column-wise
 (no simulator rendering): 8 flights of 20 minutes at 5 fps, an hour apart, a lawn-mower
 path with a 100 m x 56 m footprint (a 1080p, 63 degree camera at about 82 m) over 24 rows of
 133 spots, 60 % occupied, about 120 cars in each frame (parked and driving along the aisles;
@@ -45,15 +45,17 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "engine"))
+from _synth_lot import SynthParams, synth_parking
+
 from _common import results_path, target, write_results
 from skyquery.engine import parse_project
 from skyquery.engine.context import MemoryContext
 from skyquery.engine.execute import Executor
 from skyquery.engine.ops._common import flight_codes
-from skyquery.engine.ops._sort_batch import sort_flights
 from skyquery.engine.plan import plan_project
-from skyquery.engine.synth import SynthParams, synth_parking
 from skyquery.engine.track import TrackParams, track
+from skyquery.engine.track.batch import sort_flights
 
 ROOT = Path(__file__).resolve().parents[1]
 PROGRAM = ROOT / "examples" / "programs" / "parking.sky"

@@ -6,7 +6,7 @@ import numpy as np
 import shapely
 
 from skyquery.engine.context import MemoryContext
-from skyquery.engine.frames import Detections, Footprints
+from skyquery.engine.dataframes import Detections, Footprints
 from skyquery.engine.ops.detection import detection_ids
 
 HOUR = 3600.0

@@ -10,8 +10,8 @@ from PIL import Image
 
 from skyquery.engine import parse_project
 from skyquery.engine.context import MemoryContext
+from skyquery.engine.dataframes import Detections, Footprints, Sequences
 from skyquery.engine.execute import Executor
-from skyquery.engine.frames import Detections, Footprints, Sequences
 from skyquery.engine.ops.detection import detection_ids
 from skyquery.engine.ops.import_ import Import, ImportParams
 from skyquery.engine.plan import PlanParams, plan_project

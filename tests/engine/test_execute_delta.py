@@ -3,20 +3,23 @@ exact row keys) give exactly what recomputing gives."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _synth_lot import SynthParams, synth_parking
+
 from skyquery.engine import parse_project
 from skyquery.engine.context import MemoryContext
-from skyquery.engine.execute import Executor, diff
-from skyquery.engine.frames import Detections, Sequences
+from skyquery.engine.dataframes import Detections, Sequences, diff
+from skyquery.engine.execute import Executor
 from skyquery.engine.ops.detection import detection_ids
 from skyquery.engine.ops.merge import _group, _group_segments, _GrowingPool
 from skyquery.engine.ops.select import Select
 from skyquery.engine.ops.to_matrix import ToMatrix
 from skyquery.engine.plan import plan_project
-from skyquery.engine.synth import SynthParams, synth_parking
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -12,8 +12,9 @@ from _engine_world import parking_world, rows
 
 from skyquery.engine import parse_project
 from skyquery.engine.context import MemoryState
-from skyquery.engine.execute import STATE_PREFIX, Executor, _unpack_frames, merge_sorted
-from skyquery.engine.frames import Detections, Sequences
+from skyquery.engine.dataframes import Detections, Sequences, merge_sorted
+from skyquery.engine.dataframes.serialise import unpack_frames
+from skyquery.engine.execute import STATE_PREFIX, Executor
 from skyquery.engine.plan import plan_project
 
 PROGRAM = """\
@@ -78,7 +79,7 @@ def test_append_nodes_save_one_chunk_per_batch() -> None:
     mine = [k for k in st.written if k.startswith(f"{STATE_PREFIX}{det_key}/")]
     assert mine == [f"{STATE_PREFIX}{det_key}/b3"]
     assert st.written[-1] == STATE_PREFIX + "meta"
-    chunk = _unpack_frames(st.data[mine[0]], 1)[0]
+    chunk = unpack_frames(st.data[mine[0]], 1)[0]
     assert len(chunk) == 120 and set(chunk.flight_id.tolist()) == {"f2"}
     again = Executor(plan, ctx)
     cars = again.frame("cars")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from skyquery.engine.frames import Detections, Footprints, Sequences
+from skyquery.engine.dataframes import Detections, Footprints, Sequences
 from skyquery.engine.ops._common import take_rows
 from skyquery.engine.ops.merge import _group, _Visibility
 from skyquery.engine.ops.select import Select, SelectParams
@@ -120,3 +120,26 @@ def test_select_keeps_a_pool_it_mostly_keeps() -> None:
     assert out.id.tolist() == list(range(103, 110))
     assert out.detections is s.detections
     assert out.duration_s.tolist() == [3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]
+
+
+def test_visibility_many_equals_one_by_one() -> None:
+    """The blocked visibility test agrees with a frame-by-frame check on random queries."""
+    rng = np.random.default_rng(1)
+    n = 300
+    cx = np.cumsum(rng.normal(0.5, 1.0, n))
+    polys = np.asarray([shapely.box(x - 10, -10, x + 10, 10) for x in cx], dtype=object)
+    foot = Footprints(np.full(n, "f", object), np.arange(n), np.arange(n) * 0.2, polys)
+    vis = _Visibility(foot)
+    q = 200
+    x = rng.uniform(cx.min() - 15, cx.max() + 15, q)
+    boxes = np.column_stack([x - 1, np.full(q, -2.0), x + 1, np.full(q, 2.0)])
+    t0 = rng.uniform(0, 60, q)
+    t1 = t0 + rng.uniform(-5, 30, q)
+    got = vis.seen_many(boxes, t0, t1)
+    want = []
+    for k in range(q):
+        frames = (foot.t >= t0[k]) & (foot.t < t1[k])
+        box = shapely.box(*boxes[k])
+        want.append(bool(any(shapely.contains(polys[frames], box))))
+    assert got.tolist() == want
+    assert 0 < sum(want) < q

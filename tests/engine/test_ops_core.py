@@ -14,7 +14,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _engine_world import HOUR, boxes_footprints
 
 from skyquery.engine.context import BatchContext, MemoryContext, VideoBatch
-from skyquery.engine.frames import Detections, Footprints, Matrix, Sequences
+from skyquery.engine.dataframes import Detections, Footprints, Matrix, Sequences
 from skyquery.engine.ops import (
     Aggregate,
     Arithmetic,

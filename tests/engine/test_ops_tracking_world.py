@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skyquery.engine.frames import Detections
+from skyquery.engine.dataframes import Detections
 from skyquery.engine.ops.tracking import ObjectTracking, ObjectTrackingParams, widen_boxes
 from skyquery.engine.track import TrackParams
 from skyquery.errors import ParamError

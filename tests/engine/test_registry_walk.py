@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from skyquery.engine.frames import Matrix
-from skyquery.engine.registry import NoParams, Operator, operator, operators
+from skyquery.engine.dataframes import Matrix
+from skyquery.engine.operators import operators
+from skyquery.engine.registry import NoParams, Operator, operator
 from skyquery.errors import ParamError
 
 ROOT = Path(__file__).resolve().parents[2]

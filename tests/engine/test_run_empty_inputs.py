@@ -19,8 +19,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _flight_dirs import LAYERS, write_layer
 
 from skyquery.engine.context import AliasedDetections, MemoryContext
+from skyquery.engine.dataframes import Detections, Footprints, Frame, Matrix, Sequences
 from skyquery.engine.execute import Executor
-from skyquery.engine.frames import Detections, Footprints, Frame, Matrix, Sequences
 from skyquery.engine.ops.detection import GroundTruthSource
 from skyquery.engine.outputs import OUTPUT_FORMATS, write_frame, write_outputs
 from skyquery.engine.plan import Plan, SearchDir, plan_project

@@ -15,7 +15,7 @@ import shapely
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _flight_dirs import make_flight_dir
 
-from skyquery.engine.frames import Footprints
+from skyquery.engine.dataframes import Footprints
 from skyquery.geo.crs import Region
 from skyquery.store.export import GeoRows
 

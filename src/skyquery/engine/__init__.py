@@ -8,6 +8,9 @@ A project of programs is parsed (:func:`parse_project`), planned and type-checke
 from skyquery.engine import ast as ast
 from skyquery.engine.context import MemoryContext as MemoryContext
 from skyquery.engine.context import RunContext as RunContext
+from skyquery.engine.dataframes import Detections as Detections
+from skyquery.engine.dataframes import Matrix as Matrix
+from skyquery.engine.dataframes import Sequences as Sequences
 from skyquery.engine.diagnostics import format_diagnostic as format_diagnostic
 from skyquery.engine.diagnostics import suggest as suggest
 from skyquery.engine.execute import Executor as Executor
@@ -16,9 +19,6 @@ from skyquery.engine.format import dump_names as dump_names
 from skyquery.engine.format import dump_program as dump_program
 from skyquery.engine.format import format_expr as format_expr
 from skyquery.engine.format import format_program as format_program
-from skyquery.engine.frames import Detections as Detections
-from skyquery.engine.frames import Matrix as Matrix
-from skyquery.engine.frames import Sequences as Sequences
 from skyquery.engine.parse import parse_program as parse_program
 from skyquery.engine.plan import PlanParams as PlanParams
 from skyquery.engine.plan import plan_project as plan_project

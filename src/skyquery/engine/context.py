@@ -24,7 +24,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
-from skyquery.engine.frames import Detections, Footprints
+from skyquery.engine.dataframes import Detections, Footprints
 from skyquery.errors import NotFoundError, ParamError
 from skyquery.geo.crs import Region
 

@@ -32,23 +32,21 @@ record (flights, times, the chunk list of each node) is written last.
 
 from __future__ import annotations
 
-import io
 import json
 import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
-import pyarrow as pa
-import pyarrow.ipc
 
 from skyquery.engine.context import BatchContext, RunContext, VideoBatch
-from skyquery.engine.frames import Detections, Frame, Matrix, Sequences, exact_id
-from skyquery.engine.ops._common import share_rows
+from skyquery.engine.dataframes import Frame
+from skyquery.engine.dataframes.diff import canonical, diff, merge_runs
+from skyquery.engine.dataframes.serialise import pack_frames, unpack_frames
+from skyquery.engine.operators import operators
 from skyquery.engine.plan import Plan, Ref
-from skyquery.engine.registry import Operator, operators
-from skyquery.errors import ParamError, StoreError
+from skyquery.engine.registry import Operator
+from skyquery.errors import ParamError
 
 #: Key prefix of everything the executor keeps in the state store.
 STATE_PREFIX = "engine/"
@@ -114,7 +112,7 @@ class Executor:
     >>> from skyquery.engine import parse_project
     >>> from skyquery.engine.plan import plan_project
     >>> from skyquery.engine.context import MemoryContext
-    >>> from skyquery.engine.frames import Detections, Footprints
+    >>> from skyquery.engine.dataframes import Detections, Footprints
     >>> plan = plan_project(parse_project([("a.sky", "c = ConstRates()")]))
     >>> ctx = MemoryContext.from_tables(Detections.empty(), Footprints.empty(),
     ...                                 bounds_m=(0.0, 0.0, 10.0, 10.0))
@@ -285,7 +283,7 @@ class Executor:
                 continue
             how, frames = self._dirty[node.id]
             key = f"{STATE_PREFIX}{node.key}/b{self.batch}"
-            st.put(key, _pack_frames(frames))
+            st.put(key, pack_frames(frames))
             # A chunk adds to the node's list; a full output replaces it.
             self._chunks[node.id] = (
                 [*self._chunks.get(node.id, []), key] if how == "chunk" else [key]
@@ -315,7 +313,7 @@ class Executor:
             if any(b is None for b in blobs):
                 # A node this state has never seen (the program changed): start over.
                 return
-            parts = [_unpack_frames(b, len(node.types)) for b in blobs if b is not None]
+            parts = [unpack_frames(b, len(node.types)) for b in blobs if b is not None]
             # Each chunk is one sorted run; they are merged when first read.
             outputs[node.id] = tuple(_Runs([p[k] for p in parts]) for k in range(len(node.types)))
             chunks[node.id] = list(keys or [])
@@ -338,205 +336,5 @@ def run_plan(plan: Plan, ctx: RunContext, batches: Sequence[Sequence[str]]) -> d
     return {k: v.frame for k, v in out.items()}
 
 
-# ----------------------------------------------------------------- frame helpers
-
-
 def _as_tuple(x: Any) -> tuple[Frame, ...]:
     return x if isinstance(x, tuple) else (x,)
-
-
-def _pack_frames(frames: tuple[Frame, ...]) -> bytes:
-    """One state-store value holding a node's output ports."""
-    blobs = [dump_frame(f) for f in frames]
-    return b"".join(len(b).to_bytes(8, "little") + b for b in blobs)
-
-
-def _unpack_frames(data: bytes, n: int) -> tuple[Frame, ...]:
-    """Inverse of :func:`_pack_frames` (``n`` ports)."""
-    out: list[Frame] = []
-    pos = 0
-    for _ in range(n):
-        size = int.from_bytes(data[pos : pos + 8], "little")
-        if size == 0 or pos + 8 + size > len(data):
-            raise StoreError(
-                f"expected {n} saved engine frames in a state-store value, found {len(out)}"
-            )
-        out.append(load_frame(data[pos + 8 : pos + 8 + size]))
-        pos += 8 + size
-    return tuple(out)
-
-
-def merge_sorted(a: Frame, b: Frame) -> Frame:
-    """The rows of two canonical frames with distinct keys, in canonical order."""
-    return merge_runs([a, b])
-
-
-def merge_runs(runs: Sequence[Frame]) -> Frame:
-    """The rows of canonical frames (runs) with distinct keys, in canonical order.
-
-    The runs are already in key order, so a stable sort of their keys is a merge (timsort
-    finds the runs). Detection ids of a flight form one contiguous block, so the merged
-    order is a few contiguous slices of the runs, which are copied as slices rather than
-    gathered row by row. A sequence frame is reordered without copying its pool again.
-    """
-    runs = [r for r in runs if len(r)] or list(runs[:1])
-    if len(runs) == 1:
-        return runs[0]
-    first = runs[0]
-    if isinstance(first, Matrix):
-        return Matrix.concat([r for r in runs if isinstance(r, Matrix)]).sorted()
-    ids = np.concatenate([r.id for r in runs if not isinstance(r, Matrix)])
-    if np.all(ids[1:] > ids[:-1]):
-        return _concat_all(list(runs))
-    order = np.argsort(ids, kind="stable")
-    if isinstance(first, Sequences):
-        both = _concat_all(list(runs))
-        if not isinstance(both, Sequences):
-            raise ParamError(f"cannot merge {type(both).__name__} runs as sequences")
-        return share_rows(both, order)
-    bounds = np.cumsum([0] + [len(r) for r in runs])
-    is_start = np.zeros(len(ids) + 1, bool)
-    is_start[bounds] = True
-    cut = (np.diff(order) != 1) | is_start[order[1:]]
-    cuts = np.flatnonzero(cut) + 1
-    starts, ends = np.append(0, cuts), np.append(cuts, len(order))
-    pieces: list[Frame] = []
-    for s0, e0 in zip(order[starts].tolist(), (order[ends - 1] + 1).tolist(), strict=True):
-        k = int(np.searchsorted(bounds, s0, "right")) - 1
-        pieces.append(runs[k][s0 - bounds[k] : e0 - bounds[k]])
-    return _concat_all(pieces)
-
-
-def _concat_all(parts: list[Frame]) -> Frame:
-    if len(parts) == 1:
-        return parts[0]
-    if all(isinstance(p, Detections) for p in parts):
-        return Detections.concat([p for p in parts if isinstance(p, Detections)])
-    if all(isinstance(p, Sequences) for p in parts):
-        return Sequences.concat([p for p in parts if isinstance(p, Sequences)])
-    raise ParamError(f"cannot append {type(parts[1]).__name__} to {type(parts[0]).__name__}")
-
-
-def canonical(f: Frame) -> Frame:
-    """The frame's rows in key order: by id, or by (cell, time) for a matrix."""
-    if isinstance(f, Matrix):
-        return f.sorted()
-    if len(f) < 2 or bool(np.all(f.id[1:] > f.id[:-1])):
-        return f
-    order = np.argsort(f.id, kind="stable")
-    if isinstance(f, Sequences):
-        # Over the same pool: gathering the pool would copy every detection again.
-        return share_rows(f, order)
-    return f[order]
-
-
-def _row_keys(f: Frame) -> npt.NDArray[np.float64]:
-    """What identifies a row (and its version), as an ``(n, k)`` float array."""
-    if isinstance(f, Detections):
-        return exact_id(f.id)
-    if isinstance(f, Sequences):
-        return f.signature()
-    t = np.nan_to_num(f.t, nan=-1.0)
-    return np.column_stack([f.i, f.j, t, f.value]).astype(np.float64)
-
-
-def _present(old: npt.NDArray[np.float64], cur: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
-    """For each row of ``cur``, whether an equal row is in ``old`` (NaN equals NaN)."""
-    if len(cur) == 0 or len(old) == 0:
-        return np.zeros(len(cur), bool)
-    both = np.nan_to_num(np.concatenate([old, cur]), nan=np.inf, posinf=np.inf) + 0.0
-    src = np.concatenate([np.zeros(len(old), np.int8), np.ones(len(cur), np.int8)])
-    order = np.lexsort((src, *both.T[::-1]))
-    s = both[order]
-    same = np.ones(len(order), bool)
-    same[1:] = np.all(s[1:] == s[:-1], axis=1)
-    same[0] = False
-    # Walk each run of equal rows: a cur row is present when its run holds an old row.
-    run = np.cumsum(~same) - 1
-    has_old = np.zeros(int(run[-1]) + 1, bool)
-    has_old[run[src[order] == 0]] = True
-    out = np.empty(len(order), bool)
-    out[order] = has_old[run]
-    return out[len(old) :]
-
-
-def diff(prev: Frame | None, cur: Frame) -> tuple[Frame, bool]:
-    """The rows of ``cur`` that ``prev`` lacks (new or changed), and whether ``cur`` only
-    added rows to ``prev`` (every row of ``prev`` is still there, unchanged)."""
-    if prev is None or len(prev) == 0:
-        return cur, True
-    old, keys = _row_keys(prev), _row_keys(cur)
-    is_new = ~_present(old, keys)
-    kept = _present(keys, old)
-    if isinstance(cur, Sequences):
-        return share_rows(cur, np.flatnonzero(is_new)), bool(kept.all())
-    return cur[is_new], bool(kept.all())
-
-
-# ------------------------------------------------------------------ serialising
-
-
-def _ipc(table: pa.Table) -> bytes:
-    sink = io.BytesIO()
-    with pa.ipc.new_stream(sink, table.schema) as w:
-        w.write_table(table)
-    return sink.getvalue()
-
-
-def _unipc(data: bytes) -> pa.Table:
-    return pa.ipc.open_stream(io.BytesIO(data)).read_all()
-
-
-def _pack(kind: str, tables: dict[str, pa.Table]) -> bytes:
-    blobs = {k: _ipc(t) for k, t in tables.items()}
-    header = json.dumps({"kind": kind, "sizes": {k: len(v) for k, v in blobs.items()}}).encode()
-    return len(header).to_bytes(4, "little") + header + b"".join(blobs.values())
-
-
-def dump_frame(f: Frame) -> bytes:
-    """Bytes of a frame (Arrow IPC inside), for the state store."""
-    if isinstance(f, Detections):
-        return _pack("detections", {"d": f.to_arrow()})
-    if isinstance(f, Matrix):
-        return _pack("matrix", {"m": f.to_arrow()})
-    if len(f.members) < len(f.detections) or np.any(np.diff(f.members) != 1):
-        # Rows over a shared pool: save only their own detections (the same rows).
-        f = f[np.arange(len(f))]
-    seq = pa.table({"id": f.id, "length": f.length, **{k: v for k, v in f.extra.items()}})
-    return _pack(
-        "sequences",
-        {"pool": f.detections.to_arrow(), "seq": seq, "members": pa.table({"m": f.members})},
-    )
-
-
-def load_frame(data: bytes) -> Frame:
-    """Inverse of :func:`dump_frame`."""
-    try:
-        n = int.from_bytes(data[:4], "little")
-        header = json.loads(data[4 : 4 + n])
-        pos = 4 + n
-        tables = {}
-        for k, size in header["sizes"].items():
-            tables[k] = _unipc(data[pos : pos + size])
-            pos += size
-    except (ValueError, KeyError, pa.ArrowInvalid) as e:
-        raise StoreError(f"expected a saved engine frame in the state store, got: {e}") from e
-    kind = header["kind"]
-    if kind == "detections":
-        return Detections.from_arrow(tables["d"])
-    if kind == "matrix":
-        return Matrix.from_arrow(tables["m"])
-    seq = tables["seq"]
-    lengths = np.asarray(seq.column("length").to_numpy(), dtype=np.int64)
-    extra = {
-        c: np.asarray(seq.column(c).to_numpy())
-        for c in seq.column_names
-        if c not in ("id", "length")
-    }
-    return Sequences(
-        np.asarray(seq.column("id").to_numpy(), dtype=np.int64),
-        np.append(0, np.cumsum(lengths)).astype(np.int64),
-        np.asarray(tables["members"].column("m").to_numpy(), dtype=np.int64),
-        Detections.from_arrow(tables["pool"]),
-        extra,
-    )

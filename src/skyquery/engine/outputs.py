@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from skyquery.engine.frames import Frame, Sequences
+from skyquery.engine.dataframes import Frame, Sequences
 from skyquery.errors import ParamError, StoreError
 from skyquery.geo.crs import Region
 

@@ -35,12 +35,13 @@ from types import MappingProxyType
 from typing import Any, NoReturn
 
 from skyquery.engine import ast
+from skyquery.engine.dataframes import Matrix
 from skyquery.engine.diagnostics import did_you_mean, source_line
 from skyquery.engine.format import format_expr
-from skyquery.engine.frames import Matrix
+from skyquery.engine.operators import operators
 from skyquery.engine.ops.detection import GROUNDTRUTH
 from skyquery.engine.project import Project
-from skyquery.engine.registry import TYPE_NAMES, Operator, Slot, Video, operators
+from skyquery.engine.registry import TYPE_NAMES, Operator, Slot, Video
 from skyquery.engine.tables import FLIPPED, Comparison, Logical, Negation, Predicate
 from skyquery.errors import (
     ParamError,

@@ -31,7 +31,9 @@ How an operator runs between batches is its ``mode``:
     (Merge: new sequences merge into old ones).
 
 Plug-ins register operators the same way, from a module named by an entry point in the group
-``skyquery.operators`` (:func:`load_plugins`). A duplicate name fails at import.
+``skyquery.operators`` (:func:`load_plugins`). A duplicate name fails at import. This module
+only declares; :func:`skyquery.engine.operators.operators` is the full table (the built-ins of
+:mod:`skyquery.engine.ops`, imported there, and the plug-ins).
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from importlib.metadata import entry_points
 from types import MappingProxyType
 from typing import Any, ClassVar, Generic, Literal, TypeVar, get_type_hints
 
-from skyquery.engine.frames import Detections, Matrix, Sequences
+from skyquery.engine.dataframes import Detections, Matrix, Sequences
 from skyquery.engine.tables import SymbolTable
 from skyquery.errors import ParamError
 
@@ -99,7 +101,13 @@ def param(
     columns: Mapping[str, str] | None = None,
     dsl: bool = True,
 ) -> ParamSpec:
-    """The DSL side of a ``*Params`` field: ``x: Annotated[float, param("number")] = 1.0``."""
+    """The DSL side of a ``*Params`` field: ``x: Annotated[float, param("number")] = 1.0``.
+
+    A ``"symbol"`` parameter without a ``doc`` is documented by its table's names
+    (``"Count, CountNew or CountSum"``), so that the help and the table never disagree.
+    """
+    if kind == "symbol" and not doc and table is not None:
+        doc = table.choices()
     return ParamSpec(kind, doc, table, columns, dsl)
 
 
@@ -223,34 +231,14 @@ def operator(name: str) -> Any:
     return deco
 
 
-def get_operator(name: str) -> type[Operator[Any]] | None:
-    """The operator registered as ``name`` (exact spelling), or None."""
-    load_builtin_operators()
-    return _REGISTRY.get(name)
-
-
-def operators() -> Mapping[str, type[Operator[Any]]]:
-    """Every registered operator (built-ins and plug-ins), by name."""
-    load_builtin_operators()
-    return REGISTRY
-
-
-_loaded = {"builtin": False, "plugins": False}
-
-
-def load_builtin_operators() -> None:
-    """Import the built-in operator modules (once) and any plug-ins."""
-    if not _loaded["builtin"]:
-        _loaded["builtin"] = True
-        import skyquery.engine.ops  # noqa: F401  (registers on import)
-    load_plugins()
+_plugins_loaded = [False]
 
 
 def load_plugins() -> list[str]:
     """Import every module named in the ``skyquery.operators`` entry-point group (once)."""
-    if _loaded["plugins"]:
+    if _plugins_loaded[0]:
         return []
-    _loaded["plugins"] = True
+    _plugins_loaded[0] = True
     names = []
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         ep.load()

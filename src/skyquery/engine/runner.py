@@ -28,8 +28,8 @@ from skyquery.engine.context import (
     MemoryContext,
     MemoryDetections,
 )
+from skyquery.engine.dataframes import Detections, Footprints, Frame, Matrix
 from skyquery.engine.execute import Executor
-from skyquery.engine.frames import Detections, Footprints, Frame, Matrix
 from skyquery.engine.ops.detection import GroundTruthParams, GroundTruthSource
 from skyquery.engine.ops.import_ import kind_of
 from skyquery.engine.outputs import DEFAULT_FORMATS, check_out_dir, output_files, write_outputs

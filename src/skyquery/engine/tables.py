@@ -1,97 +1,122 @@
-"""Families of small variants, as tables: aggregators, comparisons, arithmetic, models.
+"""Families of small variants, as tables: the extension points' tables, comparisons, arithmetic.
 
-An operator parameter that names one of these (``ToMatrix(x, Count)``, ``Aggregate(m, SUM)``,
+An operator parameter that names a variant (``ToMatrix(x, Count)``, ``Aggregate(m, SUM)``,
 ``ForecastRates(m, SimpleGaussian)``) is looked up case-insensitively in a
-:class:`SymbolTable`. The docs and the planner's suggestions read the same tables.
-Predicates (``displacement < 3 and duration > 5``) become :class:`Comparison` /
-:class:`Logical` / :class:`Negation` trees and are evaluated column-wise with
-:data:`COMPARISONS`.
+:class:`SymbolTable`: a declared table of :class:`Entry` rows (name, implementation, one-line
+doc), each table beside the code its rows name (``ops/to_matrix.py``, ``ops/aggregate.py``,
+``forecast/models.py``). The planner's checks and suggestions, the ``*Params`` checks, the
+operator's dispatch and ``docs/operators.md`` all read the same rows, so adding a variant is
+one new function (or file) plus one row. Predicates (``displacement < 3 and duration > 5``)
+become :class:`Comparison` / :class:`Logical` / :class:`Negation` trees and are evaluated
+column-wise with :data:`COMPARISONS`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
 from skyquery.errors import ParamError
 
+T = TypeVar("T")
+
 
 @dataclass(frozen=True)
-class SymbolTable:
-    """Named entries (name → one-line doc), looked up without regard to case.
+class Entry(Generic[T]):
+    """One row of a :class:`SymbolTable`: the DSL name, what it stands for, a one-line doc."""
+
+    name: str
+    value: T
+    doc: str
+
+
+@dataclass(frozen=True)
+class SymbolTable(Generic[T]):
+    """Named variants, declared as rows and looked up without regard to case.
+
+    Two rows whose names differ only in case, or a row without a doc, fail when the table
+    is built (at import).
 
     Examples
     --------
-    >>> t = SymbolTable("aggregator", {"Sum": "add up", "Max": "largest"})
-    >>> t.canonical("SUM")
-    'Sum'
+    >>> t = SymbolTable("aggregator", (Entry("Sum", sum, "add up"), Entry("Max", max, "largest")))
+    >>> t.canonical("SUM"), t.get("max")([1, 3]), t.choices()
+    ('Sum', 3, 'Sum or Max')
     >>> t.canonical("nope") is None
     True
     """
 
     what: str
-    entries: Mapping[str, str]
+    rows: Sequence[Entry[T]]
 
     def __post_init__(self) -> None:
-        lowered = [k.lower() for k in self.entries]
-        if len(set(lowered)) != len(lowered):
-            raise ParamError(f"{self.what} names must differ in more than case, got {lowered}")
-        object.__setattr__(self, "entries", MappingProxyType(dict(self.entries)))
+        rows = tuple(self.rows)
+        seen: dict[str, str] = {}
+        for r in rows:
+            if r.name.lower() in seen:
+                raise ParamError(
+                    f"expected one {self.what} named {r.name!r} (in any case), "
+                    f"got {seen[r.name.lower()]!r} and {r.name!r}"
+                )
+            if not r.doc:
+                raise ParamError(f"expected a one-line doc for {self.what} {r.name!r}, got none")
+            seen[r.name.lower()] = r.name
+        object.__setattr__(self, "rows", rows)
+
+    @property
+    def entries(self) -> Mapping[str, str]:
+        """Name → one-line doc, in table order (what the docs list)."""
+        return MappingProxyType({r.name: r.doc for r in self.rows})
 
     def canonical(self, name: str) -> str | None:
         """The entry's own spelling of ``name`` (any case), or None when absent."""
-        for k in self.entries:
-            if k.lower() == name.lower():
-                return k
+        for r in self.rows:
+            if r.name.lower() == name.lower():
+                return r.name
         return None
 
+    def resolve(self, name: object, field: str) -> str:
+        """The canonical spelling of ``name``, checked for the ``*Params`` field ``field``.
+
+        Raises
+        ------
+        ParamError
+            ``name`` is not in the table.
+        """
+        canon = self.canonical(str(name))
+        if canon is None:
+            raise ParamError(f"{field} must be one of {list(self)}, got {name!r}")
+        return canon
+
+    def get(self, name: str) -> T:
+        """What ``name`` (any case) stands for.
+
+        Raises
+        ------
+        ParamError
+            ``name`` is not in the table.
+        """
+        canon = self.canonical(name)
+        if canon is None:
+            raise ParamError(f"expected a {self.what}, one of {', '.join(self)}; got {name!r}")
+        return next(r.value for r in self.rows if r.name == canon)
+
+    def choices(self) -> str:
+        """The names as a phrase: ``"Count, CountNew or CountSum"``."""
+        names = list(self)
+        return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} or {names[-1]}"
+
     def __iter__(self) -> Iterator[str]:
-        return iter(self.entries)
+        return (r.name for r in self.rows)
 
     def __contains__(self, name: object) -> bool:
         return isinstance(name, str) and self.canonical(name) is not None
 
-
-#: ToMatrix aggregators over the sequences that intersect a cell during an observation.
-TOMATRIX_AGGREGATORS = SymbolTable(
-    "ToMatrix aggregator",
-    {
-        "Count": "the number of sequences in the cell during the observation",
-        "CountNew": "the number of those sequences not seen in that cell before",
-        "CountSum": "the cumulative number of distinct sequences seen in the cell so far",
-    },
-)
-
-#: Aggregate functions over each cell's observations.
-AGGREGATE_FUNCS = SymbolTable(
-    "Aggregate function",
-    {
-        "Sum": "the sum of the cell's values",
-        "Max": "the largest value",
-        "Min": "the smallest value",
-        "Mean": "the mean value",
-        "Count": "the number of observations",
-        "Last": "the latest value",
-        "Priority": "rates added up over time since the cell was last observed (hours)",
-    },
-)
-
-#: Forecasting models of ForecastRates.
-FORECAST_MODELS = SymbolTable(
-    "forecasting model",
-    {
-        "SimpleGaussian": "a per-cell, per-time-of-day Gaussian of the differences",
-        "GP": "a Gaussian process on the differences (scikit-learn)",
-        "ARIMA": "an ARIMA model of the differences (statsforecast)",
-        "MeanRevert": "a per-cell time-of-day profile; deviations from it decay",
-        "TwoState": "MeanRevert for 0/1 matrices: P(1) relaxes to the cell's profile",
-    },
-)
 
 #: Comparison operators, as written in the DSL, to their NumPy functions.
 COMPARISONS: Mapping[str, Callable[[Any, Any], npt.NDArray[np.bool_]]] = MappingProxyType(

@@ -33,8 +33,8 @@ import pyarrow.compute as pc
 import shapely
 
 from skyquery.engine.context import AliasedDetections, DetectionSource, MemoryContext, StagedState
+from skyquery.engine.dataframes import Detections, Footprints, Frame
 from skyquery.engine.execute import Executor
-from skyquery.engine.frames import Detections, Footprints, Frame
 from skyquery.engine.ops.detection import (
     GROUNDTRUTH,
     GroundTruthParams,
@@ -55,14 +55,21 @@ from skyquery.engine.runner import (
 from skyquery.errors import NotFoundError, ParamError
 from skyquery.geo.crs import Region
 from skyquery.store.catalog import Catalog
+from skyquery.store.queries import (
+    DETECTION_COLUMNS,
+    detection_models,
+    frame_footprints,
+    has_detections,
+    model_detections,
+)
 from skyquery.store.state import StoreState
 
 #: The state key under which the grid extent of a project is kept.
 BOUNDS_KEY = "context/bounds_m"
 
-_DET_COLUMNS = ("id", "flight_id", "frame_idx", "t", "cls", "score", "xmin_m", "ymin_m",
-                "xmax_m", "ymax_m", "xmin_px", "ymin_px", "xmax_px", "ymax_px",
-                "model")  # fmt: skip
+#: How each column of the store's detections becomes a Detections column (else float).
+_DET_KINDS: dict[str, type] = {"id": int, "frame_idx": int, "flight_id": str, "cls": str,
+                               "model": str}  # fmt: skip
 
 
 def flight_dir(catalog: Catalog, flight_id: str) -> Path | None:
@@ -106,14 +113,12 @@ class StoreDetections:
 
     def models(self) -> Collection[str]:
         """``'groundtruth'`` and every model with detections in the store."""
-        rows = self.catalog.query(
-            "SELECT DISTINCT model FROM detections WHERE model IS NOT NULL ORDER BY model"
-        )
-        return [GROUNDTRUTH, *(m for m in rows["model"].to_pylist() if m != GROUNDTRUTH)]
+        stored = detection_models(self.catalog)
+        return [GROUNDTRUTH, *(m for m in stored if m != GROUNDTRUTH)]
 
     def detections(self, model: str, flight_ids: Sequence[str]) -> Detections:
         """The detections of ``model`` in ``flight_ids``, flight by flight, by frame."""
-        if model == GROUNDTRUTH and not self._stored(model):
+        if model == GROUNDTRUTH and not has_detections(self.catalog, model):
             dirs = [_groundtruth_dir(self.catalog, f) for f in flight_ids]
             src = GroundTruthSource.from_flight_dirs(dirs, self.groundtruth)
             return src.detections(GROUNDTRUTH, list(flight_ids))
@@ -123,23 +128,13 @@ class StoreDetections:
                 f"found models {list(self.models())}"
             )
         parts = []
-        cols = ", ".join(_DET_COLUMNS)
         for f in flight_ids:
-            tbl = self.catalog.query(
-                f"SELECT {cols} FROM detections WHERE model = ? AND flight_id = ? "
-                "ORDER BY frame_idx, id",
-                [model, f],
-            )
-            kinds = {"id": int, "frame_idx": int, "flight_id": str, "cls": str, "model": str}
+            tbl = model_detections(self.catalog, model, f)
             cols_np: dict[str, Any] = {
-                c: _column(tbl, c, kinds.get(c, float)) for c in _DET_COLUMNS
+                c: _column(tbl, c, _DET_KINDS.get(c, float)) for c in DETECTION_COLUMNS
             }
             parts.append(Detections(**cols_np))
         return Detections.concat(parts)
-
-    def _stored(self, model: str) -> bool:
-        rows = self.catalog.query("SELECT 1 FROM detections WHERE model = ? LIMIT 1", [model])
-        return rows.num_rows > 0
 
 
 @dataclass
@@ -157,11 +152,7 @@ class StoreFootprints:
     def _flight(self, flight_id: str) -> Footprints:
         if flight_id in self._cache:
             return self._cache[flight_id]
-        tbl = self.catalog.query(
-            "SELECT flight_id, frame_idx, t, footprint_wkb FROM frames "
-            "WHERE flight_id = ? AND footprint_wkb IS NOT NULL ORDER BY frame_idx",
-            [flight_id],
-        )
+        tbl = frame_footprints(self.catalog, flight_id)
         if tbl.num_rows:
             foot = Footprints.from_arrow(tbl)
         else:

@@ -6,13 +6,12 @@ per-cell time-of-day profile) and ``TwoState`` (its binary version, for 0/1 matr
 Each has ``fit``, ``update`` (one flight at a time),
 ``predict(cell_ids, t_s, last_obs_t_s, last_value) -> (mean, variance)`` and
 ``state_dict`` / ``from_state``. :func:`forecast_rates` gives ``(rates, predictions)``.
+The table of models that programs may name is :data:`FORECAST_MODELS` (``models.py``).
 
 ``Arrivals`` is not a ``ForecastRates`` model: it reads two matrices (the visits' counts and
 new cars) and estimates how many cars came, including those hidden by a lot that turned
 over between two visits (the scheduling program's total).
 """
-
-from typing import Any
 
 from skyquery.engine.forecast.arima import ARIMA as ARIMA
 from skyquery.engine.forecast.arima import ARIMAParams as ARIMAParams
@@ -24,32 +23,9 @@ from skyquery.engine.forecast.gaussian import SimpleGaussian as SimpleGaussian
 from skyquery.engine.forecast.gaussian import SimpleGaussianParams as SimpleGaussianParams
 from skyquery.engine.forecast.gp import GP as GP
 from skyquery.engine.forecast.gp import GPParams as GPParams
+from skyquery.engine.forecast.models import FORECAST_MODELS as FORECAST_MODELS
+from skyquery.engine.forecast.models import model_class as model_class
+from skyquery.engine.forecast.models import model_from_state as model_from_state
 from skyquery.engine.forecast.revert import MeanRevert as MeanRevert
 from skyquery.engine.forecast.revert import MeanRevertParams as MeanRevertParams
 from skyquery.engine.forecast.revert import TwoState as TwoState
-from skyquery.errors import ParamError
-
-#: Model classes by their DSL name, lower-cased (names are case-insensitive).
-MODELS: dict[str, type[ForecastModel]] = {
-    "simplegaussian": SimpleGaussian,
-    "gp": GP,
-    "arima": ARIMA,
-    "meanrevert": MeanRevert,
-    "twostate": TwoState,
-}
-
-
-def model_class(name: str) -> type[ForecastModel]:
-    """The model class named ``name`` (case-insensitive)."""
-    try:
-        return MODELS[name.lower()]
-    except KeyError:
-        raise ParamError(
-            f"expected a forecast model, one of {', '.join(m.name for m in MODELS.values())}; "
-            f"got {name!r}"
-        ) from None
-
-
-def model_from_state(state: dict[str, Any]) -> ForecastModel:
-    """Rebuild whichever model wrote ``state`` (its ``"model"`` entry names it)."""
-    return model_class(str(state.get("model", ""))).from_state(state)

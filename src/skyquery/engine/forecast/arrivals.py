@@ -79,18 +79,16 @@ class ArrivalsParams:
         the start no longer sees them. True (the default): the first visit's ``count`` is
         imputed as ``p + E[A | A >= count - p]``, with ``p`` the cars parked at the start,
         estimated by :func:`start_cars`, rounded to whole cars and at most ``count``.
-        False: ``E[A | A >= count]``, the arrivals alone. On the parking city's 2-week
-        flights this cut the total's error at 1 drone from 113.2 to 107.6 cars per cell
-        (2 drones 44.0 to 43.5, 4 drones 25.1 to 25.1; docs/scheduling.md).
+        False: ``E[A | A >= count]``, the arrivals alone. What it is worth on the parking
+        city is measured in docs/scheduling.md ("The total, session 7").
     impute_empty : bool
         Whether a censored gap that ends with the cell empty (``count == new == 0``: the
         visit saw no car, so it says only ``A >= 0``) is imputed at its expected arrivals
         ``Lambda`` (True) or counted as the 0 cars it saw (False, the default). The fit
         uses such gaps either way (at ``Lambda`` they are neutral to it). A cell found
         empty is usually in a quiet spell that a time-of-day rate averaged over days does
-        not know: on the parking data's empty-ended gaps the true arrivals were 7 % (4
-        drones, 8.7 weeks) to 58 % (2 drones, 2 weeks) of ``Lambda``; only one drone's
-        day-long gaps reached 114 % (docs/scheduling.md).
+        not know, so ``Lambda`` over-imputes it (measured in docs/scheduling.md, "The total,
+        session 5").
     """
 
     bins_per_day: int = 6

@@ -20,9 +20,9 @@ two-state Markov chain with switching rates ``a = pi / theta`` (0 to 1) and
 a time-of-day profile makes ``pi`` follow the day. A cell that never changed has
 ``p`` 0 or 1.
 
-Defaults (``prior_n`` 0.25, decay times 8-64 h, six interpolated bins) are the ones that
-forecast the parking data best from the drones' own sparse visits (docs/scheduling.md):
-a cell's own profile beats the city's shape as soon as it has a few visits.
+Defaults: ``prior_n`` 0.25, decay times 8-64 h, six interpolated bins; how they were chosen
+on the parking data, and what they were measured against, is in docs/scheduling.md
+("Probes (session 3)").
 
 Fit. Every observation row ``(t, v)`` of a cell is kept (the state is the rows).
 

@@ -1,4 +1,4 @@
-"""Helpers that several operator families share: grids, cell lookups, visibility."""
+"""Helpers that several operator families share: grids, cell lookups, runs, sequence rows."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
-from skyquery.engine.frames import Footprints, Sequences
+from skyquery.engine.dataframes import Footprints, Sequences, share_rows
 from skyquery.geo.grid import Grid
 
 IntArray = npt.NDArray[np.int64]
@@ -95,35 +95,9 @@ def take_rows(seqs: Sequences, rows: IntArray) -> Sequences:
     keep the same pool (only the CSR arrays are gathered: copying a pool of a million
     detections to drop a few percent of it costs more than it saves); otherwise the pool
     is compacted, as ``seqs[rows]`` does. The rows, as
-    :meth:`~skyquery.engine.frames.Sequences.to_arrow` shows them, are the same either way.
+    :meth:`~skyquery.engine.dataframes.Sequences.to_arrow` shows them, are the same either way.
     """
     lengths = seqs.length[rows]
     if int(lengths.sum()) < SHARE_POOL_FRACTION * len(seqs.detections):
         return seqs[rows]
     return share_rows(seqs, rows)
-
-
-def share_rows(seqs: Sequences, rows: IntArray) -> Sequences:
-    """Sequences ``rows`` of ``seqs`` over the same pool (only the CSR arrays are gathered).
-
-    The rows, as :meth:`~skyquery.engine.frames.Sequences.to_arrow` shows them, equal
-    ``seqs[rows]``; nothing of the pool is copied, whatever share of it the rows hold.
-    Strictly ascending rows in long runs (what a filter keeps) are copied as one slice of
-    members per run of consecutive rows instead of gathered member by member.
-    """
-    rows = np.asarray(rows, dtype=np.int64)
-    lengths = seqs.length[rows]
-    step = np.diff(rows)
-    brk = np.flatnonzero(step != 1) + 1
-    # One slice per run pays only when runs are long: a Python step per run, not per row.
-    if len(rows) and bool(np.all(step > 0)) and 4 * (len(brk) + 1) <= len(rows):
-        lo = seqs.offsets[rows[np.append(0, brk)]].tolist()
-        hi = seqs.offsets[rows[np.append(brk, len(rows)) - 1] + 1].tolist()
-        members = np.concatenate([seqs.members[a:b] for a, b in zip(lo, hi, strict=True)])
-    else:
-        starts = seqs.offsets[:-1][rows]
-        rank = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
-        members = seqs.members[np.repeat(starts, lengths) + rank]
-    offsets = np.append(0, np.cumsum(lengths)).astype(np.int64)
-    extra = {k: v[rows] for k, v in seqs.extra.items()}
-    return Sequences(seqs.id[rows], offsets, members, seqs.detections, extra)

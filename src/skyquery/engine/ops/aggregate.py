@@ -1,7 +1,13 @@
-"""Aggregate (M → M): one value per cell from the cell's observations (a static matrix)."""
+"""Aggregate (M → M): one value per cell from the cell's observations (a static matrix).
+
+The functions are one table, :data:`AGGREGATE_FUNCS`: each row is a function
+``(ctx, matrix) -> (cell ids, values)`` with its DSL name and a one-line doc. Adding a
+function is one function here plus one row.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated
 
@@ -9,11 +15,10 @@ import numpy as np
 import numpy.typing as npt
 
 from skyquery.engine.context import BatchContext
-from skyquery.engine.frames import Matrix
+from skyquery.engine.dataframes import Matrix
 from skyquery.engine.ops._common import frame_cells, group_starts
 from skyquery.engine.registry import Operator, operator, param
-from skyquery.engine.tables import AGGREGATE_FUNCS
-from skyquery.errors import ParamError
+from skyquery.engine.tables import Entry, SymbolTable
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -22,45 +27,42 @@ IntArray = npt.NDArray[np.int64]
 PRIORITY_UNIT_S = 3600.0
 
 
-@dataclass(frozen=True)
-class AggregateParams:
-    """The aggregation function: one of :data:`~skyquery.engine.tables.AGGREGATE_FUNCS`."""
-
-    func: Annotated[
-        str,
-        param("symbol", table=AGGREGATE_FUNCS, doc="Sum, Max, Min, Mean, Count, Last or Priority"),
-    ]
-
-    def __post_init__(self) -> None:
-        canon = AGGREGATE_FUNCS.canonical(str(self.func))
-        if canon is None:
-            raise ParamError(f"func must be one of {list(AGGREGATE_FUNCS)}, got {self.func!r}")
-        object.__setattr__(self, "func", canon)
-
-
-def reduce_cells(m: Matrix, func: str) -> tuple[IntArray, FloatArray]:
-    """Cell ids and the ``func`` of their values (``Sum`` ... ``Last``), vectorised."""
-    if len(m) == 0:
-        return np.zeros(0, np.int64), np.zeros(0)
+def _sorted_cells(m: Matrix) -> tuple[IntArray, FloatArray, IntArray]:
+    """Each row's cell id and value, ordered by cell then time, and where each cell starts."""
     cid = m.cell_id
     order = np.lexsort((np.nan_to_num(m.t, nan=-np.inf), cid))
     c, v = cid[order], m.value[order]
-    starts = np.flatnonzero(group_starts(c))
-    if func == "Sum":
-        out = np.add.reduceat(v, starts)
-    elif func == "Max":
-        out = np.maximum.reduceat(v, starts)
-    elif func == "Min":
-        out = np.minimum.reduceat(v, starts)
-    elif func == "Count":
-        out = np.diff(np.append(starts, len(v))).astype(np.float64)
-    elif func == "Mean":
-        out = np.add.reduceat(v, starts) / np.diff(np.append(starts, len(v)))
-    elif func == "Last":
-        out = v[np.append(starts[1:], len(v)) - 1]
-    else:
-        raise ParamError(f"expected a reducing function, got {func!r}")
-    return c[starts], out
+    return c, v, np.flatnonzero(group_starts(c))
+
+
+def _reducer(
+    reduce: Callable[[FloatArray, IntArray], FloatArray],
+) -> Callable[[BatchContext, Matrix], tuple[IntArray, FloatArray]]:
+    """An aggregate function from ``reduce(values, starts)`` over each cell's time-ordered
+    values (``starts``: where each cell's run begins)."""
+
+    def fn(ctx: BatchContext, m: Matrix) -> tuple[IntArray, FloatArray]:
+        if len(m) == 0:
+            return np.zeros(0, np.int64), np.zeros(0)
+        c, v, starts = _sorted_cells(m)
+        return c[starts], reduce(v, starts)
+
+    return fn
+
+
+def _count(v: FloatArray, starts: IntArray) -> FloatArray:
+    """The number of observations of each cell."""
+    return np.diff(np.append(starts, len(v))).astype(np.float64)
+
+
+def _mean(v: FloatArray, starts: IntArray) -> FloatArray:
+    """The mean value of each cell."""
+    return np.add.reduceat(v, starts) / _count(v, starts)
+
+
+def _last(v: FloatArray, starts: IntArray) -> FloatArray:
+    """The latest value of each cell."""
+    return v[np.append(starts[1:], len(v)) - 1]
 
 
 def last_observed(ctx: BatchContext, m: Matrix) -> FloatArray:
@@ -103,13 +105,41 @@ def priority(ctx: BatchContext, rates: Matrix) -> tuple[IntArray, FloatArray]:
     return c[starts], np.add.reduceat(v * seg, starts) / PRIORITY_UNIT_S
 
 
+#: The aggregate functions: ``(ctx, matrix) -> (cell ids, values)``, one row each.
+AGGREGATE_FUNCS: SymbolTable[Callable[[BatchContext, Matrix], tuple[IntArray, FloatArray]]] = (
+    SymbolTable(
+        "Aggregate function",
+        (
+            Entry("Sum", _reducer(np.add.reduceat), "the sum of the cell's values"),
+            Entry("Max", _reducer(np.maximum.reduceat), "the largest value"),
+            Entry("Min", _reducer(np.minimum.reduceat), "the smallest value"),
+            Entry("Mean", _reducer(_mean), "the mean value"),
+            Entry("Count", _reducer(_count), "the number of observations"),
+            Entry("Last", _reducer(_last), "the latest value"),
+            Entry("Priority", priority,
+                  "rates added up over time since the cell was last observed (hours)"),
+        ),
+    )
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class AggregateParams:
+    """The aggregation function: one of :data:`AGGREGATE_FUNCS`."""
+
+    func: Annotated[str, param("symbol", table=AGGREGATE_FUNCS)]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "func", AGGREGATE_FUNCS.resolve(self.func, "func"))
+
+
 @operator("Aggregate")
 class Aggregate(Operator[AggregateParams]):
     """Aggregate each cell's observations into one value (a static matrix).
 
-    Functions: ``Sum``, ``Max``, ``Min``, ``Mean``, ``Count`` (observations), ``Last``
-    (latest value) and ``Priority``: the cell's rates added up over time, in hours, since a
-    drone last observed the cell (any frame whose footprint covers it resets it to 0).
+    The function is a row of the table of Aggregate functions (below). ``Priority`` adds
+    the cell's rates up over time, in hours, since a drone last observed the cell (any
+    frame whose footprint covers it resets it to 0).
 
     Example: ``priorities = Aggregate(rates, Priority)``.
     """
@@ -121,9 +151,6 @@ class Aggregate(Operator[AggregateParams]):
 
     def run(self, ctx: BatchContext, m: Matrix) -> Matrix:
         """One row per cell of ``m`` with the aggregated value."""
-        if self.params.func == "Priority":
-            cid, value = priority(ctx, m)
-        else:
-            cid, value = reduce_cells(m, self.params.func)
+        cid, value = AGGREGATE_FUNCS.get(self.params.func)(ctx, m)
         i, j = np.divmod(cid, m.grid.n_cols)
         return Matrix(m.grid, i, j, np.full(len(cid), np.nan), value, static=True)

@@ -15,7 +15,7 @@ from typing import Annotated, Any
 
 import numpy as np
 
-from skyquery.engine.frames import Matrix
+from skyquery.engine.dataframes import Matrix
 from skyquery.engine.registry import Operator, operator, param
 from skyquery.engine.tables import ARITHMETIC, COMPARISONS
 from skyquery.errors import ParamError

@@ -22,7 +22,7 @@ import numpy as np
 import shapely
 
 from skyquery.engine.context import VideoBatch
-from skyquery.engine.frames import Detections, Footprints
+from skyquery.engine.dataframes import Detections, Footprints
 from skyquery.engine.registry import Operator, Video, operator, param
 from skyquery.errors import FlightFormatError, NotFoundError, ParamError
 from skyquery.geo.crs import Region

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 import numpy as np
 
 from skyquery.engine.context import BatchContext
-from skyquery.engine.frames import Matrix
+from skyquery.engine.dataframes import Matrix
 from skyquery.engine.ops._common import grid_for
 from skyquery.engine.registry import Operator, operator, param
 from skyquery.errors import ParamError

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from skyquery.engine.frames import Matrix, Sequences
+from skyquery.engine.dataframes import Matrix, Sequences
 from skyquery.engine.registry import NoParams, Operator, operator
 
 FloatArray = npt.NDArray[np.float64]

@@ -29,9 +29,9 @@ import numpy.typing as npt
 import shapely
 
 from skyquery.engine.context import BatchContext
-from skyquery.engine.frames import Detections, Footprints, Sequences
-from skyquery.engine.ops._sort_batch import overlap_pairs_2d
+from skyquery.engine.dataframes import Detections, Footprints, Sequences
 from skyquery.engine.registry import Operator, operator, param
+from skyquery.engine.track.batch import overlap_pairs_2d
 from skyquery.errors import ParamError
 
 FloatArray = npt.NDArray[np.float64]

@@ -12,11 +12,10 @@ from typing import Annotated, Any
 import numpy as np
 
 from skyquery.engine.context import BatchContext
-from skyquery.engine.forecast import forecast_rates, model_class
-from skyquery.engine.frames import Matrix
+from skyquery.engine.dataframes import Matrix
+from skyquery.engine.forecast import FORECAST_MODELS, forecast_rates, model_class
 from skyquery.engine.ops._common import grid_for
 from skyquery.engine.registry import Operator, operator, param
-from skyquery.engine.tables import FORECAST_MODELS
 from skyquery.errors import ParamError
 
 
@@ -91,7 +90,7 @@ class TTLRates(Operator[TTLRatesParams]):
 
 @dataclass(frozen=True)
 class ForecastRatesParams:
-    """The forecasting model: one of :data:`~skyquery.engine.tables.FORECAST_MODELS`."""
+    """The forecasting model: one of :data:`~skyquery.engine.forecast.FORECAST_MODELS`."""
 
     model: Annotated[
         str, param("symbol", table=FORECAST_MODELS, doc="a forecasting model (table below)")
@@ -103,10 +102,7 @@ class ForecastRatesParams:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.horizon_s) and self.horizon_s > 0):
             raise ParamError(f"horizon_s must be a finite number > 0, got {self.horizon_s!r}")
-        canon = FORECAST_MODELS.canonical(str(self.model))
-        if canon is None:
-            raise ParamError(f"model must be one of {list(FORECAST_MODELS)}, got {self.model!r}")
-        object.__setattr__(self, "model", canon)
+        object.__setattr__(self, "model", FORECAST_MODELS.resolve(self.model, "model"))
 
 
 @operator("ForecastRates")

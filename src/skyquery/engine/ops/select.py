@@ -10,8 +10,8 @@ from typing import Annotated, Any
 import numpy as np
 import numpy.typing as npt
 
-from skyquery.engine.frames import Sequences
-from skyquery.engine.ops._common import share_rows, take_rows
+from skyquery.engine.dataframes import Sequences, share_rows
+from skyquery.engine.ops._common import take_rows
 from skyquery.engine.registry import Operator, operator, param
 from skyquery.engine.tables import Comparison, Logical, Negation, Predicate, evaluate
 from skyquery.errors import ParamError

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from skimage.morphology import thin
 
-from skyquery.engine.frames import Matrix
+from skyquery.engine.dataframes import Matrix
 from skyquery.engine.registry import NoParams, Operator, operator
 
 

@@ -9,6 +9,7 @@ gives 0. Cells that no frame covered have no row.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated, Any
 
@@ -16,43 +17,15 @@ import numpy as np
 import numpy.typing as npt
 
 from skyquery.engine.context import BatchContext
-from skyquery.engine.frames import Footprints, Matrix, Sequences
+from skyquery.engine.dataframes import Footprints, Matrix, Sequences
 from skyquery.engine.ops._common import flight_codes, frame_cells, grid_for, group_starts
 from skyquery.engine.registry import Operator, operator, param
-from skyquery.engine.tables import TOMATRIX_AGGREGATORS
+from skyquery.engine.tables import Entry, SymbolTable
 from skyquery.errors import ParamError
 from skyquery.geo.grid import Grid
 
 IntArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class ToMatrixParams:
-    """The aggregator and the cell size.
-
-    Parameters
-    ----------
-    func : str
-        One of :data:`~skyquery.engine.tables.TOMATRIX_AGGREGATORS` (any case).
-    cell : float or None
-        Cell side in metres; None takes the project default (the planner fills it in).
-    """
-
-    func: Annotated[
-        str, param("symbol", table=TOMATRIX_AGGREGATORS, doc="Count, CountNew or CountSum")
-    ]
-    cell: Annotated[float | None, param("number", doc="cell side in metres (project default)")] = (
-        None
-    )
-
-    def __post_init__(self) -> None:
-        canon = TOMATRIX_AGGREGATORS.canonical(str(self.func))
-        if canon is None:
-            raise ParamError(f"func must be one of {list(TOMATRIX_AGGREGATORS)}, got {self.func!r}")
-        object.__setattr__(self, "func", canon)
-        if self.cell is not None and not (float(self.cell) > 0 and np.isfinite(self.cell)):
-            raise ParamError(f"cell must be a finite number of metres > 0, got {self.cell!r}")
 
 
 @dataclass(frozen=True)
@@ -154,19 +127,24 @@ def run_members(
     return pairs // np.int64(len(seqs) + 1), pairs % np.int64(len(seqs) + 1)
 
 
-def aggregate_runs(func: str, runs: Runs, run: IntArray, seq: IntArray) -> FloatArray:
-    """The value of every run under ``func`` from its ``(run, sequence)`` pairs."""
-    n = len(runs)
-    if func == "Count":
-        return np.bincount(run, minlength=n).astype(np.float64)
+def _count(runs: Runs, run: IntArray, seq: IntArray) -> FloatArray:
+    """The number of sequences in each run."""
+    return np.bincount(run, minlength=len(runs)).astype(np.float64)
+
+
+def _count_new(runs: Runs, run: IntArray, seq: IntArray) -> FloatArray:
+    """The number of each run's sequences whose first observation in the cell it is."""
     # First observation (by time, then run row) of each (cell, sequence) pair.
     cell = runs.cell[run]
     order = np.lexsort((run, runs.t[run], cell, seq))
     firsts = group_starts(cell[order] + (seq[order] << np.int64(32)))
-    new = np.bincount(run[order][firsts], minlength=n).astype(np.float64)
-    if func == "CountNew":
-        return new
-    # CountSum: cumulative CountNew per cell in time order.
+    return np.bincount(run[order][firsts], minlength=len(runs)).astype(np.float64)
+
+
+def _count_sum(runs: Runs, run: IntArray, seq: IntArray) -> FloatArray:
+    """CountNew added up over each cell's runs in time order."""
+    n = len(runs)
+    new = _count_new(runs, run, seq)
     order = np.lexsort((np.arange(n), runs.t, runs.cell))
     c = np.cumsum(new[order])
     starts = group_starts(runs.cell[order])
@@ -175,6 +153,65 @@ def aggregate_runs(func: str, runs: Runs, run: IntArray, seq: IntArray) -> Float
     out = np.empty(n)
     out[order] = c - before
     return out
+
+
+@dataclass(frozen=True)
+class RunAggregator:
+    """What a ToMatrix aggregator computes, and whether it adds up over sequences.
+
+    Attributes
+    ----------
+    fn
+        ``fn(runs, run, seq)``: the value of every run from its ``(run, sequence)`` pairs.
+    additive
+        The value is a sum over sequences of what each adds (``Count``, ``CountNew``), so
+        that a change of the input updates the previous matrix (:meth:`ToMatrix.update_delta`).
+    """
+
+    fn: Callable[[Runs, IntArray, IntArray], FloatArray]
+    additive: bool
+
+
+#: The ToMatrix aggregators over the sequences that intersect a cell during an observation.
+TOMATRIX_AGGREGATORS: SymbolTable[RunAggregator] = SymbolTable(
+    "ToMatrix aggregator",
+    (
+        Entry("Count", RunAggregator(_count, additive=True),
+              "the number of sequences in the cell during the observation"),
+        Entry("CountNew", RunAggregator(_count_new, additive=True),
+              "the number of those sequences not seen in that cell before"),
+        Entry("CountSum", RunAggregator(_count_sum, additive=False),
+              "the cumulative number of distinct sequences seen in the cell so far"),
+    ),
+)  # fmt: skip
+
+
+def aggregate_runs(func: str, runs: Runs, run: IntArray, seq: IntArray) -> FloatArray:
+    """The value of every run under the aggregator ``func`` from its ``(run, sequence)`` pairs."""
+    return TOMATRIX_AGGREGATORS.get(func).fn(runs, run, seq)
+
+
+@dataclass(frozen=True)
+class ToMatrixParams:
+    """The aggregator and the cell size.
+
+    Parameters
+    ----------
+    func : str
+        One of :data:`TOMATRIX_AGGREGATORS` (any case).
+    cell : float or None
+        Cell side in metres; None takes the project default (the planner fills it in).
+    """
+
+    func: Annotated[str, param("symbol", table=TOMATRIX_AGGREGATORS)]
+    cell: Annotated[float | None, param("number", doc="cell side in metres (project default)")] = (
+        None
+    )
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "func", TOMATRIX_AGGREGATORS.resolve(self.func, "func"))
+        if self.cell is not None and not (float(self.cell) > 0 and np.isfinite(self.cell)):
+            raise ParamError(f"cell must be a finite number of metres > 0, got {self.cell!r}")
 
 
 @operator("ToMatrix")
@@ -214,11 +251,12 @@ class ToMatrix(Operator[ToMatrixParams]):
         each observation, so the new values are the previous ones (observations of the
         earlier flights; the new flights' start at 0), less what the ``removed`` (left or
         changed) sequences added, plus what the ``added`` ones add: the same numbers as
-        :meth:`run`. Returns None (recompute) for ``CountSum`` or when ``previous`` does not
-        hold exactly the earlier flights' observations.
+        :meth:`run`. Returns None (recompute) for an aggregator that is not additive
+        (``CountSum``) or when ``previous`` does not hold exactly the earlier flights'
+        observations.
         """
         func = self.params.func
-        if func not in ("Count", "CountNew"):
+        if not TOMATRIX_AGGREGATORS.get(func).additive:
             return None
         grid, foot, runs = self._runs(ctx)
         i, j = np.divmod(runs.cell, grid.n_cols)

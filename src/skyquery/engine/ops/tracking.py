@@ -9,11 +9,11 @@ from typing import Annotated, Any
 import numpy as np
 import numpy.typing as npt
 
-from skyquery.engine.frames import Detections, Sequences
+from skyquery.engine.dataframes import Detections, Sequences
 from skyquery.engine.ops._common import flight_codes, group_starts
-from skyquery.engine.ops._sort_batch import sort_flights
 from skyquery.engine.registry import Operator, operator, param
 from skyquery.engine.track import TrackParams
+from skyquery.engine.track.batch import sort_flights
 from skyquery.errors import ParamError
 
 
@@ -77,6 +77,13 @@ class ObjectTracking(Operator[ObjectTrackingParams]):
     reported for one track (the first ``min_hits - 1`` of a track are not reported, as in
     the published code), and its id is its first detection's id.
 
+    Two defaults differ from the published pixel tracker (which ``skyquery track`` keeps):
+    ``max_age`` is 3, not 1, so that two missed detections in a row (common over a minute
+    at 5–10 fps with a few per cent of misses) do not split a track; and box sides shorter
+    than ``min_box_m`` (1.5 m) are widened about their centre before IoU matching, so that
+    a pedestrian's 0.5 × 0.3 m box, which moves about its own size between frames, still
+    matches. Cars are not changed; the sequences hold the detections as they are.
+
     Example: ``car_traj = ObjectTracking(cars)``.
     """
 
@@ -88,7 +95,7 @@ class ObjectTracking(Operator[ObjectTrackingParams]):
     def run(self, ctx: Any, dets: Detections) -> Sequences:
         """Track every flight in ``dets`` (new flights only: tracks never span flights).
 
-        All flights step together (:func:`~skyquery.engine.ops._sort_batch.sort_flights`),
+        All flights step together (:func:`~skyquery.engine.track.batch.sort_flights`),
         which gives what SORT gives on each flight alone.
         """
         p = self.params

@@ -1,9 +1,14 @@
 """Object tracking: SORT (Bewley et al. 2016), vectorised, and MOTChallenge files.
 
-Plain NumPy columns in and out; the engine's ``ObjectTracking`` operator wraps
-:func:`track` on world boxes in metres, and ``skyquery track --mot`` runs it on pixel boxes.
+Plain NumPy columns in and out. :func:`track` runs one sequence (``skyquery track --mot``
+runs it on pixel boxes); :func:`sort_flights` (``batch.py``) steps many flights at once with
+the same numbers, which is what the engine's ``ObjectTracking`` operator runs on world
+boxes in metres.
 """
 
+from skyquery.engine.track.batch import overlap_pairs as overlap_pairs
+from skyquery.engine.track.batch import overlap_pairs_2d as overlap_pairs_2d
+from skyquery.engine.track.batch import sort_flights as sort_flights
 from skyquery.engine.track.mot import MotBoxes as MotBoxes
 from skyquery.engine.track.mot import format_mot_tracks as format_mot_tracks
 from skyquery.engine.track.mot import parse_mot as parse_mot

@@ -43,8 +43,8 @@ import numpy.typing as npt
 from scipy.special import ndtr
 
 from skyquery.engine.context import BatchContext, MemoryContext
+from skyquery.engine.dataframes import Detections, Footprints, Matrix
 from skyquery.engine.forecast.arrivals import Arrivals, ArrivalsParams
-from skyquery.engine.frames import Detections, Footprints, Matrix
 from skyquery.engine.ops.aggregate import Aggregate, AggregateParams
 from skyquery.engine.ops.arith import Arithmetic, ArithmeticParams
 from skyquery.engine.ops.rates import (

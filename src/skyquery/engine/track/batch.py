@@ -1,6 +1,6 @@
 """SORT over many flights at once: one tracker step advances every flight by one frame.
 
-:func:`skyquery.engine.track.track` runs one sequence; its per-frame cost is mostly fixed
+:func:`~skyquery.engine.track.sort.track` runs one sequence; its per-frame cost is mostly fixed
 NumPy overhead, and its dense IoU matrix grows with the square of the boxes in a frame.
 The engine tracks every flight of a batch, so this module steps all of them together and
 finds the overlapping (detection, track) pairs sparsely, flight by flight, from a sort on
@@ -25,7 +25,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from skyquery.engine.track import TrackParams, associate, iou_matrix, kalman
+from skyquery.engine.track import kalman
+from skyquery.engine.track.sort import TrackParams, associate, iou_matrix
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]

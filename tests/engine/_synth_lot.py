@@ -1,9 +1,12 @@
-"""A synthetic parking lot seen from a drone, generated column-wise, for engine benchmarks.
+"""A synthetic parking lot seen from a drone, generated column-wise, for the engine's
+tests and ``bench/engine.py``.
 
 The simulator (:mod:`skyquery.sim`) makes realistic flights, but a million detections from
 it take minutes. This generator makes the same kind of data, detections and frame
 footprints, in a second, with NumPy only, so that ``bench/engine.py`` can time the engine
-alone on millions of detections.
+alone on millions of detections, and the tests can check batched tracking and incremental
+execution on thousands. It is test and benchmark code, not part of the package: the bench
+imports it from here (it puts ``tests/engine`` on its path).
 
 The world: a lot of ``pairs`` double rows of spots. A spot is ``spot_w_m`` wide (x) and
 ``spot_d_m`` deep (y); the two rows of a pair face each other, and pairs are separated by
@@ -34,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from skyquery.engine.frames import Detections, Footprints
+from skyquery.engine.dataframes import Detections, Footprints
 from skyquery.engine.ops.detection import GROUNDTRUTH, detection_ids
 from skyquery.errors import ParamError
 

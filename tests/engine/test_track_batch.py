@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
-import shapely
 
-from skyquery.engine.execute import _present
-from skyquery.engine.frames import Footprints
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _synth_lot import SynthParams, synth_parking
+
 from skyquery.engine.ops._common import flight_codes
-from skyquery.engine.ops._sort_batch import overlap_pairs, sort_flights
-from skyquery.engine.ops.merge import _Visibility
-from skyquery.engine.synth import SynthParams, synth_parking
 from skyquery.engine.track import TrackParams, iou_matrix, track
+from skyquery.engine.track.batch import overlap_pairs, sort_flights
 
 
 def _groups(det: np.ndarray, tid: np.ndarray) -> list[tuple[int, ...]]:
@@ -59,37 +60,6 @@ def test_overlap_pairs_equal_the_dense_iou() -> None:
     got = sorted(zip(i.tolist(), j.tolist(), strict=True))
     assert got == sorted(zip(ii.tolist(), jj.tolist(), strict=True))
     assert np.allclose(iou, dense[i, j])
-
-
-def test_visibility_many_equals_one_by_one() -> None:
-    """The blocked visibility test agrees with a frame-by-frame check on random queries."""
-    rng = np.random.default_rng(1)
-    n = 300
-    cx = np.cumsum(rng.normal(0.5, 1.0, n))
-    polys = np.asarray([shapely.box(x - 10, -10, x + 10, 10) for x in cx], dtype=object)
-    foot = Footprints(np.full(n, "f", object), np.arange(n), np.arange(n) * 0.2, polys)
-    vis = _Visibility(foot)
-    q = 200
-    x = rng.uniform(cx.min() - 15, cx.max() + 15, q)
-    boxes = np.column_stack([x - 1, np.full(q, -2.0), x + 1, np.full(q, 2.0)])
-    t0 = rng.uniform(0, 60, q)
-    t1 = t0 + rng.uniform(-5, 30, q)
-    got = vis.seen_many(boxes, t0, t1)
-    want = []
-    for k in range(q):
-        frames = (foot.t >= t0[k]) & (foot.t < t1[k])
-        box = shapely.box(*boxes[k])
-        want.append(bool(any(shapely.contains(polys[frames], box))))
-    assert got.tolist() == want
-    assert 0 < sum(want) < q
-
-
-def test_present_matches_rows_exactly() -> None:
-    """Row membership: equal rows (NaN equal to NaN) are found, changed ones are not."""
-    old = np.array([[1.0, 2.0], [3.0, np.nan], [5.0, 6.0]])
-    cur = np.array([[3.0, np.nan], [1.0, 2.5], [5.0, 6.0], [7.0, 8.0]])
-    assert _present(old, cur).tolist() == [True, False, True, False]
-    assert _present(cur, old).tolist() == [False, True, True]
 
 
 def test_synth_lot_counts() -> None:

@@ -12,8 +12,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _engine_world import rows
 
-from skyquery.engine.execute import dump_frame, load_frame
-from skyquery.engine.frames import Detections, Matrix, Sequences
+from skyquery.engine.dataframes import Detections, Matrix, Sequences, dump_frame, load_frame
 from skyquery.errors import ParamError
 from skyquery.geo.crs import Region
 from skyquery.geo.grid import Grid
