@@ -18,7 +18,12 @@ def register(app: typer.Typer) -> None:
 
     @app.command("demo")
     def demo(
-        out: Path = typer.Option(Path("demo-out"), "--out", help="Folder to write (replaced)."),
+        out: Path = typer.Option(
+            Path("demo-out"),
+            "--out",
+            help="Folder to write: new, empty, or a previous demo output (its entries are "
+            "replaced; other files stay).",
+        ),
         minutes: float = typer.Option(2.0, "--minutes", help="Flight length in minutes."),
         fps: float = typer.Option(10.0, "--fps", help="Video frame rate."),
         scale: float = typer.Option(
@@ -38,11 +43,12 @@ def register(app: typer.Typer) -> None:
           skyquery demo --out demo-out --minutes 2
         """
         from skyquery.cli.progress import progress_bar
-        from skyquery.pipeline.demo import DemoParams, run_demo
+        from skyquery.pipeline.demo import DemoParams, check_out_dir, run_demo
 
         params = DemoParams(
             minutes=minutes, fps=fps, camera_scale=scale, seed=seed, altitude_m=altitude
         )
+        check_out_dir(out)  # before the bar: a refused --out is one error line
         with progress_bar() as bar:
             task = bar.add_task("simulating", total=None)
 

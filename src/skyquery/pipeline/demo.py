@@ -10,12 +10,20 @@ boxed.
 
 The defaults (960 x 540 at 10 fps) keep the whole run, set-up included, well under five minutes
 on two cores; ``scale=1.0, fps=30`` gives the paper's 1080p30 video.
+
+The output folder. The demo writes a marker file (:data:`MARKER`) into every folder it
+writes, and writes only into a folder that is missing, empty, or marked. A rerun into a
+marked folder replaces the entries the demo writes (:data:`DEMO_ENTRIES`) and leaves
+anything else a user put there alone; a non-empty folder without the marker is refused
+before anything is written. If the run fails, what it wrote is removed again (and the
+folder too, when this run created it).
 """
 
 from __future__ import annotations
 
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,8 +52,20 @@ from skyquery.sim.scenario import ScenarioParams, run_flight
 from skyquery.sim.world import World, WorldParams
 from skyquery.store.catalog import Catalog
 from skyquery.store.ingest import ingest_flight_dir
+from skyquery.store.queries import count_rows
 
 FloatArray = npt.NDArray[np.float64]
+
+#: The file that marks a folder as a demo output, which a later run may replace.
+MARKER = ".skyquery-demo"
+#: The entries the demo writes into its folder: a rerun replaces these and nothing else.
+DEMO_ENTRIES: tuple[str, ...] = (
+    "flight",
+    "skyquery.duckdb",
+    "skyquery.duckdb.wal",
+    "world_map.png",
+    "frame_groundtruth.png",
+)
 
 
 @dataclass(frozen=True)
@@ -62,10 +82,16 @@ class DemoParams:
     def __post_init__(self) -> None:
         if not 0 < self.minutes <= 60:
             raise ParamError(f"demo minutes must be in (0, 60], got {self.minutes}")
-        if not 0 < self.fps <= 60:
-            raise ParamError(f"demo fps must be in (0, 60], got {self.fps}")
+        if not 1 <= self.fps <= 60:
+            raise ParamError(f"demo fps must be in [1, 60], got {self.fps}")
         if not 0.05 <= self.camera_scale <= 1.0:
             raise ParamError(f"demo camera_scale must be in [0.05, 1], got {self.camera_scale}")
+        if not 0 < self.altitude_m <= 500:
+            raise ParamError(f"demo altitude_m must be in (0, 500], got {self.altitude_m}")
+        for name in ("seed", "world_seed"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 2**32:
+                raise ParamError(f"demo {name} must be an integer in [0, 2**32), got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -96,14 +122,80 @@ def run_demo(
     params: DemoParams | None = None,
     on_frame: Callable[[int, int], None] | None = None,
 ) -> DemoSummary:
-    """Simulate, ingest, summarise and draw; ``out_dir`` is replaced on every run."""
+    """Simulate, ingest, summarise and draw into ``out_dir``.
+
+    ``out_dir`` must be missing, empty, or a previous demo output (it holds :data:`MARKER`);
+    anything else is refused with a :class:`~skyquery.errors.ParamError` before anything is
+    written. A previous output's :data:`DEMO_ENTRIES` are replaced; other files stay.
+    """
     p = params or DemoParams()
     out = Path(out_dir)
-    if out.exists():
-        # The demo owns this folder; a fresh run must not collide with an older flight
-        # whose video bytes differ (x264 is not byte-deterministic across thread counts).
-        shutil.rmtree(out)
-    out.mkdir(parents=True)
+    check_out_dir(out)
+    with _claimed(out):
+        return _run(out, p, on_frame)
+
+
+def check_out_dir(out: Path) -> None:
+    """Refuse an ``--out`` the demo may not write: a file, or a user's non-empty folder.
+
+    Raises
+    ------
+    ParamError
+        When ``out`` (or a parent) is a file, or ``out`` is a non-empty folder without
+        :data:`MARKER`.
+    """
+    for parent in out.absolute().parents:
+        if parent.exists() and not parent.is_dir():
+            raise ParamError(f"expected a folder for --out, got {out} inside the file {parent}")
+    if out.exists() and not out.is_dir():
+        raise ParamError(f"expected a folder for --out, got the file {out}")
+    if out.is_dir() and not (out / MARKER).is_file():
+        n = sum(1 for _ in out.iterdir())
+        if n:
+            raise ParamError(
+                f"expected an empty folder or a previous demo output at {out}, got a folder "
+                f"with {n} {'entry' if n == 1 else 'entries'}; choose another --out"
+            )
+
+
+def _remove_entries(out: Path) -> None:
+    """Delete the demo's own entries in ``out`` (never anything else)."""
+    for name in DEMO_ENTRIES:
+        path = out / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        elif path.exists() or path.is_symlink():
+            path.unlink()
+
+
+@contextmanager
+def _claimed(out: Path) -> Iterator[None]:
+    """Mark ``out`` as the demo's, clear its old entries; undo this run's writes on failure."""
+    # The outermost folder this run creates (None: ``out`` exists), removed on failure.
+    created = next((d for d in reversed([out, *out.parents]) if not d.exists()), None)
+    had_marker = (out / MARKER).is_file()
+    out.mkdir(parents=True, exist_ok=True)
+    # A fresh run must not collide with an older flight whose video bytes differ (x264 is
+    # not byte-deterministic across thread counts), so the old store and flight go.
+    _remove_entries(out)
+    (out / MARKER).write_text("written by skyquery demo; a rerun replaces its entries\n")
+    try:
+        yield
+    except BaseException:
+        _remove_entries(out)
+        if not had_marker:
+            (out / MARKER).unlink(missing_ok=True)
+        if created is not None:
+            for d in [out, *out.parents]:
+                if any(d.iterdir()):
+                    break
+                d.rmdir()
+                if d == created:
+                    break
+        raise
+
+
+def _run(out: Path, p: DemoParams, on_frame: Callable[[int, int], None] | None) -> DemoSummary:
     world = World(WorldParams(seed=p.world_seed))
     route = Route.lawnmower((-140.0, -100.0, 140.0, 100.0), spacing_m=40.0)
     scen = ScenarioParams(
@@ -123,8 +215,7 @@ def run_demo(
         res = ingest_flight_dir(cat, flight_dir)
         fast_m, direct_m, n_ok = _align(cat, flight_dir, fd, poses)
         store_rows = {
-            name: int(cat.query(f"SELECT count(*) AS n FROM {name}").column("n")[0].as_py())
-            for name in ("regions", "flights", "telemetry", "frames")
+            name: count_rows(cat, name) for name in ("regions", "flights", "telemetry", "frames")
         }
 
     t_true = poses.column("t").to_numpy()
