@@ -206,3 +206,56 @@ def test_cli_photos_without_gps_is_one_line_error(tmp_path: Path, cli) -> None: 
     assert len(lines) == 1
     assert lines[0].startswith("error: ")
     assert "expected photos with an EXIF GPS position and time, found none" in lines[0]
+
+
+@pytest.mark.parametrize("as_file", [False, True])
+def test_cli_one_photo_is_one_line_error(toledo: Path, tmp_path: Path, cli, as_file: bool) -> None:  # type: ignore[no-untyped-def]
+    """One geotagged photo (in a folder, or the file itself): exit 2, one line, no output."""
+    d = tmp_path / "one"
+    d.mkdir()
+    (d / "DJI_0079.JPG").symlink_to(toledo / "DJI_0079.JPG")
+    src = d / "DJI_0079.JPG" if as_file else d
+    out = tmp_path / "out"
+    code, stdout, stderr = cli("align", "--photos", src, "--out", out)
+    assert code == 2 and stdout == ""
+    assert stderr == (
+        f"error: expected at least 2 geotagged photos in {src} (photos are aligned by "
+        "matching them with each other), got 1\n"
+    )
+    assert not out.exists()
+
+
+def test_cli_photos_that_do_not_overlap_is_one_line_error(
+    toledo: Path, tmp_path: Path, cli
+) -> None:  # type: ignore[no-untyped-def]
+    """Two photos from opposite ends of the survey share nothing: exit 2, no NaN report."""
+    d = tmp_path / "two"
+    d.mkdir()
+    for name in ("DJI_0063.JPG", "DJI_0104.JPG"):
+        (d / name).symlink_to(toledo / name)
+    out = tmp_path / "out"
+    code, stdout, stderr = cli("align", "--photos", d, "--scale", "0.125", "--out", out)
+    assert code == 2 and stdout == ""
+    assert (
+        stderr == f"error: expected overlapping photos in {d}, got no matched pair among 2 photos\n"
+    )
+    assert not out.exists()
+
+
+def test_annotated_mosaic_has_title_scale_bar_and_north_arrow() -> None:
+    """400 px at 0.5 m: a 50 m bar of exactly 100 px; title and arrow; the middle untouched."""
+    from skyquery.align.mosaic import annotate_mosaic, nice_length_m, scale_bar_px
+
+    assert scale_bar_px(400, 0.5) == (50.0, 100)  # a quarter is 50 m: 1, 2 or 5 x 10^k
+    assert (nice_length_m(99.0), nice_length_m(1.0), nice_length_m(0.07)) == (50.0, 1.0, 0.05)
+    img = np.full((300, 400, 3), 100, dtype=np.uint8)
+    out = annotate_mosaic(img, 0.5, "test mosaic")
+    assert out.shape == img.shape and img.max() == 100  # a copy; the input is unchanged
+    white = np.all(out == 255, axis=2)
+    bottom = white[-20:]
+    row = bottom[int(np.argmax(bottom.sum(axis=1)))]
+    cols = np.flatnonzero(row)
+    assert len(cols) == 100 and cols[-1] - cols[0] == 99  # one unbroken 100 px bar
+    assert white[:20, :200].any()  # the title, top left
+    assert white[20:80, 340:].any()  # the north arrow, top right, below the title band
+    assert np.all(out[100:200, 100:300] == 100)  # the ground in the middle is not drawn on

@@ -52,8 +52,12 @@ def test_route_problem_json_hand_computed(cli, test_data: Path) -> None:  # type
     [
         ((), "expected exactly one of --instance FILE or --problem FILE, got neither"),
         (("--instance", "nope.txt"), "expected an instance file, found nothing at nope.txt"),
+        (("--instance", "."), "expected an instance file, got the folder ."),
+        (("--problem", "."), "expected a problem JSON file, got the folder ."),
+        (("--problem", "nope.json"), "expected a problem JSON file, found nothing at nope.json"),
         (("--instance", "route_top_tiny.txt", "--solver", "cplex"), "solver must be one of"),
-        (("--instance", "route_top_tiny.txt", "--time-limit", "-1"), "time_limit_s must be > 0"),
+        (("--instance", "route_top_tiny.txt", "--time-limit", "-1"), "time_limit_s must be in (0,"),
+        (("--instance", "route_top_tiny.txt", "--time-limit", "1e12"), "86400] seconds, got 1e+12"),
         (("--instance", "route_top_row_count_mismatch.txt"), "expected n = 4 node rows, got 3"),
         (("--problem", "route_top_tiny.txt"), "expected JSON in"),
     ],
@@ -72,3 +76,39 @@ def test_route_help_has_example(cli) -> None:  # type: ignore[no-untyped-def]
     """``route --help`` shows an Example block."""
     code, out, _ = cli("route", "--help")
     assert code == 0 and "Example:" in out and "--instance" in out
+
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples/problems/parking_three_drones.json"
+
+
+@pytest.mark.parametrize("solver", ["ortools", "pyvrp"])
+def test_route_example_problem_respects_the_battery(cli, solver: str) -> None:  # type: ignore[no-untyped-def]
+    """The shipped example: optimum 66 (proven by solve_exact), every route within its battery."""
+    code, out, err = cli("route", "--problem", EXAMPLE, "--solver", solver, "--time-limit", "0.5")
+    assert code == 0, err
+    doc = json.loads(out)
+    spec = json.loads(EXAMPLE.read_text())
+    cells = {c["id"]: c for c in spec["cells"]}
+    drones = {d["name"]: d for d in spec["drones"]}
+    visited = [i for r in doc["routes"] for i in r]
+    assert len(visited) == len(set(visited))  # no cell twice
+    assert not set(visited) & set(spec["claimed"])
+    assert doc["score"] == pytest.approx(sum(cells[i]["prize"] for i in visited))
+    assert doc["score"] == pytest.approx(66.0)
+    for name, route in zip(doc["drones"], doc["routes"], strict=True):
+        d = drones[name]
+        stops = [
+            (d["x_m"], d["y_m"]),
+            *((cells[i]["x_m"], cells[i]["y_m"]) for i in route),
+            (spec["depot"]["x_m"], spec["depot"]["y_m"]),
+        ]
+        legs_m = sum(math.dist(stops[k], stops[k + 1]) for k in range(len(stops) - 1))
+        duration_s = legs_m / d["speed_mps"] + sum(cells[i]["dwell_s"] for i in route)
+        assert duration_s <= d["battery_s"] * (1 + 1e-9)
+
+
+def test_route_help_example_file_exists(cli) -> None:  # type: ignore[no-untyped-def]
+    """The ``--problem`` file that ``route --help`` names is shipped in examples/problems."""
+    code, out, _ = cli("route", "--help")
+    assert code == 0 and "examples/problems/parking_three_drones.json" in out
+    assert EXAMPLE.is_file()

@@ -99,7 +99,7 @@ def test_parse_drones(text: str, expected: tuple[int, ...]) -> None:
         (["--drones", "0"], "--drones expects N, LO..HI or a list"),
         (["--drones", "4..2"], "--drones expects a range like 1..6"),
         (["--policy", "Greedy"], "--policy expects one of ForecastRates"),
-        (["--weeks", "0"], "--weeks expects a number > 0"),
+        (["--weeks", "0"], "expected --weeks in (0, 52], got 0"),
         (["--city", "paris"], "city must be one of"),
         (["--settings", "best"], "--settings expects tuned or uniform, got 'best'"),
         (["--route-iterations", "-5"], "--route-iterations expects an integer >= 0, got -5"),

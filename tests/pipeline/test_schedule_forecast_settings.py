@@ -62,7 +62,7 @@ def test_forecast_params_follow_the_citys_time_zone() -> None:
 def test_collect_counts_visits_per_band_and_busy_time() -> None:
     """Hand case: 3 visits to band-0 cell 1, 1 to band-1 cell 2; 1 h flown of 2 x 3 h."""
     params = ExperimentParams(drones=(2,), policies=("TTLRates",), objectives=("counts",))
-    sim = ScheduleParams(n_drones=2, duration_s=3 * 3600.0)
+    sim = ScheduleParams(n_drones=2, duration_s=3 * 3600.0, warmup_s=0.0)
     r = SimResult(
         params=sim,
         flight_drone=np.array([0, 1]),

@@ -213,7 +213,11 @@ def test_degenerate_inputs_give_an_empty_plan_with_reason(build, reason: str) ->
         (lambda: _problem(metric="chebyshev"), RoutingError, r"metric must be one of"),
         (lambda: _problem(claimed_ids=(5,)), RoutingError, r"claimed cell id 5 is not among"),
         (lambda: solve(_problem(), "gurobi"), ParamError, r"solver must be one of"),
-        (lambda: solve(_problem(), "pyvrp", 0.0), ParamError, r"time_limit_s must be > 0"),
+        (
+            lambda: solve(_problem(), "pyvrp", 0.0),
+            ParamError,
+            r"time_limit_s must be in \(0, 86400\] seconds",
+        ),
         (
             lambda: solve(_problem(), "pyvrp", seed=True),
             ParamError,

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
 import numpy.typing as npt
+import pyarrow.csv as pacsv
 
+from skyquery.align.types import FramePose
 from skyquery.errors import ParamError
 from skyquery.geo.camera import Camera, Intrinsics, Pose
 
@@ -55,3 +61,70 @@ def frame_errors_m(
         if np.all(np.isfinite(H_img_to_world[k])):
             out[k] = float(np.mean(ground_error_m(intr, H_img_to_world[k], p, n)))
     return out
+
+
+#: The simulator's true poses beside a flight: ``groundtruth/poses.csv``.
+TRUE_POSES_CSV = "poses.csv"
+_POSE_COLUMNS = ("frame_idx", "x_m", "y_m", "h_m", "yaw_rad", "pitch_rad", "roll_rad")
+
+
+def read_true_poses(groundtruth_dir: str | Path) -> dict[int, Pose]:
+    """The true pose of each frame, from a simulated flight's ``groundtruth/poses.csv``.
+
+    The file has the header ``frame_idx,t,x_m,y_m,h_m,yaw_rad,pitch_rad,roll_rad`` (the
+    simulator writes it; metres in the region frame, radians CCW from east).
+
+    Raises
+    ------
+    ParamError
+        When the file is missing or lacks one of those columns.
+    """
+    path = Path(groundtruth_dir) / TRUE_POSES_CSV
+    if not path.is_file():
+        raise ParamError(f"expected the simulator's true poses at {path}, found nothing")
+    table = pacsv.read_csv(path)
+    missing = [c for c in _POSE_COLUMNS if c not in table.column_names]
+    if missing:
+        raise ParamError(f"expected the columns {list(_POSE_COLUMNS)} in {path}, missing {missing}")
+    cols = {c: table.column(c).to_numpy() for c in _POSE_COLUMNS}
+    return {
+        int(k): Pose(*(float(cols[c][i]) for c in _POSE_COLUMNS[1:]))
+        for i, k in enumerate(cols["frame_idx"])
+    }
+
+
+@dataclass(frozen=True)
+class TruthError:
+    """Per-frame alignment errors against the true poses, and their summary (metres)."""
+
+    per_frame_m: FloatArray
+    median_m: float
+    p90_m: float
+    n_frames: int
+
+    def __str__(self) -> str:
+        return (
+            f"error vs true poses: median {self.median_m:.2f} m, p90 {self.p90_m:.2f} m "
+            f"({self.n_frames} frames)"
+        )
+
+
+def truth_error(
+    intr: Intrinsics, frames: Sequence[FramePose], truth: Mapping[int, Pose]
+) -> TruthError:
+    """Each frame's mean grid error (:func:`frame_errors_m`) against its true pose.
+
+    Frames without a true pose, or without a homography, get NaN and are left out of
+    the median and p90.
+    """
+    known = [f for f in frames if f.frame_idx in truth]
+    err = np.full(len(frames), np.nan)
+    if known:
+        H = np.stack([f.H_img_to_world for f in known])
+        e = frame_errors_m(intr, H, [truth[f.frame_idx] for f in known])
+        idx = [k for k, f in enumerate(frames) if f.frame_idx in truth]
+        err[idx] = e
+    ok = err[np.isfinite(err)]
+    if len(ok) == 0:
+        return TruthError(err, float("nan"), float("nan"), 0)
+    return TruthError(err, float(np.median(ok)), float(np.quantile(ok, 0.9)), len(ok))

@@ -6,6 +6,9 @@ lens distortion) and is sampled there. Where photos overlap, the cell takes the 
 which it lies furthest from the image border, so each photo shows its central part and
 the seams between photos are sharp: a misaligned pair shows as a break in roads, kerbs
 and parking lines along the seam.
+
+:func:`annotate_mosaic` draws a title, a scale bar and a north arrow over a mosaic's
+corners; the raster keeps its size and ground geometry (``bounds_m`` still holds).
 """
 
 from __future__ import annotations
@@ -182,6 +185,10 @@ def write_photo_outputs(al: PhotoAlignment, out_dir: Path, gsd_m: float = 0.2) -
     direct, _ = render_mosaic(
         al.photos.images, al.direct_intrinsics, al.direct_poses, gsd_m, bounds
     )
+    name = al.photos.root.name or str(al.photos.root)
+    n = len(al.photos)
+    ours = annotate_mosaic(ours, gsd_m, f"{name}, {n} photos: ours (matches, joint refinement)")
+    direct = annotate_mosaic(direct, gsd_m, f"{name}, {n} photos: direct georeferencing")
     cv2.imwrite(str(out_dir / "mosaic_ours.png"), ours)
     cv2.imwrite(str(out_dir / "mosaic_direct.png"), direct)
     r = al.photos.region
@@ -212,6 +219,77 @@ def write_photo_outputs(al: PhotoAlignment, out_dir: Path, gsd_m: float = 0.2) -
     }
     (out_dir / "consistency.json").write_text(json.dumps(report, indent=2), encoding="utf-8")
     return report
+
+
+_FONT = cv2.FONT_HERSHEY_SIMPLEX
+_WHITE = (255, 255, 255)
+_BLACK = (0, 0, 0)
+
+
+def nice_length_m(max_m: float) -> float:
+    """The longest 1, 2 or 5 times a power of ten metres that is at most ``max_m``.
+
+    Examples
+    --------
+    >>> nice_length_m(73.0), nice_length_m(0.3), nice_length_m(200.0)
+    (50.0, 0.2, 200.0)
+    """
+    if not (math.isfinite(max_m) and max_m > 0):
+        raise ParamError(f"expected a scale-bar length > 0 m, got {max_m!r}")
+    k = 10.0 ** math.floor(math.log10(max_m))
+    # Rounded, so that 0.2 comes out as 0.2 and not 0.20000000000000001.
+    return next(float(f"{m * k:.12g}") for m in (5, 2, 1) if m * k <= max_m * (1 + 1e-12))
+
+
+def scale_bar_px(width_px: int, gsd_m: float) -> tuple[float, int]:
+    """The scale bar of a ``width_px`` raster: a round length near a quarter of it, in px."""
+    length_m = nice_length_m(width_px * gsd_m / 4)
+    return length_m, round(length_m / gsd_m)
+
+
+def annotate_mosaic(image: Image, gsd_m: float, title: str) -> Image:
+    """A copy of a north-up mosaic with a title (top left), a scale bar (bottom left)
+    and a north arrow (top right), each in white on a black box.
+
+    The bar is a white rectangle exactly :func:`scale_bar_px` pixels long, labelled in
+    metres; the raster's size and ground geometry do not change.
+    """
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise ParamError(f"expected a (H, W, 3) mosaic, got shape {image.shape}")
+    out = image.copy()
+    h, w = out.shape[:2]
+    size = max(0.4, min(w, h) / 900)  # font scale: readable on 500 px and 5000 px
+    thick = max(1, round(2 * size))
+    pad = max(4, round(8 * size))
+
+    # Title.
+    (tw, th), base = cv2.getTextSize(title, _FONT, size, thick)
+    band = th + base + 2 * pad
+    cv2.rectangle(out, (0, 0), (min(w - 1, tw + 2 * pad), band), _BLACK, -1)
+    cv2.putText(out, title, (pad, pad + th), _FONT, size, _WHITE, thick, cv2.LINE_AA)
+
+    # Scale bar.
+    length_m, bar_px = scale_bar_px(w, gsd_m)
+    label = f"{length_m:g} m"
+    (lw, lh), lbase = cv2.getTextSize(label, _FONT, size, thick)
+    bar_h = max(3, round(6 * size))
+    x0, y1 = 2 * pad, h - 2 * pad
+    y0 = y1 - bar_h
+    box = (x0 - pad, y0 - lh - lbase - 2 * pad, x0 + max(bar_px, lw) + pad, y1 + pad)
+    cv2.rectangle(out, box[:2], box[2:], _BLACK, -1)
+    out[y0:y1, x0 : x0 + bar_px] = _WHITE
+    cv2.putText(out, label, (x0, y0 - pad), _FONT, size, _WHITE, thick, cv2.LINE_AA)
+
+    # North arrow (the mosaic is north up), below the title so a long title stays whole.
+    (nw, nh), _ = cv2.getTextSize("N", _FONT, size, thick)
+    arrow = 4 * nh
+    ax = w - 2 * pad - nw // 2
+    y_n = band + pad + nh
+    top = y_n + 2 * pad
+    cv2.rectangle(out, (ax - nw // 2 - 2 * pad, band + 1), (w - 1, top + arrow + pad), _BLACK, -1)
+    cv2.putText(out, "N", (ax - nw // 2, y_n), _FONT, size, _WHITE, thick, cv2.LINE_AA)
+    cv2.arrowedLine(out, (ax, top + arrow), (ax, top), _WHITE, thick, cv2.LINE_AA, tipLength=0.35)
+    return out
 
 
 #: The pixel maps are computed on every ``_MAP_STEP``-th raster cell and interpolated

@@ -313,6 +313,13 @@ def load_photos(path: str | Path, params: PhotoAlignParams | None = None) -> Pho
     p = params or PhotoAlignParams()
     root = Path(path)
     pt = read_photos(root)
+    if len(pt.files) < 2:
+        # Alignment is by matches between photos: one photo has none, and its report
+        # would be NaN throughout.
+        raise ParamError(
+            f"expected at least 2 geotagged photos in {root} (photos are aligned by "
+            f"matching them with each other), got {len(pt.files)}"
+        )
     tel = pt.telemetry
     if not np.all(np.isfinite(tel.alt_m)) or np.any(tel.alt_m <= 0):
         raise ParamError(

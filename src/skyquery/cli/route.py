@@ -42,7 +42,7 @@ def register(app: typer.Typer) -> None:
 
           skyquery route --instance p2.3.h.txt --solver pyvrp --time-limit 1.5
 
-          skyquery route --problem problem.json --solver ortools
+          skyquery route --problem examples/problems/parking_three_drones.json --solver ortools
         """
         from skyquery.routing import RoutingProblem, read_instance, solve
 

@@ -20,17 +20,25 @@ def parse_drones(text: str) -> tuple[int, ...]:
     >>> parse_drones("1..3"), parse_drones("2,4"), parse_drones("5")
     ((1, 2, 3), (2, 4), (5,))
     """
+    from skyquery.pipeline.schedule.checks import MAX_FLEET
+
     s = text.strip()
     m = re.fullmatch(r"(\d+)\s*\.\.\s*(\d+)", s)
     if m:
         lo, hi = int(m.group(1)), int(m.group(2))
         if lo < 1 or hi < lo:
             raise ParamError(f"--drones expects a range like 1..6 with 1 <= lo <= hi, got {text!r}")
-        return tuple(range(lo, hi + 1))
-    parts = [p.strip() for p in s.split(",")]
-    if not parts or not all(p.isdigit() and int(p) >= 1 for p in parts):
-        raise ParamError(f"--drones expects N, LO..HI or a list like 1,2,4 (N >= 1), got {text!r}")
-    return tuple(int(p) for p in parts)
+        sizes = tuple(range(lo, min(hi, MAX_FLEET + 1) + 1))
+    else:
+        parts = [p.strip() for p in s.split(",")]
+        if not parts or not all(p.isdigit() and int(p) >= 1 for p in parts):
+            raise ParamError(
+                f"--drones expects N, LO..HI or a list like 1,2,4 (N >= 1), got {text!r}"
+            )
+        sizes = tuple(int(p) for p in parts)
+    if max(sizes) > MAX_FLEET:
+        raise ParamError(f"--drones expects fleets of at most {MAX_FLEET}, got {text!r}")
+    return sizes
 
 
 def register(app: typer.Typer) -> None:
@@ -38,8 +46,12 @@ def register(app: typer.Typer) -> None:
 
     @app.command("schedule-sim")
     def schedule_sim(
-        drones: str = typer.Option("1..6", "--drones", help="Fleet sizes: N, LO..HI or 1,2,4."),
-        weeks: float = typer.Option(1.0, "--weeks", help="Simulated weeks (at most the data)."),
+        drones: str = typer.Option(
+            "1..6", "--drones", help="Fleet sizes: N, LO..HI or 1,2,4 (the paper: 1..6)."
+        ),
+        weeks: float = typer.Option(
+            1.0, "--weeks", help="Simulated weeks (at most the data: 8.71 for the parking data)."
+        ),
         policy: list[str] = typer.Option(
             [],
             "--policy",
@@ -87,7 +99,10 @@ def register(app: typer.Typer) -> None:
             "(SimpleGaussian everywhere, with those options).",
         ),
     ) -> None:
-        """Simulate 1-6 drones monitoring parking under each scheduling policy.
+        """Simulate fleets of drones monitoring parking under each scheduling policy.
+
+        The paper flies 1 to 6 drones (the default); larger fleets run too, up to one
+        drone per cell with parking, at a cost that grows with the fleet.
 
         Drones fly a 512 m grid at 40 mph with a one-hour battery and a 256 m camera,
         recharging 30 min at the central depot; each take-off is routed on the current
@@ -114,6 +129,7 @@ def register(app: typer.Typer) -> None:
             plot,
             run_experiment,
         )
+        from skyquery.pipeline.schedule.checks import check_city, check_options
         from skyquery.pipeline.schedule.cities import forecast_params, forecast_settings, load_city
 
         fleets = parse_drones(drones)
@@ -124,13 +140,13 @@ def register(app: typer.Typer) -> None:
                 if name.strip().lower() not in canon:
                     raise ParamError(f"--policy expects one of {', '.join(POLICIES)}, got {name!r}")
                 chosen.append(canon[name.strip().lower()])
-        if not (weeks > 0):
-            raise ParamError(f"--weeks expects a number > 0, got {weeks!r}")
+        check_options(weeks, warmup_days, out)
         if route_iterations < 0:
             raise ParamError(f"--route-iterations expects an integer >= 0, got {route_iterations}")
         if settings not in ("tuned", "uniform"):
             raise ParamError(f"--settings expects tuned or uniform, got {settings!r}")
         truth = load_city(city, data_dir=data, days=7.0 * weeks, seed=seed, deal=deal)
+        check_city(truth, weeks, fleets)
         params = ExperimentParams(
             drones=fleets,
             policies=tuple(dict.fromkeys(chosen)) or POLICIES,

@@ -112,6 +112,8 @@ def _rows(lines: list[tuple[int, str]], path: Path) -> tuple[FloatArray, FloatAr
 
 
 def _lines(path: Path) -> list[tuple[int, str]]:
+    if path.is_dir():
+        raise RoutingError(f"expected an instance file, got the folder {path}")
     try:
         text = path.read_text()
     except FileNotFoundError:

@@ -339,6 +339,8 @@ class RoutingProblem:
     def from_json(cls, path: str | Path) -> RoutingProblem:
         """Read a problem JSON file (format in the module docstring)."""
         p = Path(path)
+        if p.is_dir():
+            raise RoutingError(f"expected a problem JSON file, got the folder {p}")
         try:
             data = json.loads(p.read_text())
         except FileNotFoundError:

@@ -32,6 +32,10 @@ from skyquery.routing.problem import BATTERY_RTOL, Plan, Route, RoutingProblem
 
 IntArray = npt.NDArray[np.int64]
 
+#: The longest search :func:`solve` accepts (a day): a longer budget is a typo, and "best"
+#: would hold the caller that long even on a tiny instance (PyVRP searches to its limit).
+MAX_TIME_LIMIT_S = 86400.0
+
 #: Solver names accepted by :func:`solve`; ``"best"`` chains both and keeps the better plan.
 SOLVERS: tuple[str, ...] = ("ortools", "pyvrp", "best")
 
@@ -76,8 +80,11 @@ class RouteParams:
             raise ParamError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
         if not (isinstance(self.time_limit_s, int | float) and math.isfinite(self.time_limit_s)):
             raise ParamError(f"time_limit_s must be a finite number, got {self.time_limit_s!r}")
-        if self.time_limit_s <= 0:
-            raise ParamError(f"time_limit_s must be > 0, got {self.time_limit_s!r}")
+        if not 0 < self.time_limit_s <= MAX_TIME_LIMIT_S:
+            raise ParamError(
+                f"time_limit_s must be in (0, {MAX_TIME_LIMIT_S:g}] seconds, "
+                f"got {self.time_limit_s:g}"
+            )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParamError(f"seed must be a non-negative integer, got {self.seed!r}")
         it = self.max_iterations

@@ -188,6 +188,12 @@ class ScheduleParams:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ParamError(f"{name} must be a finite number >= 0, got {v!r}")
+        if self.duration_s is not None and self.warmup_s >= self.duration_s:
+            # Nothing would be scored, and every error would be NaN.
+            raise ParamError(
+                f"expected warmup_s shorter than duration_s ({self.duration_s:g} s), "
+                f"got {self.warmup_s:g} s"
+            )
         for name in ("ttl", "max_candidates"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -310,6 +316,10 @@ def simulate(
     end = float(truth.end_s) if p.duration_s is None else min(truth.end_s, start + p.duration_s)
     if not end > start:
         raise ParamError(f"expected a truth that spans time, got {start} .. {end}")
+    if p.warmup_s >= end - start:
+        raise ParamError(
+            f"expected warmup_s shorter than the run ({end - start:g} s), got {p.warmup_s:g} s"
+        )
     depot = (float(truth.depot_xy_m[0]), float(truth.depot_xy_m[1]))
     cx, cy = grid.id_centre_m(np.arange(grid.n_cells))
     dwell = p.dwell_s(grid.cell_m)
