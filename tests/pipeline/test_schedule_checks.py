@@ -10,7 +10,8 @@ import pytest
 from skyquery.errors import ParamError
 from skyquery.geo.grid import Grid
 from skyquery.pipeline.schedule import ScheduleParams, SeriesTruth, simulate
-from skyquery.pipeline.schedule.checks import WEEK_S, check_city, check_options, data_weeks
+from skyquery.pipeline.schedule.checks import check_city, check_options, data_weeks
+from skyquery.units import WEEK_S
 
 
 def _truth(weeks: float, n_cells: int = 3) -> SeriesTruth:

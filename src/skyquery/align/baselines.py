@@ -14,17 +14,15 @@ import math
 
 import cv2
 import numpy as np
-import numpy.typing as npt
 
 from skyquery.align.keypoints import SiftExtractor, prepare
 from skyquery.align.metrics import apply_h
 from skyquery.align.params import AlignParams
 from skyquery.align.prior import Prior, PriorTracker
 from skyquery.align.types import REASON_OK, FramePose, Image, TelemetryFix, pose_homography
+from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError
 from skyquery.geo.camera import Camera, Intrinsics, Pose
-
-FloatArray = npt.NDArray[np.float64]
 
 #: Quality of a clean telemetry-only pose, and of one built on faulty telemetry.
 DIRECT_QUALITY = 0.3

@@ -27,9 +27,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
+from skyquery.arrays import FloatArray
 
 
 class CompassBias:

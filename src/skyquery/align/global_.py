@@ -19,10 +19,8 @@ import numpy.typing as npt
 from scipy.spatial import cKDTree
 
 from skyquery.align.stable import ClosedGroups
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.errors import ParamError
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 
 class GlobalGroups:

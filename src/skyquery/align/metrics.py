@@ -7,14 +7,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 import pyarrow.csv as pacsv
 
 from skyquery.align.types import FramePose
+from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError
 from skyquery.geo.camera import Camera, Intrinsics, Pose
-
-FloatArray = npt.NDArray[np.float64]
 
 
 def grid_px(intr: Intrinsics, n: int = 5) -> FloatArray:

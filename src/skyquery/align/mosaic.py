@@ -25,11 +25,9 @@ import numpy as np
 import numpy.typing as npt
 
 from skyquery.align.photos import PhotoAlignment, consistency_m
+from skyquery.arrays import FloatArray, Image
 from skyquery.errors import ParamError
 from skyquery.geo.camera import Camera, Intrinsics, Pose
-
-FloatArray = npt.NDArray[np.float64]
-Image = npt.NDArray[np.uint8]
 
 
 def render_mosaic(

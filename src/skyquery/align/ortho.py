@@ -6,10 +6,8 @@ import math
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
-Image = npt.NDArray[np.uint8]
+from skyquery.arrays import FloatArray, Image
 
 
 def orthoimage(

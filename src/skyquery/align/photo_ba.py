@@ -15,23 +15,20 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 
 from skyquery.align.photos import PairMatches, PhotoAlignParams, PhotoSet
+from skyquery.arrays import FloatArray, IndexArray
 from skyquery.geo.crs import wrap_angle_rad
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.intp]
 
 
 @dataclass(frozen=True)
 class Landmarks:
     """Observations of ground features: photo (M,), landmark (M,), full-res pixel (M, 2)."""
 
-    photo: IntArray
-    landmark: IntArray
+    photo: IndexArray
+    landmark: IndexArray
     uv_px: FloatArray
     n_landmarks: int
 

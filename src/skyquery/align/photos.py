@@ -48,14 +48,11 @@ import numpy.typing as npt
 from PIL import Image as PILImage
 
 from skyquery.align.pose import ground_points
+from skyquery.arrays import FloatArray, Image, IndexArray
 from skyquery.errors import ParamError, VideoError
 from skyquery.flight.telemetry.exif import read_photos
 from skyquery.geo.camera import Camera, Intrinsics, Pose
 from skyquery.geo.crs import Region
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.intp]
-Image = npt.NDArray[np.uint8]
 
 #: Sensor widths (mm) of camera models, keyed by the EXIF ``Model``.
 SENSOR_WIDTH_MM: dict[str, float] = {
@@ -201,8 +198,8 @@ class PairMatches:
 
     i: int
     j: int
-    kp_i: IntArray
-    kp_j: IntArray
+    kp_i: IndexArray
+    kp_j: IndexArray
     uv_i_px: FloatArray
     uv_j_px: FloatArray
     H_i_to_j: FloatArray
@@ -251,7 +248,7 @@ class PhotoAlignment:
     direct_intrinsics: Intrinsics
     quality: FloatArray
     reason: tuple[str, ...]
-    n_obs: IntArray
+    n_obs: IndexArray
     rms_px: float
     fx_scale: float
 

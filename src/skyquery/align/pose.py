@@ -31,10 +31,8 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from skyquery.arrays import FloatArray, IndexArray
 from skyquery.geo.camera import Pose
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.intp]
 
 
 def ray_components(
@@ -48,7 +46,7 @@ def ray_components(
 def accumulate(
     ATA: FloatArray,
     ATb: FloatArray,
-    group: IntArray,
+    group: IndexArray,
     xn: FloatArray,
     yn: FloatArray,
     d_x: FloatArray | float,

@@ -31,11 +31,7 @@ from scipy.spatial import cKDTree
 from skyquery.align.keypoints import Keypoints
 from skyquery.align.params import AlignParams
 from skyquery.align.pose import accumulate, solve_groups
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
-IntArray = npt.NDArray[np.intp]
-Image = npt.NDArray[np.uint8]
+from skyquery.arrays import BoolArray, FloatArray, Image, IndexArray
 
 _LK_WIN = (13, 13)
 _LK_LEVELS = 2
@@ -195,7 +191,7 @@ class StableGroups:
         self.tracked = np.zeros(n, dtype=bool)
         self.tracked[pick] = True
 
-    def match(self, kps: Keypoints) -> tuple[IntArray, IntArray, BoolArray]:
+    def match(self, kps: Keypoints) -> tuple[IndexArray, IndexArray, BoolArray]:
         """Match a key frame's keypoints to the groups (both of the paper's conditions).
 
         Returns ``(group_idx, kp_idx, unmatched_kp_mask)``: matched pairs are one-to-one.
@@ -238,7 +234,7 @@ class StableGroups:
         unmatched[kp_cols] = False
         return g_rows.astype(np.intp), kp_cols.astype(np.intp), unmatched
 
-    def add(self, kps: Keypoints, mask: BoolArray) -> IntArray:
+    def add(self, kps: Keypoints, mask: BoolArray) -> IndexArray:
         """Start a group for each masked keypoint; returns the new groups' indices."""
         n_new = int(mask.sum())
         start = len(self)
@@ -258,7 +254,7 @@ class StableGroups:
         return np.arange(start, start + n_new, dtype=np.intp)
 
     def observe(
-        self, idx: IntArray, xn: FloatArray, yn: FloatArray, pose: tuple[float, ...]
+        self, idx: IndexArray, xn: FloatArray, yn: FloatArray, pose: tuple[float, ...]
     ) -> None:
         """Add one frame's observations (normalised pixels) under its GPS/compass pose."""
         if len(idx) == 0:
@@ -267,13 +263,13 @@ class StableGroups:
         accumulate(self.ATA, self.ATb, idx, xn, yn, x, y, h, yaw, unique=True)
         self.n_obs[idx] += 1
 
-    def positions(self, idx: IntArray) -> FloatArray:
+    def positions(self, idx: IndexArray) -> FloatArray:
         """Current least-squares world positions (M, 3) of some groups."""
         if len(idx) == 0:
             return np.zeros((0, 3))
         return solve_groups(self.ATA[idx], self.ATb[idx], self.params.height_prior_weight)
 
-    def mean_desc(self, idx: IntArray) -> npt.NDArray[np.float32]:
+    def mean_desc(self, idx: IndexArray) -> npt.NDArray[np.float32]:
         """Mean descriptors of some groups."""
         out = self.desc_sum[idx] / self.n_desc[idx, None]
         return np.asarray(out, dtype=np.float32)

@@ -21,12 +21,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from skyquery.align.types import FramePose, Image, TelemetryFix
+from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError
 
-FloatArray = npt.NDArray[np.float64]
 #: One frame of a stream: ``(frame_idx, t, image, fix)``.
 StreamFrame = tuple[int, float, Image | None, TelemetryFix]
 PushFn = Callable[[int, float, Image | None, TelemetryFix], FramePose]

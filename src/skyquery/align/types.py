@@ -17,14 +17,12 @@ import numpy.typing as npt
 import shapely
 from shapely.geometry import Polygon
 
+from skyquery.arrays import FloatArray, Image
 from skyquery.errors import GeoError
 from skyquery.flight.interp import interpolate
 from skyquery.flight.model import Telemetry
 from skyquery.geo.camera import Camera, Intrinsics, Pose
 from skyquery.geo.crs import Region
-
-FloatArray = npt.NDArray[np.float64]
-Image = npt.NDArray[np.uint8]
 
 #: Reason of a frame aligned as intended.
 REASON_OK = "ok"

@@ -79,9 +79,9 @@ def register(app: typer.Typer) -> None:
           skyquery ingest DJI_0001.MP4 --telemetry DJI_0001.SRT --drone mavic --fov 77
         """
         from skyquery.cli.telemetry import telemetry_warnings
+        from skyquery.geo.camera import DEFAULT_FOV_X_DEG
         from skyquery.store.catalog import Catalog, check_store_path
         from skyquery.store.ingest import (
-            DEFAULT_FOV_X_DEG,
             IngestParams,
             commit_ingest,
             prepare_flight_dir,

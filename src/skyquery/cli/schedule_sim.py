@@ -10,6 +10,7 @@ from typing import Any
 import typer
 
 from skyquery.errors import ParamError
+from skyquery.units import DAY_S, WEEK_S
 
 
 def parse_drones(text: str) -> tuple[int, ...]:
@@ -152,8 +153,8 @@ def register(app: typer.Typer) -> None:
             policies=tuple(dict.fromkeys(chosen)) or POLICIES,
             workers=workers,
             sim=ScheduleParams(
-                duration_s=weeks * 7 * 86400.0,
-                warmup_s=warmup_days * 86400.0,
+                duration_s=weeks * WEEK_S,
+                warmup_s=warmup_days * DAY_S,
                 time_limit_s=time_limit,
                 route_iterations=route_iterations if route_iterations > 0 else None,
                 seed=seed,
@@ -167,7 +168,7 @@ def register(app: typer.Typer) -> None:
 
             def tick(done_s: float, total_s: float) -> None:
                 bar.update(
-                    task, completed=round(done_s / 86400, 1), total=round(total_s / 86400, 1)
+                    task, completed=round(done_s / DAY_S, 1), total=round(total_s / DAY_S, 1)
                 )
 
             result = run_experiment(truth, params, tick)

@@ -18,11 +18,10 @@ from typing import Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError, TelemetryError
 from skyquery.geo.camera import Intrinsics
 from skyquery.geo.crs import Region, yaw_deg_cw_north_to_rad_ccw_east
-
-FloatArray = npt.NDArray[np.float64]
 
 #: The normalised columns every reader fills, in CSV order.
 CORE_COLUMNS: tuple[str, ...] = ("t", "lon", "lat", "alt_m", "yaw_deg")

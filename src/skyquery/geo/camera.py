@@ -34,13 +34,17 @@ import numpy as np
 import numpy.typing as npt
 from shapely.geometry import Polygon
 
+from skyquery.arrays import FloatArray
 from skyquery.errors import GeoError
-
-FloatArray = npt.NDArray[np.float64]
 
 
 def _zeros5() -> FloatArray:
     return np.zeros(5, dtype=np.float64)
+
+
+#: The horizontal field of view of the paper's camera (degrees), and the one a camera gets
+#: when nothing says otherwise (a bare video at ingest, the simulator's default camera).
+DEFAULT_FOV_X_DEG = 63.0
 
 
 @dataclass(frozen=True, eq=False)

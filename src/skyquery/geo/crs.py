@@ -17,9 +17,8 @@ import numpy as np
 import numpy.typing as npt
 from pyproj import CRS, Transformer
 
+from skyquery.arrays import FloatArray
 from skyquery.errors import GeoError
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)

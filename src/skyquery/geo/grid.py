@@ -32,11 +32,8 @@ import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
+from skyquery.arrays import BoolArray, FloatArray, IntArray
 from skyquery.errors import GeoError
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: Relative slack when counting cells in :meth:`Grid.covering`, so that bounds
 #: that are a whole number of cells wide up to rounding do not gain a cell.

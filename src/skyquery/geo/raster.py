@@ -43,6 +43,7 @@ from rasterio.enums import Resampling
 from rasterio.errors import RasterioError
 from shapely.geometry.base import BaseGeometry
 
+from skyquery.arrays import BoolArray, FloatArray
 from skyquery.errors import GeoError, ParamError, RasterError
 from skyquery.geo.crs import Region
 from skyquery.geo.grid import Grid
@@ -53,9 +54,6 @@ from skyquery.geo.vector import (
     _as_crs,
     load_geojson_local,
 )
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: Resampling names accepted by :class:`ResampleParams`.
 RESAMPLING: dict[str, Resampling] = {

@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 import shapely
 import shapely.errors
 import shapely.geometry
@@ -22,11 +21,11 @@ from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 from shapely.geometry.base import BaseGeometry
 
+from skyquery.arrays import FloatArray
+from skyquery.arrays import ObjectArray as GeomArray
 from skyquery.errors import GeoError, RasterError
 from skyquery.geo.crs import Region
 
-FloatArray = npt.NDArray[np.float64]
-GeomArray = npt.NDArray[np.object_]
 GeoJSONSource = str | Path | Mapping[str, Any]
 
 _GEOMETRY_TYPES = frozenset(

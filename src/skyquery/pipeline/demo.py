@@ -28,7 +28,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.csv as pacsv
 from shapely.geometry import Polygon
@@ -42,6 +41,7 @@ from skyquery.align import (
 )
 from skyquery.align.metrics import frame_errors_m
 from skyquery.align.types import FramePose
+from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError
 from skyquery.flight.io import FlightDir, read_flight_dir
 from skyquery.flight.video import VideoSource, open_frames
@@ -53,8 +53,6 @@ from skyquery.sim.world import World, WorldParams
 from skyquery.store.catalog import Catalog
 from skyquery.store.ingest import ingest_flight_dir
 from skyquery.store.queries import count_rows
-
-FloatArray = npt.NDArray[np.float64]
 
 #: The file that marks a folder as a demo output, which a later run may replace.
 MARKER = ".skyquery-demo"

@@ -22,9 +22,8 @@ from matplotlib.patches import Rectangle
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from skyquery.arrays import FloatArray
 from skyquery.sim.layout import CityPlan
-
-FloatArray = npt.NDArray[np.float64]
 
 #: Map colours per layer, drawn in this order.
 LAYER_STYLE: dict[str, dict[str, str | float]] = {

@@ -5,11 +5,9 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-import numpy.typing as npt
 
+from skyquery.arrays import FloatArray
 from skyquery.errors import RoutingError
-
-FloatArray = npt.NDArray[np.float64]
 
 #: How a drone's flight distance between two points is measured.
 Metric = Literal["euclidean", "manhattan"]

@@ -42,12 +42,10 @@ import numpy.typing as npt
 from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse import coo_matrix
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.errors import ParamError
 from skyquery.routing.problem import BATTERY_RTOL, Plan, Route, RoutingProblem
 from skyquery.routing.solve import _reach, candidate_cells
-
-IntArray = npt.NDArray[np.int64]
-FloatArray = npt.NDArray[np.float64]
 
 #: Relative slack that makes the MIP a relaxation despite its feasibility tolerance.
 RELAX = 1e-9

@@ -17,12 +17,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 
+from skyquery.arrays import FloatArray
 from skyquery.errors import RoutingError
 from skyquery.routing.problem import Cells, Drone, Plan, RoutingProblem
-
-FloatArray = npt.NDArray[np.float64]
 
 FORMATS: tuple[str, ...] = ("top", "tsiligirides")
 

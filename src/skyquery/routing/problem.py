@@ -46,11 +46,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.errors import RoutingError
 from skyquery.routing.costs import METRICS, distance_matrix_m
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 #: A route counts as within the battery when its duration is at most
 #: ``battery_s * (1 + BATTERY_RTOL)``: float sums of the same legs in another order

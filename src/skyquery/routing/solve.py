@@ -27,10 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from skyquery.arrays import IntArray
 from skyquery.errors import ParamError, RoutingError
 from skyquery.routing.problem import BATTERY_RTOL, Plan, Route, RoutingProblem
-
-IntArray = npt.NDArray[np.int64]
 
 #: The longest search :func:`solve` accepts (a day): a longer budget is a typo, and "best"
 #: would hold the caller that long even on a tiny instance (PyVRP searches to its limit).

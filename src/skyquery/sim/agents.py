@@ -26,12 +26,10 @@ import numpy as np
 import numpy.typing as npt
 from shapely.geometry import Polygon
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.errors import ParamError
 from skyquery.sim.layout import CityPlan, Road
 from skyquery.sim.objects import CLASS_ID, ObjectStates
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 #: Target occupancy per hour of local day (0..23) for each lot kind, and kerbside spots.
 OCCUPANCY_PROFILES: dict[str, tuple[float, ...]] = {

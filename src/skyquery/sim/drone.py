@@ -36,12 +36,11 @@ import numpy as np
 import numpy.typing as npt
 from scipy.signal import lfilter
 
+from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError
 from skyquery.flight.model import Telemetry
 from skyquery.geo.crs import Region, wrap_angle_rad, yaw_rad_ccw_east_to_deg_cw_north
 from skyquery.sim.table_file import read_table_file
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)

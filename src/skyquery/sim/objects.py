@@ -8,9 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError
-
-FloatArray = npt.NDArray[np.float64]
 
 #: Object classes, in the order of their integer codes.
 CLASSES: tuple[str, ...] = ("car", "pedestrian")

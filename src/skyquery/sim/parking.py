@@ -32,12 +32,9 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 
+from skyquery.arrays import BoolArray, FloatArray, IntArray
+from skyquery.arrays import Float32Array as F32Array
 from skyquery.errors import ParamError, ParkingDataError
-
-FloatArray = npt.NDArray[np.float64]
-F32Array = npt.NDArray[np.float32]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: Default step of the regular time axis: the data's night-time sampling interval.
 DEFAULT_STEP_S = 900.0

@@ -14,16 +14,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
+from skyquery.arrays import BoolArray, FloatArray, IntArray
+from skyquery.arrays import Float32Array as F32Array
 from skyquery.errors import ParamError
 from skyquery.geo.grid import Grid
 
 if TYPE_CHECKING:
     from skyquery.sim.parking import OccupancySeries
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
-F32Array = npt.NDArray[np.float32]
 
 #: The three objectives of the paper's scheduling evaluation.
 OBJECTIVES: tuple[str, ...] = ("counts", "open", "total")

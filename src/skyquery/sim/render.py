@@ -28,23 +28,20 @@ from types import TracebackType
 import av
 import cv2
 import numpy as np
-import numpy.typing as npt
 
+from skyquery.arrays import FloatArray, Image
 from skyquery.errors import ParamError
-from skyquery.geo.camera import Camera, Intrinsics, Pose
+from skyquery.geo.camera import DEFAULT_FOV_X_DEG, Camera, Intrinsics, Pose
 from skyquery.sim.objects import CLASS_ID, ObjectStates
 from skyquery.sim.world import SHADOW_DIR_M, World
 
-Image = npt.NDArray[np.uint8]
-FloatArray = npt.NDArray[np.float64]
-
-#: The paper's camera: 1080p video with a 63 degree horizontal field of view.
-PAPER_WIDTH_PX, PAPER_HEIGHT_PX, PAPER_FOV_X_DEG = 1920, 1080, 63.0
+#: The paper's camera: 1080p video (its field of view is :data:`DEFAULT_FOV_X_DEG`).
+PAPER_WIDTH_PX, PAPER_HEIGHT_PX = 1920, 1080
 
 
 def paper_camera(scale: float = 1.0) -> Intrinsics:
     """The paper's 1920 x 1080, 63 degree camera, optionally scaled (e.g. 1/6 for tests)."""
-    cam = Intrinsics.from_fov(PAPER_WIDTH_PX, PAPER_HEIGHT_PX, PAPER_FOV_X_DEG)
+    cam = Intrinsics.from_fov(PAPER_WIDTH_PX, PAPER_HEIGHT_PX, DEFAULT_FOV_X_DEG)
     return cam if scale == 1.0 else cam.scaled(scale)
 
 

@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError
 from skyquery.flight.io import FILES_KEY, FLIGHT_JSON, TELEMETRY_CSV, staged_dir, write_flight_json
 from skyquery.flight.model import Flight, Telemetry
@@ -55,8 +56,6 @@ from skyquery.sim.objects import CLASSES
 from skyquery.sim.outdir import check_out_dir
 from skyquery.sim.render import Renderer, RenderParams, VideoWriter, object_boxes_px, paper_camera
 from skyquery.sim.world import World
-
-FloatArray = npt.NDArray[np.float64]
 
 #: 2024-05-14 14:00 UTC (09:00 in Ohio): a weekday morning, lots filling up.
 DEFAULT_START_T = 1715695200.0

@@ -16,8 +16,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float32]
-IntArray = npt.NDArray[np.int64]
+from skyquery.arrays import Float32Array
 
 _M1 = np.uint32(0x9E3779B1)
 _M2 = np.uint32(0x85EBCA77)
@@ -43,18 +42,18 @@ def hash2(ix: npt.ArrayLike, iy: npt.ArrayLike, salt: int) -> npt.NDArray[np.uin
     return np.asarray(h, dtype=np.uint32)
 
 
-def hash_unit(ix: npt.ArrayLike, iy: npt.ArrayLike, salt: int) -> FloatArray:
+def hash_unit(ix: npt.ArrayLike, iy: npt.ArrayLike, salt: int) -> Float32Array:
     """:func:`hash2` scaled to floats in ``[0, 1)``."""
     return (hash2(ix, iy, salt) >> np.uint32(8)).astype(np.float32) * np.float32(1.0 / (1 << 24))
 
 
-def _smooth(t: FloatArray) -> FloatArray:
+def _smooth(t: Float32Array) -> Float32Array:
     return t * t * (3.0 - 2.0 * t)
 
 
 def value_noise(
     col0: int, row0: int, width: int, height: int, cell_px: int, salt: int
-) -> FloatArray:
+) -> Float32Array:
     """Smooth value noise in ``[0, 1)`` on a pixel window of the global raster.
 
     The lattice has one random value every ``cell_px`` pixels in global pixel
@@ -97,7 +96,7 @@ def fbm(
     cells_px: tuple[int, ...],
     salt: int,
     gain: float = 0.6,
-) -> FloatArray:
+) -> Float32Array:
     """Fractal (multi-octave) value noise, centred on 0 and roughly in ``[-0.5, 0.5]``.
 
     ``cells_px`` lists the octaves' lattice spacings, coarsest first; each finer
@@ -115,7 +114,7 @@ def fbm(
     return out
 
 
-def grain(col0: int, row0: int, width: int, height: int, salt: int) -> FloatArray:
+def grain(col0: int, row0: int, width: int, height: int, salt: int) -> Float32Array:
     """Per-pixel hashed grain in ``[-0.5, 0.5)`` (deterministic white noise by position)."""
     c = np.arange(col0, col0 + width, dtype=np.int64)
     r = np.arange(row0, row0 + height, dtype=np.int64)
@@ -157,7 +156,7 @@ _AMP = np.array(
 
 def shade_materials(
     labels: npt.NDArray[np.uint8],
-    tint: FloatArray,
+    tint: Float32Array,
     col0: int,
     row0: int,
     seed: int,
@@ -201,7 +200,7 @@ def shade_materials(
     return rgb
 
 
-def paint_wear(col0: int, row0: int, width: int, height: int, seed: int) -> FloatArray:
+def paint_wear(col0: int, row0: int, width: int, height: int, seed: int) -> Float32Array:
     """Paint opacity in ``[0, 1]`` for markings: mostly intact, worn in blotches and grain."""
     worn = fbm(col0, row0, width, height, (48, 12, 4), seed * 31 + 5)
     g = grain(col0, row0, width, height, seed * 31 + 6)

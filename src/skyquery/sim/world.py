@@ -31,15 +31,13 @@ import shapely.affinity
 from shapely.geometry import Polygon, box
 from shapely.geometry.base import BaseGeometry
 
+from skyquery.arrays import FloatArray, Image
 from skyquery.errors import ParamError
 from skyquery.geo.crs import Region
 from skyquery.sim.layout import CityPlan, build_plan
 from skyquery.sim.ortho import OrthoSource, fine_detail
 from skyquery.sim.table_file import read_table_file
 from skyquery.sim.texture import MATERIAL_ID, paint_wear, shade_materials
-
-Image = npt.NDArray[np.uint8]
-FloatArray = npt.NDArray[np.float64]
 
 _PAINT_RGB = {"white": (236.0, 234.0, 226.0), "yellow": (226.0, 186.0, 60.0)}
 #: The sun's direction for shadows: shadows fall towards the north-east (a morning sun in

@@ -35,7 +35,7 @@ from skyquery.errors import (
 )
 from skyquery.flight.io import FLIGHT_JSON, read_flight_dir
 from skyquery.flight.model import Flight, Telemetry
-from skyquery.geo.camera import Intrinsics
+from skyquery.geo.camera import DEFAULT_FOV_X_DEG, Intrinsics
 from skyquery.geo.crs import Region
 from skyquery.store.catalog import (
     ROW_TABLES,
@@ -48,9 +48,6 @@ from skyquery.store.catalog import (
 from skyquery.store.layers import LAYERS_DIR, RegionLayer, put_region_layers, read_layers_dir
 
 Progress = Callable[[str], None]
-
-#: The horizontal field of view a bare video's camera gets when none is given (degrees).
-DEFAULT_FOV_X_DEG = 63.0
 
 
 @dataclass(frozen=True)

@@ -21,10 +21,6 @@ import pyarrow as pa
 
 from skyquery.errors import ParamError
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
-StrArray = npt.NDArray[np.object_]
 Selector = npt.ArrayLike | slice
 
 _T = TypeVar("_T", bound="Columns")

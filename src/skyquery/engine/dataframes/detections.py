@@ -17,12 +17,11 @@ import numpy.typing as npt
 import pyarrow as pa
 import shapely
 
+from skyquery.arrays import FloatArray, IntArray
+from skyquery.arrays import ObjectArray as StrArray
 from skyquery.engine.dataframes._columns import (
     Columns,
-    FloatArray,
-    IntArray,
     Selector,
-    StrArray,
     arrow_value,
     concat_columns,
     from_arrow_value,

@@ -17,10 +17,9 @@ import numpy as np
 import numpy.typing as npt
 import pyarrow as pa
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.engine.dataframes._columns import (
     Columns,
-    FloatArray,
-    IntArray,
     Selector,
     arrow_value,
     concat_columns,

@@ -17,9 +17,8 @@ import numpy.typing as npt
 import pyarrow as pa
 import shapely
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.engine.dataframes._columns import (
-    FloatArray,
-    IntArray,
     Selector,
     arrow_value,
     exact_id,

@@ -39,16 +39,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.special import gammainc
 
+from skyquery.arrays import BoolArray, FloatArray, IntArray
 from skyquery.engine.forecast.base import check_rows
 from skyquery.engine.forecast.gaussian import SimpleGaussianParams, time_in_bins
 from skyquery.errors import ParamError
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
-BoolArray = NDArray[np.bool_]
 
 
 @dataclass(frozen=True)

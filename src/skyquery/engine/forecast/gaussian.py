@@ -61,8 +61,8 @@ from skyquery.engine.forecast.base import (
     broadcast_query,
 )
 from skyquery.errors import ParamError
+from skyquery.units import DAY_S
 
-DAY_S = 86400.0
 _N_STATS = 6  # n, sum dt, sum dt^2, sum d, sum d^2, sum d*dt
 #: How a sparse (cell, bin) borrows strength (see the module docstring).
 POOLING: tuple[str, ...] = ("fallback", "shrink")

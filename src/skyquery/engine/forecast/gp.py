@@ -30,8 +30,7 @@ from skyquery.engine.forecast.base import (
     broadcast_query,
 )
 from skyquery.errors import ParamError
-
-DAY_S = 86400.0
+from skyquery.units import DAY_S
 
 
 @dataclass(frozen=True)

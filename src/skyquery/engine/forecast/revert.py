@@ -62,8 +62,9 @@ from skyquery.engine.forecast.base import (
     broadcast_query,
     check_rows,
 )
-from skyquery.engine.forecast.gaussian import DAY_S, SimpleGaussianParams
+from skyquery.engine.forecast.gaussian import SimpleGaussianParams
 from skyquery.errors import ParamError
+from skyquery.units import DAY_S
 
 #: Decay-time candidates, hours (``MeanRevertParams.decay_grid_h``). Nothing shorter than
 #: 8 h: drones revisit a cell every few hours at best, and a grid that reaches down to

@@ -8,11 +8,9 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.engine.dataframes import Footprints, Sequences, share_rows
 from skyquery.geo.grid import Grid
-
-IntArray = npt.NDArray[np.int64]
-FloatArray = npt.NDArray[np.float64]
 
 
 def grid_for(ctx: Any, cell_m: float) -> Grid:

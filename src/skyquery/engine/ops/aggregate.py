@@ -12,16 +12,13 @@ from dataclasses import dataclass
 from typing import Annotated
 
 import numpy as np
-import numpy.typing as npt
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.engine.context import BatchContext
 from skyquery.engine.dataframes import Matrix
 from skyquery.engine.ops._common import frame_cells, group_starts
 from skyquery.engine.registry import Operator, operator, param
 from skyquery.engine.tables import Entry, SymbolTable
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 #: Seconds in the unit of Priority (hours).
 PRIORITY_UNIT_S = 3600.0

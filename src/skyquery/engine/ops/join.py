@@ -5,13 +5,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.engine.dataframes import Matrix, Sequences
 from skyquery.engine.registry import NoParams, Operator, operator
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 
 def value_at(m: Matrix, cell: IntArray, t: FloatArray) -> FloatArray:

@@ -28,14 +28,12 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.engine.context import BatchContext
 from skyquery.engine.dataframes import Detections, Footprints, Sequences
 from skyquery.engine.registry import Operator, operator, param
 from skyquery.engine.track.batch import overlap_pairs_2d
 from skyquery.errors import ParamError
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from typing import Annotated, Any
 
 import numpy as np
-import numpy.typing as npt
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.engine.context import BatchContext
 from skyquery.engine.dataframes import Footprints, Matrix, Sequences
 from skyquery.engine.ops._common import flight_codes, frame_cells, grid_for, group_starts
@@ -23,9 +23,6 @@ from skyquery.engine.registry import Operator, operator, param
 from skyquery.engine.tables import Entry, SymbolTable
 from skyquery.errors import ParamError
 from skyquery.geo.grid import Grid
-
-IntArray = npt.NDArray[np.int64]
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -23,13 +23,10 @@ A test checks that the reported (track, detection) pairs equal :func:`track` per
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.engine.track import kalman
 from skyquery.engine.track.sort import TrackParams, associate, iou_matrix
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 
 def overlap_pairs(

@@ -14,9 +14,8 @@ noise constants are unitless numbers taken as they are, in whatever unit the box
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from skyquery.arrays import FloatArray
 
 #: State transition: position += velocity, for u, v and s.
 F = np.eye(7)

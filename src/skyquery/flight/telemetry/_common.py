@@ -11,9 +11,8 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError, TelemetryError, TelemetryWarning
-
-FloatArray = npt.NDArray[np.float64]
 
 PathLike = str | os.PathLike[str]
 

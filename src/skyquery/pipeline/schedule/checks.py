@@ -12,10 +12,9 @@ import math
 from pathlib import Path
 
 from skyquery.errors import ParamError
-from skyquery.pipeline.schedule.truth import DAY_S, GroundTruth
+from skyquery.pipeline.schedule.truth import GroundTruth
+from skyquery.units import DAY_S, WEEK_S
 
-#: Seconds in a week.
-WEEK_S = 7 * DAY_S
 #: The longest run: the synthetic city builds its series for the whole run, and a year of
 #: half-hour scoring is already hours of simulation per policy and fleet size.
 MAX_WEEKS = 52.0

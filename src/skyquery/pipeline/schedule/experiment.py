@@ -32,15 +32,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
+from skyquery.arrays import IntArray
 from skyquery.errors import ParamError
 from skyquery.pipeline.schedule.program import OBJECTIVES
 from skyquery.pipeline.schedule.sim import ScheduleParams, SimResult, simulate
 from skyquery.pipeline.schedule.truth import GroundTruth
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 #: The policies, in plotting order.
 POLICIES: tuple[str, ...] = ("ForecastRates", "TTLRates", "PredictOnly", "ConstRates")

@@ -39,9 +39,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import numpy.typing as npt
 from scipy.special import ndtr
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.engine.context import BatchContext, MemoryContext
 from skyquery.engine.dataframes import Detections, Footprints, Matrix
 from skyquery.engine.forecast.arrivals import Arrivals, ArrivalsParams
@@ -57,9 +57,6 @@ from skyquery.engine.ops.rates import (
 )
 from skyquery.errors import ParamError
 from skyquery.geo.grid import Grid
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 #: The three objectives (the program's starred matrices).
 OBJECTIVES: tuple[str, ...] = ("counts", "open", "total")

@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.errors import ParamError
 from skyquery.pipeline.schedule.program import (
     OBJECTIVES,
@@ -53,9 +54,6 @@ from skyquery.pipeline.schedule.program import (
 from skyquery.pipeline.schedule.truth import GroundTruth
 from skyquery.routing import Cells, Drone, RoutingProblem, solve
 from skyquery.routing.solve import RouteParams
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 #: 40 mph in metres per second.
 MPH40_MPS = 40 * 1609.344 / 3600

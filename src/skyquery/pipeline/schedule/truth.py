@@ -24,15 +24,13 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
+from skyquery.arrays import FloatArray, IntArray
 from skyquery.errors import ParamError
 from skyquery.geo.grid import Grid
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+from skyquery.units import DAY_S
 
 #: 2021-03-01 00:00 UTC, the start of the real data, also used by the synthetic city.
 MARCH_2021_S = 1614556800.0
-DAY_S = 86400.0
 
 
 @runtime_checkable
