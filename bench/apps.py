@@ -194,7 +194,8 @@ def simulate(s: Setup, work: Path) -> tuple[World, list[Path]]:
             cycle_stops_per_h=s.cycle_stops_per_h,
         ),
     )  # fmt: skip
-    res = run_fleet(world, [route], fp, work / "fleet")
+    # A reused --work holds the previous run's fleet, which this run replaces.
+    res = run_fleet(world, [route], fp, work / "fleet", overwrite=True)
     return world, [f.out_dir for f in res.flights]
 
 

@@ -10,6 +10,12 @@ so the folder and the state are both the old ones or both the new ones.
 The folder keeps a manifest (:data:`MANIFEST`) of the files SkyQuery wrote there. A run
 replaces those (and removes the ones it no longer writes), and never overwrites a file it
 did not write: :func:`check_out_dir` refuses such a folder before any work is done.
+
+A run killed outright (SIGKILL, a power cut) cannot clean up after itself; the next run
+into the same folder first puts it right (:func:`recover_interrupted`): if the killed run
+had not yet put its manifest in place, the previous run's files come back from the backup;
+either way the staging and backup folders go. Two runs into one folder at the same time
+are not supported.
 """
 
 from __future__ import annotations
@@ -75,16 +81,54 @@ def output_files(kinds: Mapping[str, type], formats: Iterable[str]) -> list[str]
 
 def _written_before(out: Path) -> set[str]:
     """The files the manifest of ``out`` lists (none when there is no manifest)."""
+    return _listed(out / MANIFEST)
+
+
+def _listed(manifest: Path) -> set[str]:
+    """The plain file names a manifest lists (none when it is missing or unreadable)."""
     try:
-        data = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+        data = json.loads(manifest.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return set()
     files = data.get("files", []) if isinstance(data, dict) else []
     return {f for f in files if isinstance(f, str) and "/" not in f and f not in ("", ".", "..")}
 
 
+def recover_interrupted(out: Path) -> None:
+    """Put right what a killed :func:`write_outputs` left in ``out`` (see the module notes).
+
+    A run moves the previous files (its manifest first) to a backup folder, moves the new
+    ones in (its manifest last), commits, then removes the staging and backup folders.
+    Killed before its manifest was in place, the folder has no manifest: the files it had
+    moved in go, and the backup's come back. Killed later, its files are complete and stay.
+    """
+    if not out.is_dir():
+        return
+    stagings = sorted(out.glob(f"{_STAGING_PREFIX}*"))
+    backups = sorted(out.glob(f"{_BACKUP_PREFIX}*"))
+    if not stagings and not backups:
+        return
+    restore = not (out / MANIFEST).exists()
+    for staging in stagings:
+        if restore:
+            for name in _listed(staging / MANIFEST):
+                # Moved in from staging before the kill (a user's file of that name was
+                # refused by check_out_dir before that run began).
+                if not (staging / name).exists() and (out / name).is_file():
+                    (out / name).unlink()
+        shutil.rmtree(staging, ignore_errors=True)
+    for backup in backups:
+        if restore:
+            for old in sorted(backup.iterdir()):
+                if old.is_file():
+                    os.replace(old, out / old.name)
+        shutil.rmtree(backup, ignore_errors=True)
+
+
 def check_out_dir(out: Path, files: Iterable[str]) -> None:
     """Refuse an output folder that a run cannot write ``files`` into without harm.
+
+    What a killed earlier run left there is put right first (:func:`recover_interrupted`).
 
     Raises
     ------
@@ -103,6 +147,7 @@ def check_out_dir(out: Path, files: Iterable[str]) -> None:
             break
     if not out.is_dir():
         return
+    recover_interrupted(out)
     ours = _written_before(out)
     theirs = [f for f in files if (out / f).exists() and f not in ours]
     if theirs:
