@@ -8,7 +8,7 @@ budget, then OR-Tools from PyVRP's routes) side by side on the same inputs:
   mean gap <= 0.5 %, no instance worse than 3 %, <= 2 s per instance). Three instances
   are scored against their proven optimum with exact Euclidean distances, which is below
   the literature's best-known score (proofs: ``bench/route_exact.py``, the exact flow
-  MIP of ``skyquery.routing.exact``): p1.3.h 70 (listed 75), p1.3.o 205 (listed 215)
+  MIP of ``tests/routing/_exact.py``): p1.3.h 70 (listed 75), p1.3.o 205 (listed 215)
   and p2.3.h 165 (listed 170). Both numbers are in the table and the JSON;
 - re-routing latency on a synthetic city (600 cells on a 200 m grid, Manhattan metric,
   6 drones, half of them in the air, seeded random prizes): target <= 1 s.
@@ -41,6 +41,7 @@ from rich.table import Table
 
 from _common import machine, results_path, target, write_results
 from skyquery.routing import (
+    SOLVERS,
     Cells,
     Drone,
     RoutingProblem,
@@ -50,7 +51,6 @@ from skyquery.routing import (
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "routing"
-SOLVERS = ("ortools", "pyvrp", "best")
 #: The previous session's full run (plain OR-Tools set-up, "best" = half/half), kept so
 #: that each run lists, per instance, what OR-Tools scored before and scores now.
 BEFORE = Path(__file__).resolve().parent / "results" / "route_before.json"

@@ -2,7 +2,7 @@
 
 p1.3.h and p1.3.o are listed with best-known scores 75 and 215, and p2.3.h with 170,
 but no solver (OR-Tools, PyVRP, any seed or time limit) finds more than 70, 205 and
-165. This script settles them with the exact solver (``skyquery.routing.exact``: a
+165. This script settles them with the exact solver (``tests/routing/_exact.py``: a
 single-commodity flow MIP solved by HiGHS, every route re-checked in float64 with exact
 Euclidean distances) and writes the proven optima that ``bench/route.py`` then uses as
 its references, with the literature values beside them.
@@ -21,13 +21,13 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "routing"))
+from _exact import solve_exact
 from rich.console import Console
 from rich.table import Table
 
 from _common import machine, target, write_results
 from skyquery.routing import read_instance
-from skyquery.routing.exact import solve_exact
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "routing" / "chao_top"

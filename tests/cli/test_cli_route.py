@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -112,3 +113,16 @@ def test_route_help_example_file_exists(cli) -> None:  # type: ignore[no-untyped
     code, out, _ = cli("route", "--help")
     assert code == 0 and "examples/problems/parking_three_drones.json" in out
     assert EXAMPLE.is_file()
+
+
+def test_route_help_lists_exactly_the_back_end_table(cli) -> None:  # type: ignore[no-untyped-def]
+    """``--solver``'s help names every back end of the table, with its doc, and no other."""
+    from skyquery.routing.backends import BACKENDS
+
+    code, out, _ = cli("route", "--help")
+    assert code == 0
+    options = " ".join(out.split()).split("Options:")[1]
+    section = options[options.index("--solver") : options.index("--time-limit")]
+    assert re.findall(r"(\w+) = ", section) == list(BACKENDS)
+    for entry in BACKENDS.values():
+        assert entry.doc in section

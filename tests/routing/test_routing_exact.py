@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,9 @@ import pytest
 
 from skyquery.errors import ParamError
 from skyquery.routing import Cells, Drone, RoutingProblem, read_instance
-from skyquery.routing.exact import ExactParams, solve_exact
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _exact import ExactParams, solve_exact
 
 
 def _fits(problem: RoutingProblem, drone: int, cells: tuple[int, ...]) -> bool:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from skyquery.routing import Cells, Drone, RoutingProblem
+from skyquery.routing.scaled import PRIZE_UNIT, scale
 from skyquery.routing.solve_ortools import (
     GLS_LAMBDA_REL,
     gls_lambda,
@@ -28,20 +29,20 @@ def _line_problem() -> RoutingProblem:
 def test_gls_lambda_is_prize_over_arc_cost() -> None:
     """lambda = GLS_LAMBDA_REL * mean prize weight / mean positive arc cost."""
     p = _line_problem()
-    sp = solve_mod.scale(p, np.arange(3))
+    sp = scale(p, np.arange(3))
     expected = GLS_LAMBDA_REL * sp.prize.mean() / sp.cost[sp.cost > 0].mean()
     assert gls_lambda(sp) == pytest.approx(expected)
     # By hand: prizes 1, 1, 5 units of 100001 (mean 233335.67); 70 m of battery gives
     # 1e5 / 70 cost units per metre, so legs of 10, 20, 30 m cost 14285, 28571, 42857
     # and the 18 positive arcs average 457134 / 18 = 25396.33.
-    assert sp.prize.tolist() == [solve_mod.PRIZE_UNIT * v for v in (1, 1, 5)]
+    assert sp.prize.tolist() == [PRIZE_UNIT * v for v in (1, 1, 5)]
     assert gls_lambda(sp) == pytest.approx(GLS_LAMBDA_REL * (7 * 100001 / 3) / (457134 / 18))
 
 
 def test_warm_start_keeps_an_optimal_start() -> None:
     """Started from the optimal route 0-1-2 (60 s, prize 7), OR-Tools returns prize 7."""
     p = _line_problem()
-    sp = solve_mod.scale(p, np.arange(3))
+    sp = scale(p, np.arange(3))
     routes = solve_ortools(sp, 0.2, initial=[[0, 1, 2]])
     assert sorted(routes[0]) == [0, 1, 2]
 
@@ -61,17 +62,17 @@ def _side_problem(battery_s: float) -> RoutingProblem:
 def test_insert_remaining_takes_the_larger_prize_that_fits() -> None:
     """Route 0 (60 s) plus 66 s of battery: one side cell fits (+4.27 s), both do not."""
     # Either side cell adds 4 + hypot(30, 4) - 30 = 4.27 s; both add 8.54 s or more.
-    sp = solve_mod.scale(_side_problem(66.0), np.arange(3))
+    sp = scale(_side_problem(66.0), np.arange(3))
     out = insert_remaining(sp, [[0]])
     assert sorted(out[0]) == [0, 2]  # cell 2 (prize 2) beats cell 1 (prize 1)
-    sp_roomy = solve_mod.scale(_side_problem(70.0), np.arange(3))
+    sp_roomy = scale(_side_problem(70.0), np.arange(3))
     # 4 + 30.27 + 30.27 + 4 = 68.53 s: with 70 s both side cells go in, around cell 0.
     assert sorted(insert_remaining(sp_roomy, [[0]])[0]) == [0, 1, 2]
 
 
 def test_insert_remaining_leaves_a_full_route_alone() -> None:
     """With 62 s no side cell fits next to the 60 s route, and the input list is not changed."""
-    sp = solve_mod.scale(_side_problem(62.0), np.arange(3))
+    sp = scale(_side_problem(62.0), np.arange(3))
     routes = [[0]]
     assert insert_remaining(sp, routes) == [[0]]
     # From nothing the largest prize goes first (cell 0, 60 s); then nothing else fits.
@@ -81,7 +82,7 @@ def test_insert_remaining_leaves_a_full_route_alone() -> None:
 
 def test_multi_start_keeps_the_best_start(monkeypatch: pytest.MonkeyPatch) -> None:
     """Each strategy of STARTS runs once; the plan with the most prize (then least cost) wins."""
-    sp = solve_mod.scale(_side_problem(66.0), np.arange(3))
+    sp = scale(_side_problem(66.0), np.arange(3))
     fake = {"A": [[1]], "B": [[0]], "C": [[2]]}
     seen: list[str] = []
 
@@ -99,7 +100,7 @@ def test_multi_start_keeps_the_best_start(monkeypatch: pytest.MonkeyPatch) -> No
 
 def test_a_tiny_budget_runs_fewer_starts(monkeypatch: pytest.MonkeyPatch) -> None:
     """0.25 s at MIN_START_S = 0.1 s runs the first two of three starts, in order."""
-    sp = solve_mod.scale(_side_problem(66.0), np.arange(3))
+    sp = scale(_side_problem(66.0), np.arange(3))
     seen: list[str] = []
 
     def search(sp_: object, strategy: str, limit_s: float, initial: object) -> list[list[int]]:

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from skyquery.errors import ParamError, RoutingError
 from skyquery.routing import Cells, Drone, RoutingProblem, solve
+from skyquery.routing.scaled import PRIZE_UNIT, scale
 
 solve_mod = importlib.import_module("skyquery.routing.solve")
 
@@ -140,8 +141,8 @@ def test_positive_prizes_never_round_to_zero() -> None:
         (Drone("d", 0.0, 0.0, 1000.0, 1.0),),
         Cells.from_columns(x_m=[1.0, 2.0], y_m=[0.0, 0.0], prize=[1e-9, 1e6]),
     )
-    sp = solve_mod.scale(problem, np.arange(2))
-    assert sp.prize.min() >= solve_mod.PRIZE_UNIT
+    sp = scale(problem, np.arange(2))
+    assert sp.prize.min() >= PRIZE_UNIT
     assert solve(problem, "pyvrp", 0.1).score == 1e6 + 1e-9
 
 

@@ -9,6 +9,12 @@ from typing import Any
 import typer
 
 from skyquery.errors import ParamError
+from skyquery.routing.backends import BACKENDS
+
+
+def solver_help() -> str:
+    """The ``--solver`` help: every back end of the table, with its one-line doc."""
+    return "; ".join(f"{name} = {entry.doc}" for name, entry in BACKENDS.items()) + "."
 
 
 def register(app: typer.Typer) -> None:
@@ -26,9 +32,7 @@ def register(app: typer.Typer) -> None:
             "--problem",
             help="A problem JSON file (format: python -m pydoc skyquery.routing.problem).",
         ),
-        solver: str = typer.Option(
-            "pyvrp", "--solver", help="ortools, pyvrp, or best (both, keep the higher score)."
-        ),
+        solver: str = typer.Option("pyvrp", "--solver", help=solver_help()),
         time_limit: float = typer.Option(1.0, "--time-limit", help="Search budget, seconds."),
         seed: int = typer.Option(0, "--seed", help="Random seed of the search."),
     ) -> None:

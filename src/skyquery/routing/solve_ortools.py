@@ -3,50 +3,29 @@ a first solution, then guided local search until the time limit.
 
 The time dimension (flight plus dwell, per drone speed) is capped by each battery; the
 arc cost is the scaled distance, which only breaks ties between equal prizes (see
-:mod:`skyquery.routing.solve` for the scaling).
+:mod:`skyquery.routing.scaled` for the scaling). On top of the plain set-up:
 
-What it takes to reach the orienteering optima. Measured on the 18 instances that the
-plain set-up missed at 1.2 s in the previous full run (8 Tsiligirides, 10 Chao TOP),
-1.2 s each unless said otherwise, on a 2-core machine at load 6 to 9; the full runs are
-in ``bench/results/route.json`` (and ``route_before.json`` for the plain set-up):
-
-- *Ruin-and-recreate operators.* OR-Tools' cheapest-insertion LNS over close nodes and
-  over expensive chains (off by default) remove a few neighbouring visits and re-insert
-  the best of all cells, the move a full battery needs to trade prizes: optima reached
-  went from 0 to 7 of 18 (close nodes) and 6 (both families) at the old coefficient.
-- *The GLS coefficient.* Guided local search escapes a local optimum by adding
-  ``lambda * arc cost`` to each arc it penalises. With OR-Tools' default ``lambda = 0.1``
-  and arc costs that are tiny next to the prizes, those penalties never outweigh one prize
-  step and the search stalls at its first local optimum. The coefficient is therefore
-  scaled to the problem: ``GLS_LAMBDA_REL`` times the mean prize weight over the mean arc
-  cost. With both LNS families, 1 / 3 / 10 / 30 / 100 times the ratio reached
-  6 / 9 / 8 / 9 / 9 of the 18 (0.1 / 1 / 10 with close nodes only: 2 / 7 / 9); 10 is kept.
-- *The first solution.* Where the deterministic search ends depends most on where it
-  starts. With the above, path-cheapest-arc first reached 14 of 18 and best insertion
-  (the paper's) 8; at 0.4 s each, best insertion 3, path-cheapest-arc 9, savings 7,
-  all-unperformed 7, global-cheapest-arc 7, and each strategy found optima the others
-  missed (all-unperformed alone found p1.2.m and, at 1.5 s, p3.3.n). Small problems
-  therefore split the budget over ``STARTS`` and keep the best plan; large ones
-  (re-routing a city, where best insertion alone overruns the budget) use one start.
+- *Ruin-and-recreate operators* (``EXTRA_OPERATORS``): OR-Tools' cheapest-insertion LNS
+  over close nodes and over expensive chains, and the make-active swaps, which let a full
+  battery trade prizes.
+- *A scaled GLS coefficient* (:func:`gls_lambda`): ``GLS_LAMBDA_REL`` times the mean prize
+  weight over the mean arc cost, so that guided local search's penalties can outweigh a
+  prize step (OR-Tools' default ``lambda = 0.1`` never does, and the search stalls).
+- *A multi-start*: small problems split the budget over the first-solution strategies of
+  ``STARTS`` and keep the best plan; large ones (re-routing a city, where best insertion
+  alone overruns the budget) use one start.
 - *A final insertion pass* (:func:`insert_remaining`): any unvisited cell that still fits
   a route goes in at its cheapest position, in case the time limit stopped the search.
-
-Not helpful here: ``use_full_propagation`` (no change), ``use_cp = False`` (no
-solution at all), simulated annealing, tabu search and greedy descent (worse than GLS),
-resetting GLS penalties on a new best, the multi-armed-bandit operator order, and
-restarting GLS from the best plan with another coefficient. What remains is CPU: at
-load 11 to 13 on 2 cores each 1.6 s run gets a fraction of a core, and PyVRP still
-reaches more optima in the same wall time.
 
 Optionally the search starts from given routes (``initial``, e.g. PyVRP's), read with
 ``ReadAssignmentFromRoutes``; the ``"best"`` solver uses that.
 
 Each search runs in a forked child that is killed at a hard deadline (``deadline_s``,
-:mod:`skyquery.routing.watchdog`). On an idle machine OR-Tools looped forever inside a
-local-search operator on 7 of the 147 Chao TOP instances (the all-unperformed start, 2 s);
-the earlier benchmark runs were on loaded machines, where the search stopped before it
-got there. A stopped start gives no routes; the other starts and the insertion pass
-still make the plan.
+:mod:`skyquery.routing.watchdog`), because OR-Tools can loop forever inside a
+local-search operator. A stopped start gives no routes; the other starts and the
+insertion pass still make the plan.
+
+What each of these measured, and what did not help: ``docs/routing.md``.
 """
 
 from __future__ import annotations
@@ -57,7 +36,8 @@ import numpy as np
 from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 from ortools.util import optional_boolean_pb2
 
-from skyquery.routing.solve import IntArray, ScaledProblem
+from skyquery.arrays import IntArray
+from skyquery.routing.scaled import ScaledProblem
 from skyquery.routing.watchdog import run_with_deadline
 
 #: Best insertion costs about n^3 model evaluations: at 600 cells it does not finish in

@@ -17,7 +17,7 @@ from pyvrp import solve as pyvrp_solve
 from pyvrp.exceptions import PenaltyBoundWarning
 from pyvrp.stop import MaxIterations, MaxRuntime, MultipleCriteria, StoppingCriterion
 
-from skyquery.routing.solve import ScaledProblem
+from skyquery.routing.scaled import ScaledProblem
 
 
 def solve_pyvrp(

@@ -2,11 +2,9 @@
 
 OR-Tools' routing search can loop forever inside one local-search operator
 (``BaseInactiveNodeToPathOperator::MakeOneNeighbor``), with the GIL held and past its own
-time limit: on an idle 2-core machine, 7 of the 147 Chao TOP instances hung with the
-all-unperformed first solution and a 2 s budget (OR-Tools 9.15, and p2.2.d with 9.12 too;
-turning off our extra make-active operators or OR-Tools' ``use_make_active`` did not stop
-it). A thread cannot interrupt that loop, so the search runs in a forked child that is
-killed at the deadline. The loop re-routes on every landing and must not freeze.
+time limit (the instances where it did: ``docs/routing.md``). A thread cannot interrupt
+that loop, so the search runs in a forked child that is killed at the deadline. The loop
+re-routes on every landing and must not freeze.
 
 Where ``os.fork`` does not exist (Windows) the function runs in-process, unguarded.
 """

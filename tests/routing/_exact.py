@@ -1,8 +1,11 @@
-"""An exact solver for small routing problems: a flow MIP that proves optimality.
+"""An exact solver for small routing problems: a flow MIP that proves optimality, for the
+routing tests and ``bench/route_exact.py``.
 
 It settles what the heuristics cannot: whether a benchmark's best-known score is
 reachable at all with exact Euclidean distances. It is for small problems (a few
-drones, tens of reachable cells), not for the live loop.
+drones, tens of reachable cells), not for the live loop. It is test and benchmark code,
+not part of the package: the bench imports it from here (it puts ``tests/routing`` on
+its path).
 
 The model is the single-commodity flow formulation of the team orienteering problem,
 solved by HiGHS' branch and cut (through :func:`scipy.optimize.milp`). Drones that are
@@ -45,7 +48,8 @@ from scipy.sparse import coo_matrix
 from skyquery.arrays import FloatArray, IntArray
 from skyquery.errors import ParamError
 from skyquery.routing.problem import BATTERY_RTOL, Plan, Route, RoutingProblem
-from skyquery.routing.solve import _reach, candidate_cells
+from skyquery.routing.scaled import reachable
+from skyquery.routing.solve import candidate_cells
 
 #: Relative slack that makes the MIP a relaxation despite its feasibility tolerance.
 RELAX = 1e-9
@@ -108,7 +112,7 @@ class _Group:
 
 
 def _groups(problem: RoutingProblem, cand: IntArray) -> list[_Group]:
-    allowed = _reach(problem)[:, cand]
+    allowed = reachable(problem)[:, cand]
     D = problem.distance_m
     cn = problem.cell_node(cand)
     dwell = problem.cells.dwell_s[cand]

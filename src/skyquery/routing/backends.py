@@ -1,0 +1,135 @@
+"""The table of routing back ends that :func:`skyquery.routing.solve.solve` may name.
+
+One row per back end: its name, the function that solves a :class:`ScaledProblem`, and a
+one-line doc. Every back end has the same signature, :data:`Backend`; adding one is one
+new module (or function) plus one row in :data:`BACKENDS`. :class:`RouteParams`,
+:func:`~skyquery.routing.solve.solve`, :data:`SOLVERS` and ``skyquery route --solver``
+all read this table. How the back ends were tuned: ``docs/routing.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from skyquery.errors import ParamError
+from skyquery.routing.scaled import ScaledProblem
+
+#: The longest search :func:`solve` accepts (a day): a longer budget is a typo, and "best"
+#: would hold the caller that long even on a tiny instance (PyVRP searches to its limit).
+MAX_TIME_LIMIT_S = 86400.0
+
+#: Share of the ``"best"`` solver's budget that PyVRP gets; OR-Tools has the rest.
+BEST_PYVRP_SHARE = 0.8
+
+#: Per drone, the visited candidate cells (0-based positions among the scaled cells), in order.
+Routes = list[list[int]]
+
+#: A back end: ``(scaled, params, started_s) -> route sets``. ``started_s`` is the
+#: ``time.perf_counter()`` at which :func:`solve` began (its time limit counts from there).
+#: The result maps the name of the search that made each route set to the routes;
+#: :func:`solve` checks each in float64 and keeps the highest score (ties: the first).
+Backend = Callable[[ScaledProblem, "RouteParams", float], dict[str, Routes]]
+
+
+@dataclass(frozen=True)
+class BackendEntry:
+    """One row of :data:`BACKENDS`: the back end and its one-line doc."""
+
+    run: Backend
+    doc: str
+
+
+@dataclass(frozen=True)
+class RouteParams:
+    """How :func:`solve` runs.
+
+    Parameters
+    ----------
+    solver : str
+        The back end, a name in :data:`BACKENDS` (``"ortools"``, ``"pyvrp"``, ``"best"``);
+        ``"best"`` runs PyVRP for 80 % of the time, then OR-Tools from PyVRP's routes,
+        and keeps the higher score.
+    time_limit_s : float
+        Wall-clock budget of the search (> 0).
+    seed : int
+        Random seed of the search (PyVRP; OR-Tools is deterministic).
+    max_iterations : int or None
+        PyVRP only: stop after this many iterations of its search (or at ``time_limit_s``,
+        whichever comes first). With a generous time limit the plan is then the same on a
+        fast or a loaded machine; a wall-clock budget alone is not reproducible.
+    """
+
+    solver: str = "ortools"
+    time_limit_s: float = 1.0
+    seed: int = 0
+    max_iterations: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.solver not in BACKENDS:
+            raise ParamError(f"solver must be one of {', '.join(BACKENDS)}, got {self.solver!r}")
+        if not (isinstance(self.time_limit_s, int | float) and math.isfinite(self.time_limit_s)):
+            raise ParamError(f"time_limit_s must be a finite number, got {self.time_limit_s!r}")
+        if not 0 < self.time_limit_s <= MAX_TIME_LIMIT_S:
+            raise ParamError(
+                f"time_limit_s must be in (0, {MAX_TIME_LIMIT_S:g}] seconds, "
+                f"got {self.time_limit_s:g}"
+            )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ParamError(f"seed must be a non-negative integer, got {self.seed!r}")
+        it = self.max_iterations
+        if it is not None:
+            if isinstance(it, bool) or not isinstance(it, int) or it < 1:
+                raise ParamError(f"max_iterations must be an integer >= 1 or None, got {it!r}")
+            if self.solver != "pyvrp":
+                raise ParamError(
+                    f"max_iterations applies to the pyvrp solver only, got solver {self.solver!r}"
+                )
+
+
+# Each back end imports its solver lazily: each pulls in a large native library.
+
+
+def ortools(scaled: ScaledProblem, params: RouteParams, started_s: float) -> dict[str, Routes]:
+    """OR-Tools: multi-start first solutions, then guided local search (the paper's)."""
+    from skyquery.routing.solve_ortools import solve_ortools
+
+    return {"ortools": solve_ortools(scaled, params.time_limit_s, params.seed)}
+
+
+def pyvrp(scaled: ScaledProblem, params: RouteParams, started_s: float) -> dict[str, Routes]:
+    """PyVRP: prize-collecting iterated local search (with an optional iteration budget)."""
+    from skyquery.routing.solve_pyvrp import solve_pyvrp
+
+    routes = solve_pyvrp(scaled, params.time_limit_s, params.seed, params.max_iterations)
+    return {"pyvrp": routes}
+
+
+def best(scaled: ScaledProblem, params: RouteParams, started_s: float) -> dict[str, Routes]:
+    """PyVRP for ``BEST_PYVRP_SHARE`` of the budget, then OR-Tools from PyVRP's routes.
+
+    Both route sets come back, OR-Tools' first (a tie keeps OR-Tools, the paper's solver).
+    Why PyVRP goes first and gets most of the budget: ``docs/routing.md``.
+    """
+    from skyquery.routing.solve_ortools import solve_ortools
+    from skyquery.routing.solve_pyvrp import solve_pyvrp
+
+    limit_s = params.time_limit_s
+    first = solve_pyvrp(scaled, limit_s * BEST_PYVRP_SHARE, params.seed)
+    left = max(limit_s - (time.perf_counter() - started_s), limit_s / 20)
+    return {"ortools": solve_ortools(scaled, left, params.seed, initial=first), "pyvrp": first}
+
+
+#: The routing back ends, by name: what ``solve(problem, name)`` and ``--solver`` accept.
+BACKENDS: dict[str, BackendEntry] = {
+    "ortools": BackendEntry(
+        ortools, "OR-Tools (the paper's): guided local search from a few starts"
+    ),
+    "pyvrp": BackendEntry(pyvrp, "PyVRP: prize-collecting iterated local search"),
+    "best": BackendEntry(best, "PyVRP, then OR-Tools from its routes, keeping the higher score"),
+}
+
+#: Solver names accepted by :func:`solve`, in table order.
+SOLVERS: tuple[str, ...] = tuple(BACKENDS)
