@@ -5,9 +5,9 @@ Simulates 1 to 6 drones monitoring the city's parking under the four policies
 same seeds, and scores each objective (parked cars per cell, regions at least half open,
 total cars) by its mean absolute error over the parking cells and time. The drone ratio
 interpolates each policy's error-against-drones curve (see
-``skyquery.pipeline.schedule.experiment``). The city is the real German parking occupancy
-of March and April 2021 when ``skyquery.sim.parking`` and the data are there, else the
-synthetic city (the results say which).
+``skyquery.experiments.scheduling.experiment``). The city is the real German parking
+occupancy of March and April 2021 when the data are there, else the synthetic city (the
+results say which).
 
 Targets: the ratio per objective >= 1.7 (the issue's goal) and >= 3 (its aim); no flight
 over the battery; a simulated week of the largest fleet (one simulation) in minutes.
@@ -60,7 +60,7 @@ from rich.table import Table
 from _common import results_path, target, write_results
 from skyquery.cli.progress import progress_bar
 from skyquery.errors import ParamError
-from skyquery.pipeline.schedule import (
+from skyquery.experiments.scheduling import (
     ExperimentParams,
     ScheduleParams,
     error_table,
@@ -68,8 +68,8 @@ from skyquery.pipeline.schedule import (
     run_experiment,
     simulate,
 )
-from skyquery.pipeline.schedule.cities import forecast_params, forecast_settings, load_city
-from skyquery.pipeline.schedule.program import RATE_POWER
+from skyquery.experiments.scheduling.cities import forecast_params, forecast_settings, load_city
+from skyquery.experiments.scheduling.program import RATE_POWER
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "parking" / "germany_2021"

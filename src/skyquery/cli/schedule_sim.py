@@ -21,7 +21,7 @@ def parse_drones(text: str) -> tuple[int, ...]:
     >>> parse_drones("1..3"), parse_drones("2,4"), parse_drones("5")
     ((1, 2, 3), (2, 4), (5,))
     """
-    from skyquery.pipeline.schedule.checks import MAX_FLEET
+    from skyquery.experiments.scheduling.checks import MAX_FLEET
 
     s = text.strip()
     m = re.fullmatch(r"(\d+)\s*\.\.\s*(\d+)", s)
@@ -62,7 +62,9 @@ def register(app: typer.Typer) -> None:
             "auto", "--city", help="parking (real occupancy), synthetic, or auto."
         ),
         data: Path | None = typer.Option(
-            None, "--data", help="The parking data folder (germany_2021)."
+            None,
+            "--data",
+            help="The parking data folder (default: $SKYQUERY_SHARED_DATA/parking/germany_2021).",
         ),
         out: Path = typer.Option(Path("schedule-out"), "--out", help="Folder for JSON + PNG."),
         warmup_days: float = typer.Option(
@@ -122,7 +124,7 @@ def register(app: typer.Typer) -> None:
         from rich.console import Console
 
         from skyquery.cli.progress import progress_bar
-        from skyquery.pipeline.schedule import (
+        from skyquery.experiments.scheduling import (
             POLICIES,
             ExperimentParams,
             ScheduleParams,
@@ -130,8 +132,12 @@ def register(app: typer.Typer) -> None:
             plot,
             run_experiment,
         )
-        from skyquery.pipeline.schedule.checks import check_city, check_options
-        from skyquery.pipeline.schedule.cities import forecast_params, forecast_settings, load_city
+        from skyquery.experiments.scheduling.checks import check_city, check_options
+        from skyquery.experiments.scheduling.cities import (
+            forecast_params,
+            forecast_settings,
+            load_city,
+        )
 
         fleets = parse_drones(drones)
         canon = {p.lower(): p for p in POLICIES}

@@ -7,8 +7,7 @@ import pytest
 
 from skyquery.engine.forecast import SimpleGaussianParams
 from skyquery.errors import ParamError
-from skyquery.geo.grid import Grid
-from skyquery.pipeline.schedule import (
+from skyquery.experiments.scheduling import (
     ExperimentParams,
     ScheduleParams,
     ScheduleProgram,
@@ -16,10 +15,11 @@ from skyquery.pipeline.schedule import (
     SyntheticCityParams,
     synthetic_city,
 )
-from skyquery.pipeline.schedule.cities import forecast_params
-from skyquery.pipeline.schedule.experiment import collect
-from skyquery.pipeline.schedule.sim import SimResult
-from skyquery.pipeline.schedule.truth import MARCH_2021_S
+from skyquery.experiments.scheduling.cities import forecast_params
+from skyquery.experiments.scheduling.experiment import collect
+from skyquery.experiments.scheduling.sim import SimResult
+from skyquery.experiments.scheduling.truth import MARCH_2021_S
+from skyquery.geo.grid import Grid
 
 T0 = MARCH_2021_S
 

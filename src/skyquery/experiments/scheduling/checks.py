@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 
 from skyquery.errors import ParamError
-from skyquery.pipeline.schedule.truth import GroundTruth
+from skyquery.experiments.scheduling.truth import GroundTruth
 from skyquery.units import DAY_S, WEEK_S
 
 #: The longest run: the synthetic city builds its series for the whole run, and a year of

@@ -35,9 +35,9 @@ import numpy as np
 
 from skyquery.arrays import IntArray
 from skyquery.errors import ParamError
-from skyquery.pipeline.schedule.program import OBJECTIVES
-from skyquery.pipeline.schedule.sim import ScheduleParams, SimResult, simulate
-from skyquery.pipeline.schedule.truth import GroundTruth
+from skyquery.experiments.scheduling.program import OBJECTIVES
+from skyquery.experiments.scheduling.sim import ScheduleParams, SimResult, simulate
+from skyquery.experiments.scheduling.truth import GroundTruth
 
 #: The policies, in plotting order.
 POLICIES: tuple[str, ...] = ("ForecastRates", "TTLRates", "PredictOnly", "ConstRates")
@@ -56,7 +56,7 @@ class ExperimentParams:
     policies : tuple of str
         Among :data:`POLICIES`.
     objectives : tuple of str
-        Among :data:`~skyquery.pipeline.schedule.program.OBJECTIVES`.
+        Among :data:`~skyquery.experiments.scheduling.program.OBJECTIVES`.
     sim : ScheduleParams
         Everything else of a run (its ``n_drones``, ``rates`` and estimates are set per job).
     workers : int

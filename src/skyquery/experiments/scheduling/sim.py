@@ -44,16 +44,15 @@ import numpy.typing as npt
 
 from skyquery.arrays import FloatArray, IntArray
 from skyquery.errors import ParamError
-from skyquery.pipeline.schedule.program import (
+from skyquery.experiments.scheduling.program import (
     OBJECTIVES,
     RATE_POWER,
     RATES,
     ForecastSetting,
     ScheduleProgram,
 )
-from skyquery.pipeline.schedule.truth import GroundTruth
-from skyquery.routing import Cells, Drone, RoutingProblem, solve
-from skyquery.routing.solve import RouteParams
+from skyquery.experiments.scheduling.truth import GroundTruth
+from skyquery.routing import Cells, Drone, RouteParams, RoutingProblem, solve
 
 #: 40 mph in metres per second.
 MPH40_MPS = 40 * 1609.344 / 3600

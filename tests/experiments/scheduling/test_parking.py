@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from skyquery.errors import ParamError, ParkingDataError
-from skyquery.sim.parking import OccupancySeries, load_occupancy, remove_glitches
-from skyquery.sim.parking_city import ParkingCity, ParkingCityParams
+from skyquery.experiments.scheduling.parking import OccupancySeries, load_occupancy, remove_glitches
+from skyquery.experiments.scheduling.parking_city import ParkingCity, ParkingCityParams
 
 HOUR = 3600.0
 
@@ -298,7 +298,7 @@ def test_clustered_deal_puts_the_fullest_cells_downtown() -> None:
 
 def test_clustered_deal_sizes_follow_the_measured_distribution() -> None:
     """600 lots: about 69 % single-lot cells, as in the measured 39 of 57, mean 1.47 lots."""
-    from skyquery.sim.parking_city import LOTS_PER_CELL
+    from skyquery.experiments.scheduling.parking_city import LOTS_PER_CELL
 
     assert sum(k * v for k, v in LOTS_PER_CELL.items()) == 84  # the 84 geolocated lots
     assert sum(LOTS_PER_CELL.values()) == 57  # in 57 occupied 512 m cells

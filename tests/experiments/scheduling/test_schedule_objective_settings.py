@@ -9,17 +9,17 @@ import pytest
 
 from skyquery.engine.forecast import MeanRevertParams
 from skyquery.errors import ParamError
-from skyquery.geo.grid import Grid
-from skyquery.pipeline.schedule import (
+from skyquery.experiments.scheduling import (
     ScheduleParams,
     ScheduleProgram,
     SeriesTruth,
     SyntheticCityParams,
     synthetic_city,
 )
-from skyquery.pipeline.schedule.cities import forecast_settings
-from skyquery.pipeline.schedule.program import ForecastSetting
-from skyquery.pipeline.schedule.truth import MARCH_2021_S
+from skyquery.experiments.scheduling.cities import forecast_settings
+from skyquery.experiments.scheduling.program import ForecastSetting
+from skyquery.experiments.scheduling.truth import MARCH_2021_S
+from skyquery.geo.grid import Grid
 
 T0 = MARCH_2021_S
 

@@ -1,4 +1,4 @@
-"""The scheduling program, run through the engine's operators on injected observations.
+"""The scheduling program over a simulation's observations, and the policies' rates.
 
 The paper's scheduling program (``examples/programs/scheduling.sky``) is::
 
@@ -12,14 +12,16 @@ The paper's scheduling program (``examples/programs/scheduling.sky``) is::
 Detection and tracking are not part of this experiment, so everything up to the two
 ``ToMatrix`` calls is replaced by what a drone sees: each visit of a cell is one row
 ``(i, j, t, value)`` of ``counts`` (the true parked cars then) and one of ``new`` (the cars
-not seen at the previous visit, see :mod:`skyquery.pipeline.schedule.sim`). Every operator
-downstream runs as the engine's own operator class on those matrices, in a
-:class:`~skyquery.engine.context.BatchContext` whose ``now_t`` is the simulated time:
+not seen at the previous visit, see :mod:`skyquery.experiments.scheduling.sim`). The program
+file is parsed and planned, and those rows are bound to its ``counts`` and ``new``
+(:mod:`skyquery.experiments.scheduling.planned`); its lines below them (``capacities``,
+``open``, ``total``) run as the planned engine operators, in a
+:class:`~skyquery.engine.context.BatchContext` whose ``now_t`` is the simulated time. Each
+policy then applies its rates, as the engine's operator classes with the settings a program
+line cannot spell (a forecasting model's ``*Params``):
 
-* ``Aggregate(counts, Max)``, ``counts > capacities/2`` (two ``Arithmetic`` nodes) and
-  ``Aggregate(new, Sum)``;
-* the policy's rates: ``TTLRates(counts, ttl)``, ``ConstRates()`` or
-  ``ForecastRates(x, model)`` on the objective's matrix ``x``;
+* ``TTLRates(counts, ttl)``, ``ConstRates()`` or ``ForecastRates(x, model)`` on the
+  objective's matrix ``x``;
 * ``Aggregate(rates, Priority)``, which resets a cell at its latest visit. The visits reach it
   as frame footprints (:class:`VisitFootprints`).
 
@@ -56,10 +58,13 @@ from skyquery.engine.ops.rates import (
     TTLRatesParams,
 )
 from skyquery.errors import ParamError
+from skyquery.experiments.scheduling.planned import BOUND, BoundProgram, scheduling_plan
 from skyquery.geo.grid import Grid
 
-#: The three objectives (the program's starred matrices).
+#: The three objectives (the program's starred matrices, names of ``scheduling.sky``).
 OBJECTIVES: tuple[str, ...] = ("counts", "open", "total")
+#: The program's names the simulation reads besides the bound ones.
+OUTPUTS: tuple[str, ...] = ("capacities", "open", "total")
 #: The rate operators a simulation can route by.
 RATES: tuple[str, ...] = ("ForecastRates", "TTLRates", "ConstRates")
 #: ForecastRates' floor, relative to the largest rate, on cells that TTLRates keeps.
@@ -280,11 +285,10 @@ class ScheduleProgram:
             for o, f in self.settings.items()
             if f.route_model is not None
         }
-        self._max = Aggregate(AggregateParams("Max"))
-        self._sum = Aggregate(AggregateParams("Sum"))
+        #: scheduling.sky, planned at the grid's cell, run on the bound observations.
+        self.program = BoundProgram(scheduling_plan(grid.cell_m), BOUND, (*OBJECTIVES, *OUTPUTS))
         self._priority = Aggregate(AggregateParams("Priority"))
         self._half = Arithmetic(ArithmeticParams("/", right=2.0))
-        self._gt = Arithmetic(ArithmeticParams(">"))
         self._mul = Arithmetic(ArithmeticParams("*"))
 
     # ------------------------------------------------------------------ input
@@ -330,10 +334,15 @@ class ScheduleProgram:
         ctx = self.context(self.start_s)  # these operators do not depend on the time
         counts = self._matrix(self._count)
         new = self._matrix(self._new)
-        capacities = self._max.run(ctx, counts)
-        open_ = self._gt.run(ctx, counts, self._half.run(ctx, capacities))
-        total = self._sum.run(ctx, new)
-        self._outputs = ProgramOutputs(counts, capacities, open_, new, total, running_total(new))
+        out = self.program.run(ctx, {"counts": counts, "new": new}, OUTPUTS)
+        self._outputs = ProgramOutputs(
+            counts,
+            _matrix(out["capacities"]),
+            _matrix(out["open"]),
+            new,
+            _matrix(out["total"]),
+            running_total(new),
+        )
         return self._outputs
 
     def forecast(self, objective: str, now_s: float) -> tuple[Matrix, Matrix]:
@@ -383,7 +392,9 @@ class ScheduleProgram:
         out = self.outputs()
         var, mean = self._forecast["open"].run(ctx, out.counts)
         half = self._half.run(ctx, out.capacities)
-        open_hat = self._gt.run(ctx, mean, half)
+        # The program's own `open = counts > capacities/2`, with the forecast as `counts`.
+        bound = {"counts": mean, "new": out.new, "capacities": out.capacities}
+        open_hat = _matrix(self.program.run(ctx, bound, ("open",))["open"])
         thr = half.to_dense(fill=np.nan).reshape(-1)[mean.cell_id]
         sd = np.sqrt(np.maximum(var.value, 1e-12))
         p_open = ndtr((mean.value - thr) / sd)
@@ -449,8 +460,7 @@ class ScheduleProgram:
         empty) span less than ``retire_span_s`` keeps rate 1.
 
         A car park that is empty at night and happens to be seen twice in one night would
-        otherwise be retired for ever (in the parking city, 17 such cells at 6 drones,
-        most of them seen twice in the first night).
+        otherwise be retired for ever (docs/scheduling.md, "Probes", 5).
         """
         counts = self.outputs().counts
         keep = self._ttl.run(ctx, counts)
@@ -477,8 +487,8 @@ class ScheduleProgram:
         prize grows like ``s^2 tau^2``, so a cell is visited at a rate proportional to
         ``s``. A random walk's mean absolute error over a revisit interval ``T`` is
         proportional to ``s sqrt(T)``; minimising the sum over cells for a fixed number of
-        visits gives visit rates proportional to ``s^(2/3)`` (the parking data's error,
-        closer to ``s T^0.9``, gives ``s^0.53``). So the rate is the variance per hour,
+        visits gives visit rates proportional to ``s^(2/3)`` (docs/scheduling.md, "Rate
+        shaping"). So the rate is the variance per hour,
         ``var / (tau + horizon_s)``, to the power ``rate_power`` (1/3: ``s^(2/3)``).
         The objective's :class:`ForecastSetting` gives the power. With ``prize="level"``
         the rate is ``var ** power / (tau + horizon_s)`` instead, whose priority is about
@@ -499,6 +509,13 @@ class ScheduleProgram:
         ctx = self.context(now_s)
         prio = self._priority.run(ctx, self.rates(policy, now_s, objective))
         return np.maximum(prio.to_dense(fill=0.0).reshape(-1), 0.0)
+
+
+def _matrix(frame: object) -> Matrix:
+    """``frame``, which the plan types as a matrix."""
+    if not isinstance(frame, Matrix):  # pragma: no cover - the planner typed it
+        raise ParamError(f"expected a matrix from the program, got {type(frame).__name__}")
+    return frame
 
 
 def running_total(new: Matrix) -> Matrix:

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from skyquery.errors import ParamError
+from skyquery.experiments.scheduling import ScheduleParams, SeriesTruth, simulate
+from skyquery.experiments.scheduling.checks import check_city, check_options, data_weeks
 from skyquery.geo.grid import Grid
-from skyquery.pipeline.schedule import ScheduleParams, SeriesTruth, simulate
-from skyquery.pipeline.schedule.checks import check_city, check_options, data_weeks
 from skyquery.units import WEEK_S
 
 

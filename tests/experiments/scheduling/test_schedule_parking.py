@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from skyquery.errors import ParamError
+from skyquery.experiments.scheduling import GroundTruth, SeriesTruth, from_parking_city
 from skyquery.geo.grid import Grid
-from skyquery.pipeline.schedule import GroundTruth, SeriesTruth, from_parking_city
 
 
 class _Series:
@@ -39,8 +39,7 @@ def test_adapter_names_missing_attributes() -> None:
 
 def test_parking_city_is_a_ground_truth(shared_data: Path) -> None:
     """The real replay: about 24 x 24 cells of 512 m, counts within capacity."""
-    pytest.importorskip("skyquery.sim.parking")
-    from skyquery.pipeline.schedule.cities import load_city
+    from skyquery.experiments.scheduling.cities import load_city
 
     truth = load_city("parking", data_dir=shared_data / "parking" / "germany_2021")
     assert truth.grid.cell_m == 512.0

@@ -2,44 +2,61 @@
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 from typing import Any
 
 from skyquery.engine.forecast import ArrivalsParams, MeanRevertParams, SimpleGaussianParams
 from skyquery.errors import NotFoundError, ParamError
-from skyquery.pipeline.schedule.program import ARRIVALS, RATE_POWER, ForecastSetting
-from skyquery.pipeline.schedule.truth import (
+from skyquery.experiments.scheduling.program import ARRIVALS, RATE_POWER, ForecastSetting
+from skyquery.experiments.scheduling.truth import (
     GroundTruth,
     SyntheticCityParams,
     from_parking_city,
     synthetic_city,
 )
+from skyquery.sim.worldfile import SHARED_DATA_ENV, shared_data_dir
 
-#: The shared data folder beside the project (``../shared/data/parking/germany_2021``).
-DEFAULT_DATA = Path(__file__).resolve().parents[4].parent / "shared/data/parking/germany_2021"
+#: The parking data folder inside the shared data folder.
+PARKING_DATA = "parking/germany_2021"
 #: City names :func:`load_city` accepts.
 CITIES: tuple[str, ...] = ("auto", "parking", "synthetic")
 #: The local time zone of each city's data (the synthetic city's profiles are in UTC).
 CITY_TZ: dict[str, str | None] = {"parking": "Europe/Berlin", "synthetic": None}
 
 
+def default_data_dir() -> Path:
+    """The parking data folder: ``parking/germany_2021`` in the shared data folder.
+
+    The shared data folder is ``$SKYQUERY_SHARED_DATA``, or ``../shared/data`` beside the
+    project when it is unset (:func:`~skyquery.sim.worldfile.shared_data_dir`).
+    """
+    return shared_data_dir() / PARKING_DATA
+
+
 def parking_available(data_dir: str | Path | None = None) -> bool:
-    """True when ``skyquery.sim.parking`` exists and the parking data folder is there."""
-    try:
-        importlib.import_module("skyquery.sim.parking")
-    except ImportError:
-        return False
-    return Path(data_dir if data_dir is not None else DEFAULT_DATA).is_dir()
+    """True when the parking data folder is there."""
+    return Path(data_dir if data_dir is not None else default_data_dir()).is_dir()
+
+
+def _missing_data(root: Path, data_dir: str | Path | None) -> NotFoundError:
+    """The one-line error for an absent parking data folder."""
+    how = (
+        "given"
+        if data_dir is not None
+        else f"${SHARED_DATA_ENV}/{PARKING_DATA}, ${SHARED_DATA_ENV} unset means ../shared/data"
+    )
+    return NotFoundError(
+        f"expected the parking data folder at {root} ({how}), found nothing; use --city synthetic"
+    )
 
 
 def _parking_city(data_dir: str | Path | None, seed: int, deal: str = "bands") -> Any:
-    from skyquery.sim.parking import load_occupancy
-    from skyquery.sim.parking_city import ParkingCity, ParkingCityParams
+    from skyquery.experiments.scheduling.parking import load_occupancy
+    from skyquery.experiments.scheduling.parking_city import ParkingCity, ParkingCityParams
 
-    root = Path(data_dir) if data_dir is not None else DEFAULT_DATA
+    root = Path(data_dir) if data_dir is not None else default_data_dir()
     if not root.is_dir():
-        raise NotFoundError(f"expected the parking data folder at {root}, found nothing")
+        raise _missing_data(root, data_dir)
     series = load_occupancy(root)
     return ParkingCity.from_series(series, ParkingCityParams(seed=seed, deal=deal))
 
@@ -57,20 +74,20 @@ def load_city(
     Parameters
     ----------
     city : {"auto", "parking", "synthetic"}
-        ``parking``: the real German parking occupancy of March and April 2021 (needs
-        ``skyquery.sim.parking`` and the data folder); ``synthetic``: the synthetic city of
-        :func:`~skyquery.pipeline.schedule.truth.synthetic_city` at the paper's size (24 x 24
+        ``parking``: the real German parking occupancy of March and April 2021 (needs the
+        data folder, :func:`default_data_dir`); ``synthetic``: the synthetic city of
+        :func:`~skyquery.experiments.scheduling.truth.synthetic_city` at the paper's size (24 x 24
         cells of 512 m, 40 % with parking) lasting ``days``; ``auto``: parking when
         available, else synthetic.
     data_dir : path, optional
-        The parking data folder (``germany_2021``).
+        The parking data folder (``germany_2021``); None: :func:`default_data_dir`.
     days : float
         Length of the synthetic city's series.
     seed : int
         Seed of the city (which lots go to which cells, or the synthetic series).
     deal : {"bands", "clustered"}
         How the parking city deals its lots to cells
-        (:class:`~skyquery.sim.parking_city.ParkingCityParams`).
+        (:class:`~skyquery.experiments.scheduling.parking_city.ParkingCityParams`).
     """
     if city not in CITIES:
         raise ParamError(f"city must be one of {list(CITIES)}, got {city!r}")
@@ -80,13 +97,6 @@ def load_city(
         return synthetic_city(
             SyntheticCityParams(n_side=24, parking_fraction=0.4, days=days, seed=seed)
         )
-    if not parking_available():
-        raise NotFoundError(
-            "expected the parking replay module skyquery.sim.parking, found none; "
-            "use --city synthetic"
-        )
-    if data_dir is not None and not Path(data_dir).is_dir():
-        raise NotFoundError(f"expected the parking data folder at {data_dir}, found nothing")
     return from_parking_city(_parking_city(data_dir, seed, deal))
 
 
@@ -105,8 +115,8 @@ def forecast_params(
 
 #: ``rate_power`` of the counts objective's routing (measured best, docs/scheduling.md).
 COUNTS_RATE_POWER = 0.75
-#: ``Arrivals``' bins per day for the total (2-hour bins; with weekend bins, measured best
-#: of 6, 12 and 24 on the parking data's visits, docs/scheduling.md).
+#: ``Arrivals``' bins per day for the total (2-hour bins, with weekend bins; measured best,
+#: docs/scheduling.md, "Weekend bins and 2-hour bins").
 ARRIVAL_BINS_PER_DAY = 12
 #: Bins a day of the counts forecast that ``open`` thresholds (three-hour bins: the time a
 #: lot crosses half its capacity needs a finer profile than the counts' own four hours).

@@ -11,13 +11,13 @@ import pytest
 
 from skyquery.cli.schedule_sim import parse_drones
 from skyquery.errors import ParamError
-from skyquery.pipeline.schedule import (
+from skyquery.experiments.scheduling import (
     ExperimentParams,
     ScheduleParams,
     drones_needed,
     drones_ratio,
 )
-from skyquery.pipeline.schedule.experiment import ExperimentResult, jobs
+from skyquery.experiments.scheduling.experiment import ExperimentResult, jobs
 
 
 def test_drones_needed_interpolates_a_monotone_curve() -> None:
@@ -163,7 +163,7 @@ def test_schedule_sim_cli_route_iterations_reproduce(cli: Any, tmp_path: Path) -
 
 def test_log_axis_labels_only_2_3_5_minor_ticks() -> None:
     """The total's log axis labels minor ticks at 2, 3 and 5 times a power of ten only."""
-    from skyquery.pipeline.schedule.experiment import _minor_label
+    from skyquery.experiments.scheduling.experiment import _minor_label
 
     got = [_minor_label(v) for v in (20.0, 30.0, 40.0, 50.0, 60.0, 200.0, 0.03, 0.0)]
     assert got == ["20", "30", "", "50", "", "200", "0.03", ""]

@@ -7,8 +7,9 @@ at any time, and the arrivals (new cars) between two times. Two implementations 
 * :class:`SeriesTruth`, sampled occupancy series per parking cell (step functions between
   samples), which both the synthetic city and the real parking replay reduce to;
 * :func:`synthetic_city`, a small documented synthetic city for tests and quick runs;
-* :func:`from_parking_city`, a thin adapter over ``skyquery.sim.parking.ParkingCity`` (the
-  real German parking occupancy of March and April 2021).
+* :func:`from_parking_city`, a thin adapter over
+  :class:`~skyquery.experiments.scheduling.parking_city.ParkingCity` (the real German
+  parking occupancy of March and April 2021).
 
 Arrivals. Occupancy data has no per-car records, so arrivals are derived from occupancy
 increases: between two consecutive samples a cell gains ``max(occ[k+1] - occ[k], 0)`` new
@@ -292,7 +293,7 @@ def synthetic_city(params: SyntheticCityParams | None = None) -> SeriesTruth:
 
 
 def from_parking_city(city: Any) -> GroundTruth:
-    """Adapt a ``skyquery.sim.parking.ParkingCity`` to :class:`GroundTruth`.
+    """Adapt a ``skyquery.experiments.scheduling.parking.ParkingCity`` to :class:`GroundTruth`.
 
     A ``ParkingCity`` holds every cell's counts on a regular time axis (``counts_tc`` of
     shape ``(times, cells)``, ``t0_s``, ``step_s``) and its capacities; its parking cells

@@ -9,9 +9,9 @@ between days, so days are joined by place id.
 :func:`load_occupancy` turns the files into an :class:`OccupancySeries`: occupancy
 (capacity minus free spaces, clipped to ``[0, capacity]``) of every place on a regular
 time axis, with the feeds' short reporting glitches removed (:func:`remove_glitches`).
-:class:`skyquery.sim.parking_city.ParkingCity` lays the real series out on the simulated
-city's grid, so that a simulation loop can ask for the true value of any cell at any time
-in O(1).
+:class:`~skyquery.experiments.scheduling.parking_city.ParkingCity` lays the real series out
+on the simulated city's grid, so that a simulation loop can ask for the true value of any
+cell at any time in O(1).
 """
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
 """The scheduling simulation's city: real parking lots laid out on a 512 m grid.
 
-:class:`ParkingCity` assigns the real lots' occupancy series (:mod:`skyquery.sim.parking`)
-to parking cells of a ~150 km² city so that every distance from the depot holds lots of
-every predictability band, and answers "the true value of cell c at time t" in O(1).
+:class:`ParkingCity` assigns the real lots' occupancy series
+(:mod:`skyquery.experiments.scheduling.parking`) to parking cells of a ~150 km² city so
+that every distance from the depot holds lots of every predictability band, and answers
+"the true value of cell c at time t" in O(1).
 """
 
 from __future__ import annotations
@@ -17,14 +18,13 @@ import numpy.typing as npt
 from skyquery.arrays import BoolArray, FloatArray, IntArray
 from skyquery.arrays import Float32Array as F32Array
 from skyquery.errors import ParamError
+from skyquery.experiments.scheduling.program import OBJECTIVES
 from skyquery.geo.grid import Grid
 
 if TYPE_CHECKING:
-    from skyquery.sim.parking import OccupancySeries
+    from skyquery.experiments.scheduling.parking import OccupancySeries
 
 
-#: The three objectives of the paper's scheduling evaluation.
-OBJECTIVES: tuple[str, ...] = ("counts", "open", "total")
 #: How lots are dealt to cells (see :meth:`ParkingCity.from_series`).
 DEALS: tuple[str, ...] = ("bands", "clustered")
 #: Lots per occupied 512 m cell, measured on the data's own geolocated car parks: the 84

@@ -12,10 +12,10 @@ from scipy.special import ndtr
 from skyquery.engine.forecast import ArrivalsParams, MeanRevertParams
 from skyquery.engine.ops.rates import ForecastRates, ForecastRatesParams
 from skyquery.errors import ParamError
+from skyquery.experiments.scheduling import ScheduleProgram
+from skyquery.experiments.scheduling.program import ARRIVALS, ForecastSetting
+from skyquery.experiments.scheduling.truth import MARCH_2021_S
 from skyquery.geo.grid import Grid
-from skyquery.pipeline.schedule import ScheduleProgram
-from skyquery.pipeline.schedule.program import ARRIVALS, ForecastSetting
-from skyquery.pipeline.schedule.truth import MARCH_2021_S
 
 T0 = MARCH_2021_S
 H = 3600.0

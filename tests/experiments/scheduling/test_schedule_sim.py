@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from skyquery.errors import ParamError
-from skyquery.geo.grid import Grid
-from skyquery.pipeline.schedule import (
+from skyquery.experiments.scheduling import (
     ScheduleParams,
     ScheduleProgram,
     SeriesTruth,
@@ -16,7 +15,8 @@ from skyquery.pipeline.schedule import (
     simulate,
     synthetic_city,
 )
-from skyquery.pipeline.schedule.truth import MARCH_2021_S
+from skyquery.experiments.scheduling.truth import MARCH_2021_S
+from skyquery.geo.grid import Grid
 
 T0 = MARCH_2021_S
 
