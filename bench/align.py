@@ -12,7 +12,7 @@ median and p90.
    same survey of A again by another flight (aligned against A's global groups) and a
    survey of area B -- with frames rendered directly at several resolutions (quoted as a
    scale of 1920 x 1080) and processed at scale 1. The methods run interleaved on each
-   flight (chunks of 15 frames, :func:`skyquery.align.timing.time_interleaved`).
+   flight (chunks of 15 frames, ``time_interleaved`` of ``tests/align/_timing.py``).
 2. **Speed at 1080p**: a 1920 x 1080, 30 fps clip is encoded to H.264 and decoded with
    PyAV; only the aligners' ``push`` calls are timed, on decoded frames. At each
    processing scale the methods take the same decoded chunks of 30 frames in turn, the
@@ -67,7 +67,9 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "align"))
 
+from _timing import Lane, LaneTiming, chunk_ratio, time_interleaved
 from rich.console import Console
 from rich.table import Table
 
@@ -83,7 +85,6 @@ from skyquery.align import (
     frame_errors_m,
 )
 from skyquery.align.ortho import orthoimage
-from skyquery.align.timing import Lane, LaneTiming, chunk_ratio, time_interleaved
 from skyquery.flight.video import open_frames
 from skyquery.geo.camera import Camera, Intrinsics, Pose
 from skyquery.sim import DroneParams, Renderer, RenderParams, Route, World, WorldParams

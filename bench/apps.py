@@ -45,7 +45,6 @@ hours with two drones. Writes bench/results/apps.json and apps.png (the spots ma
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from collections.abc import Callable, Collection, Sequence
@@ -67,6 +66,7 @@ from skyquery.engine.dataframes import Detections, Matrix, Sequences
 from skyquery.engine.execute import Executor
 from skyquery.engine.ops.detection import GroundTruthParams, GroundTruthSource
 from skyquery.engine.plan import PlanParams, plan_project
+from skyquery.flight.groundtruth import WORLD_DIR, ParkedIntervals, read_world_truth
 from skyquery.geo.grid import Grid
 from skyquery.geo.raster import rasterize_mask
 from skyquery.sim.agents import AgentsParams
@@ -103,20 +103,6 @@ def write_layer(polys: list[shapely.Polygon], grid: Grid, path: Path) -> None:
     x0, _, _, y1 = grid.bounds_m
     c = grid.cell_m
     path.with_suffix(".pgw").write_text(f"{c}\n0\n0\n{-c}\n{x0 + c / 2}\n{y1 - c / 2}\n")
-
-
-def read_csv(path: Path) -> dict[str, np.ndarray]:
-    with path.open(encoding="utf-8") as f:
-        rows = list(csv.DictReader(f))
-    keys = rows[0].keys() if rows else []
-    out: dict[str, np.ndarray] = {}
-    for k in keys:
-        vals = [r[k] for r in rows]
-        try:
-            out[k] = np.asarray(vals, dtype=np.float64)
-        except ValueError:
-            out[k] = np.asarray(vals, dtype=object)
-    return out
 
 
 def f1(tp: int, n_pred: int, n_true: int) -> tuple[float, float, float]:
@@ -428,15 +414,15 @@ def _prf(d: dict[str, float]) -> str:
 
 
 def true_counts(
-    grid: Grid, cell: np.ndarray, t: np.ndarray, pk: dict[str, np.ndarray], centre: np.ndarray
+    grid: Grid, cell: np.ndarray, t: np.ndarray, pk: ParkedIntervals, centre: np.ndarray
 ) -> np.ndarray:
     """Cars parked (by the intervals) with their spot's centre in ``cell`` at time ``t``."""
-    sc = grid.cell_id(centre[:, 0], centre[:, 1])[pk["spot_id"].astype(np.int64)]
+    sc = grid.cell_id(centre[:, 0], centre[:, 1])[pk.spot_id.astype(np.int64)]
     out = np.zeros(len(cell))
     for c in np.intersect1d(np.unique(sc), cell):  # one step per occupied cell
         q = np.flatnonzero(cell == c)
         k = sc == c
-        a, b = pk["t_start"][k], pk["t_end"][k]
+        a, b = pk.t_start[k], pk.t_end[k]
         out[q] = ((t[q, None] >= a[None]) & (t[q, None] < b[None])).sum(axis=1)
     return out
 
@@ -456,13 +442,13 @@ def main() -> None:
         world, dirs = simulate(s, work)
         sim_s = time.perf_counter() - t0
         frames, gts, run_s = run_apps(s, work, world, dirs)
-        wt = work / "fleet" / "world"
-        sp, pk = read_csv(wt / "spots.csv"), read_csv(wt / "parked_intervals.csv")
-        jw, cs = read_csv(wt / "jaywalks.csv"), read_csv(wt / "cycle_lane_stops.csv")
+        wt = work / "fleet" / WORLD_DIR
+        wtruth = read_world_truth(wt)
+    sp, pk, jw, cs = wtruth.spots, wtruth.parked, wtruth.jaywalks, wtruth.cycle_stops
     truth = gts.truth
-    wkt = dict(zip(sp["spot_id"].astype(int).tolist(), sp["wkt"].tolist(), strict=True))
-    span = seen_spans(truth, pk["object_id"].astype(np.int64), pk["t_start"], pk["t_end"])
-    spot_ids = np.unique(pk["spot_id"][span >= 120.0].astype(np.int64))
+    wkt = dict(zip(sp.spot_id.astype(int).tolist(), sp.wkt.tolist(), strict=True))
+    span = seen_spans(truth, pk.object_id.astype(np.int64), pk.t_start, pk.t_end)
+    spot_ids = np.unique(pk.spot_id[span >= 120.0].astype(np.int64))
     spots = frames["spots"]
     assert isinstance(spots, Matrix)
     sc = score_spots(spots, wkt, spot_ids)
@@ -471,8 +457,8 @@ def main() -> None:
     # cycle or parking lanes, nor the kerb margin) in at least 4 frames, the program's
     # ``length > 3``.
     roads = world.plan.roads
-    j_oid = jw["object_id"].astype(np.int64)
-    rid = jw["road_id"].astype(np.int64)
+    j_oid = jw.object_id.astype(np.int64)
+    rid = jw.road_id.astype(np.int64)
     r_ns = np.asarray([roads[k].axis == "ns" for k in rid], bool)
     r_c = np.asarray([roads[k].center_m for k in rid])
     r_half = np.asarray([roads[k].half_carriageway_m for k in rid])
@@ -480,26 +466,26 @@ def main() -> None:
     def on_lanes(ev: np.ndarray, x: FloatArray, y: FloatArray) -> np.ndarray:
         return np.abs(np.where(r_ns[ev], x, y) - r_c[ev]) < r_half[ev]
 
-    j_runs = sighting_runs(truth, j_oid, jw["t_start"], jw["t_end"], on=on_lanes)
+    j_runs = sighting_runs(truth, j_oid, jw.t_start, jw.t_end, on=on_lanes)
     lines = [shapely.LineString([(a, b), (c, d)]) for a, b, c, d in
-             zip(jw["x0_m"], jw["y0_m"], jw["x1_m"], jw["y1_m"], strict=True)]  # fmt: skip
+             zip(jw.x0_m, jw.y0_m, jw.x1_m, jw.y1_m, strict=True)]  # fmt: skip
     ped_road = frames["ped_road"]
     assert isinstance(ped_road, Sequences)
-    sj, sj_ev = score_both(ped_road, j_runs, j_runs.n_on >= 4, j_oid, lines, jw["t_start"],
-                           jw["t_end"])  # fmt: skip
+    sj, sj_ev = score_both(ped_road, j_runs, j_runs.n_on >= 4, j_oid, lines, jw.t_start,
+                           jw.t_end)  # fmt: skip
     # hazards: a sighting counts when it lasted more than 5 s (the program's duration > 5).
-    c_oid = cs["object_id"].astype(np.int64)
-    c_runs = sighting_runs(truth, c_oid, cs["t_start"], cs["t_end"])
+    c_oid = cs.object_id.astype(np.int64)
+    c_runs = sighting_runs(truth, c_oid, cs.t_start, cs.t_end)
     hazards = frames["hazards"]
     assert isinstance(hazards, Sequences)
     sh, sh_ev = score_both(hazards, c_runs, c_runs.t1 - c_runs.t0 > 5.0, c_oid,
-                           list(shapely.points(cs["x_m"], cs["y_m"])), cs["t_start"],
-                           cs["t_end"])  # fmt: skip
+                           list(shapely.points(cs.x_m, cs.y_m)), cs.t_start,
+                           cs.t_end)  # fmt: skip
 
     # Counts: the forecast ``counts`` at the last frame time, and each ``raw`` observation.
-    centre = np.zeros((int(sp["spot_id"].max()) + 1, 2))
-    cen = shapely.centroid(shapely.from_wkt(np.asarray(sp["wkt"], dtype=object)))
-    centre[sp["spot_id"].astype(int)] = shapely.get_coordinates(cen)
+    centre = np.zeros((int(sp.spot_id.max()) + 1, 2))
+    cen = shapely.centroid(shapely.from_wkt(np.asarray(sp.wkt, dtype=object)))
+    centre[sp.spot_id.astype(int)] = shapely.get_coordinates(cen)
     raw, counts = frames["raw"], frames["counts"]
     assert isinstance(raw, Matrix) and isinstance(counts, Matrix)
     now_t = float(np.nanmax(gts.footprints.t))

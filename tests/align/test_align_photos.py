@@ -17,10 +17,9 @@ import pytest
 from PIL import Image
 
 from skyquery.align.mosaic import render_mosaic
+from skyquery.align.photo_types import PhotoAlignParams, PhotoSet
 from skyquery.align.photos import (
     PhotoAlignment,
-    PhotoAlignParams,
-    PhotoSet,
     align_loaded,
     consistency_m,
     exif_intrinsics,
@@ -183,12 +182,14 @@ def test_cli_aligns_the_toledo_photos(toledo: Path, tmp_path: Path, cli) -> None
     with open(out / "frames.csv", newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 16
-    assert rows[0]["file"] == "DJI_0063.JPG"
+    assert [r["frame_idx"] for r in rows] == [str(k) for k in range(16)]
+    assert {r["method"] for r in rows} == {"photos"}
     assert all(r["footprint_wkt"].startswith("POLYGON") for r in rows)
     for name in ("mosaic_ours.png", "mosaic_direct.png"):
         with Image.open(out / name) as im:
             assert im.width > 500 and im.height > 500
     rep = json.loads((out / "consistency.json").read_text(encoding="utf-8"))
+    assert rep["files"][0] == "DJI_0063.JPG"  # frames.csv row k is photo files[k]
     c = rep["consistency"]
     assert c["ours"]["median_m"] < 1.0 < 3.0 < c["direct"]["median_m"]
     # DJI_0063 flies east in the track, but the images show it facing west.

@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from skyquery.align.timing import Lane, chunk_ratio, time_interleaved
 from skyquery.align.types import FramePose, TelemetryFix
 from skyquery.errors import ParamError
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _timing import Lane, chunk_ratio, time_interleaved
 
 FIX = TelemetryFix(0.0, 0.0, 0.0, 60.0, 0.0)
 

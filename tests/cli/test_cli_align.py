@@ -44,8 +44,8 @@ def test_align_writes_frames_csv_and_the_store(
 
     with Catalog.open(db, read_only=True) as cat:
         fr = cat.get_frames("f1")
-    assert fr["frame_idx"].tolist() == list(range(10))
-    assert set(fr["method"].tolist()) == {method}
+    assert fr.frame_idx.tolist() == list(range(10))
+    assert fr.method is not None and set(fr.method.tolist()) == {method}
 
 
 def test_align_rejects_an_unknown_method(cli, tiny_flight: Path) -> None:  # type: ignore[no-untyped-def]

@@ -10,6 +10,7 @@ import pytest
 import shapely
 
 from media_helpers import write_test_video
+from skyquery.align.frames_table import FramesTable
 from skyquery.engine.execute import STATE_PREFIX
 from skyquery.errors import StoreError
 from skyquery.flight.model import Flight, Telemetry
@@ -48,8 +49,8 @@ def add_flight(cat: Catalog, k: int, video: Path) -> None:
     ingest_flight(cat, flight, tel, video)
     f = np.arange(N_FRAMES)
     t = t0 + 0.1 * f
-    cat.put_frames(fid, {"frame_idx": f, "t": t,
-                         "footprint": [shapely.box(0, 0, 40, 40)] * N_FRAMES})  # fmt: skip
+    cat.put_frames(fid, FramesTable(frame_idx=f, t=t,
+                                    footprint=[shapely.box(0, 0, 40, 40)] * N_FRAMES))  # fmt: skip
     x = np.concatenate([np.full(N_FRAMES, 15.0), 2.0 + 0.5 * f])
     y = np.concatenate([np.full(N_FRAMES, 15.0), np.full(N_FRAMES, 30.0)])
     ff = np.concatenate([f, f])

@@ -6,11 +6,11 @@ import threading
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 import pytest
 import shapely
 
-from skyquery.errors import NotFoundError, StoreError
+from skyquery.align.frames_table import FramesTable
+from skyquery.errors import NotFoundError, ParamError, StoreError
 from skyquery.flight.model import Flight, Telemetry
 from skyquery.store.catalog import Catalog
 from skyquery.store.ingest import ingest_flight
@@ -117,26 +117,26 @@ def test_unknown_flight(cat: Catalog) -> None:
     with pytest.raises(NotFoundError, match="'nope'"):
         cat.get_telemetry("nope")
     with pytest.raises(NotFoundError, match="'nope'"):
-        cat.put_frames("nope", {"frame_idx": [0], "t": [0.0]})
+        cat.put_frames("nope", FramesTable(frame_idx=[0], t=[0.0]))
 
 
-def _frames(idx: list[int]) -> dict[str, object]:
+def _frames(idx: list[int], method: str = "fast") -> FramesTable:
     n = len(idx)
     H = np.stack([np.eye(3) * (i + 1) for i in idx])
     H[:, 2, 2] = 1.0
-    return {
-        "frame_idx": np.asarray(idx),
-        "t": 1700000000.0 + 0.1 * np.asarray(idx, dtype=float),
-        "x_m": np.arange(n, dtype=float),
-        "y_m": np.zeros(n),
-        "h_m": np.full(n, 60.0),
-        "yaw_rad": np.full(n, np.pi / 2),
-        "H_img_to_world": H,
-        "footprint": np.asarray([shapely.box(i, 0, i + 10, 8) for i in idx], dtype=object),
-        "align_quality": np.linspace(0.5, 1.0, n),
-        "align_reason": ["ok"] * n,
-        "method": ["fast"] * n,
-    }
+    return FramesTable(
+        frame_idx=np.asarray(idx),
+        t=1700000000.0 + 0.1 * np.asarray(idx, dtype=float),
+        x_m=np.arange(n, dtype=float),
+        y_m=np.zeros(n),
+        h_m=np.full(n, 60.0),
+        yaw_rad=np.full(n, np.pi / 2),
+        H_img_to_world=H,
+        footprint=np.asarray([shapely.box(i, 0, i + 10, 8) for i in idx], dtype=object),
+        align_quality=np.linspace(0.5, 1.0, n),
+        align_reason=["ok"] * n,
+        method=[method] * n,
+    )
 
 
 def test_frames_round_trip_and_upsert(
@@ -146,57 +146,51 @@ def test_frames_round_trip_and_upsert(
     _stored(cat, flight, telemetry, video_2s)
     assert cat.put_frames("flightdir_basic", _frames([0, 1, 2])) == 3
     f = cat.get_frames("flightdir_basic")
-    np.testing.assert_array_equal(f["frame_idx"], [0, 1, 2])
-    assert f["H_img_to_world"].shape == (3, 3, 3)
-    assert f["H_img_to_world"][2, 0, 0] == 3.0 and f["H_img_to_world"][2, 2, 2] == 1.0
-    assert f["footprint"][1].equals(shapely.box(1, 0, 11, 8))
-    assert list(f["align_reason"]) == ["ok"] * 3
+    np.testing.assert_array_equal(f.frame_idx, [0, 1, 2])
+    assert f.H_img_to_world is not None and f.footprint is not None
+    assert f.align_reason is not None
+    assert f.H_img_to_world.shape == (3, 3, 3)
+    assert f.H_img_to_world[2, 0, 0] == 3.0 and f.H_img_to_world[2, 2, 2] == 1.0
+    assert f.footprint[1].equals(shapely.box(1, 0, 11, 8))
+    assert list(f.align_reason) == ["ok"] * 3
     # Frames 2..3 from a second segment: 2 is replaced, 3 added, 0..1 kept.
-    seg = _frames([2, 3])
-    seg["method"] = ["seg2", "seg2"]
-    cat.put_frames("flightdir_basic", seg, replace=False)
+    cat.put_frames("flightdir_basic", _frames([2, 3], method="seg2"), replace=False)
     f = cat.get_frames("flightdir_basic")
-    np.testing.assert_array_equal(f["frame_idx"], [0, 1, 2, 3])
-    assert list(f["method"]) == ["fast", "fast", "seg2", "seg2"]
-    cat.put_frames("flightdir_basic", {"frame_idx": [7], "t": [1700000000.7]})
+    np.testing.assert_array_equal(f.frame_idx, [0, 1, 2, 3])
+    assert f.method is not None
+    assert list(f.method) == ["fast", "fast", "seg2", "seg2"]
+    cat.put_frames("flightdir_basic", FramesTable(frame_idx=[7], t=[1700000000.7]))
     f = cat.get_frames("flightdir_basic")
-    np.testing.assert_array_equal(f["frame_idx"], [7])
-    assert np.all(np.isnan(f["H_img_to_world"])) and f["footprint"][0] is None
+    np.testing.assert_array_equal(f.frame_idx, [7])
+    assert f.H_img_to_world is not None and f.footprint is not None
+    assert np.all(np.isnan(f.H_img_to_world)) and f.footprint[0] is None
 
 
-def test_frames_from_arrow(
+def test_frames_with_some_columns(
     cat: Catalog, flight: Flight, telemetry: Telemetry, video_2s: Path
 ) -> None:
-    """An Arrow table is accepted as frames input just like a dict of arrays."""
+    """A table with only some optional columns is stored; the others come back NaN."""
     _stored(cat, flight, telemetry, video_2s)
-    tbl = pa.table({"frame_idx": [4, 5], "t": [1.0, 2.0], "h_m": [50.0, 51.0]})
-    cat.put_frames("flightdir_basic", tbl)
-    np.testing.assert_array_equal(cat.get_frames("flightdir_basic")["h_m"], [50.0, 51.0])
+    cat.put_frames("flightdir_basic", FramesTable(frame_idx=[4, 5], t=[1.0, 2.0], h_m=[50.0, 51.0]))
+    f = cat.get_frames("flightdir_basic")
+    np.testing.assert_array_equal(f.h_m, [50.0, 51.0])
+    assert f.x_m is not None and np.all(np.isnan(f.x_m))
 
 
 @pytest.mark.parametrize(
-    ("cols", "message"),
+    ("cols", "error", "message"),
     [
-        ({"t": [0.0]}, r"frames: expected a 'frame_idx' column, found none"),
-        ({"frame_idx": [0], "t": [0.0], "bogus": [1]}, r"got unknown \['bogus'\]"),
-        ({"frame_idx": [0, 1], "t": [0.0]}, r"expected columns of one length"),
-        ({"frame_idx": [1, 1], "t": [0.0, 0.1]}, r"expected unique 'frame_idx' values"),
-        ({"frame_idx": [0], "t": ["noon"]}, r"column 't' cannot be read as double"),
+        ({"t": [0.0]}, TypeError, r"missing 1 required positional argument: 'frame_idx'"),
+        ({"frame_idx": [0], "t": [0.0], "bogus": [1]}, TypeError, r"keyword argument 'bogus'"),
+        ({"frame_idx": [0, 1], "t": [0.0]}, ParamError, r"expected columns of one length"),
+        ({"frame_idx": [1, 1], "t": [0.0, 0.1]}, ParamError, r"unique 'frame_idx' values"),
+        ({"frame_idx": [0], "t": ["noon"]}, ParamError, r"column 't' cannot be read as double"),
     ],
 )
-def test_bad_frames(
-    cat: Catalog,
-    flight: Flight,
-    telemetry: Telemetry,
-    video_2s: Path,
-    cols: dict[str, object],
-    message: str,
-) -> None:
-    """Malformed frame columns are StoreErrors and write nothing."""
-    _stored(cat, flight, telemetry, video_2s)
-    with pytest.raises(StoreError, match=message):
-        cat.put_frames("flightdir_basic", cols)
-    assert cat.query("SELECT count(*) AS n FROM frames")["n"][0].as_py() == 0
+def test_bad_frames(cols: dict[str, object], error: type[Exception], message: str) -> None:
+    """Malformed frame columns never make a FramesTable (so nothing reaches the store)."""
+    with pytest.raises(error, match=message):
+        FramesTable(**cols)  # type: ignore[arg-type]
 
 
 def _dets(n: int, frame: int = 0) -> dict[str, object]:
@@ -249,11 +243,9 @@ def test_reads_see_a_snapshot_while_a_write_is_open(
         seen: list[int] = []
         with cat.transaction() as cur:
             cur.execute("DELETE FROM frames")
-            t = threading.Thread(
-                target=lambda: seen.append(len(cat.get_frames("flightdir_basic")["frame_idx"]))
-            )
+            t = threading.Thread(target=lambda: seen.append(len(cat.get_frames("flightdir_basic"))))
             t.start()
             t.join(timeout=10)
             assert not t.is_alive()
         assert seen == [2]
-        assert len(cat.get_frames("flightdir_basic")["frame_idx"]) == 0
+        assert len(cat.get_frames("flightdir_basic")) == 0

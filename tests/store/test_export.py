@@ -12,6 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 import shapely
 
+from skyquery.align.frames_table import FramesTable
 from skyquery.errors import NotFoundError, ParamError
 from skyquery.flight.model import Flight, Telemetry
 from skyquery.store.catalog import Catalog
@@ -27,16 +28,16 @@ def stored(cat: Catalog, flight: Flight, telemetry: Telemetry, video_2s: Path) -
     ingest_flight(cat, flight, telemetry, video_2s)
     cat.put_frames(
         FID,
-        {
-            "frame_idx": [0, 5],
-            "t": [1700000000.0, 1700000000.5],
-            "h_m": [60.0, 60.0],
-            "H_img_to_world": np.stack([np.eye(3), 2 * np.eye(3)]),
+        FramesTable(
+            frame_idx=[0, 5],
+            t=[1700000000.0, 1700000000.5],
+            h_m=[60.0, 60.0],
+            H_img_to_world=np.stack([np.eye(3), 2 * np.eye(3)]),
             # Wound clockwise on purpose: GeoJSON output must be counter-clockwise.
-            "footprint": np.asarray(
+            footprint=np.asarray(
                 [shapely.Polygon([(0, 0), (0, 20), (30, 20), (30, 0)]), None], dtype=object
             ),
-        },
+        ),
     )
     cat.put_detections(
         FID,

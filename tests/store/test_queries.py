@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import shapely
 
+from skyquery.align.frames_table import FramesTable
 from skyquery.errors import ParamError
 from skyquery.flight.model import Flight, Telemetry
 from skyquery.store.catalog import Catalog
@@ -33,7 +34,8 @@ def _two_flights(cat: Catalog, flight: Flight, telemetry: Telemetry, video: Path
         ingest_flight(cat, replace(flight, id=fid), telemetry, video)
     boxes = [shapely.box(0, 0, 2, 2), shapely.box(0, 0, 1, 1), None]
     cat.put_frames(
-        "a", {"frame_idx": np.array([2, 0, 1]), "t": np.array([2.0, 0.0, 1.0]), "footprint": boxes}
+        "a",
+        FramesTable(frame_idx=np.array([2, 0, 1]), t=np.array([2.0, 0.0, 1.0]), footprint=boxes),
     )
     n = 4
     cat.put_detections("a", {

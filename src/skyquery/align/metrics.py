@@ -7,11 +7,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pyarrow.csv as pacsv
 
 from skyquery.align.types import FramePose
 from skyquery.arrays import FloatArray
-from skyquery.errors import ParamError
+from skyquery.errors import FlightFormatError, ParamError
+from skyquery.flight.groundtruth import read_poses
 from skyquery.geo.camera import Camera, Intrinsics, Pose
 
 
@@ -61,33 +61,26 @@ def frame_errors_m(
     return out
 
 
-#: The simulator's true poses beside a flight: ``groundtruth/poses.csv``.
-TRUE_POSES_CSV = "poses.csv"
-_POSE_COLUMNS = ("frame_idx", "x_m", "y_m", "h_m", "yaw_rad", "pitch_rad", "roll_rad")
-
-
 def read_true_poses(groundtruth_dir: str | Path) -> dict[int, Pose]:
     """The true pose of each frame, from a simulated flight's ``groundtruth/poses.csv``.
 
-    The file has the header ``frame_idx,t,x_m,y_m,h_m,yaw_rad,pitch_rad,roll_rad`` (the
-    simulator writes it; metres in the region frame, radians CCW from east).
+    The file is read by :func:`skyquery.flight.groundtruth.read_poses` (columns there;
+    metres in the region frame, radians CCW from east).
 
     Raises
     ------
     ParamError
-        When the file is missing or lacks one of those columns.
+        When the file is missing, lacks one of its columns, or does not parse.
     """
-    path = Path(groundtruth_dir) / TRUE_POSES_CSV
-    if not path.is_file():
-        raise ParamError(f"expected the simulator's true poses at {path}, found nothing")
-    table = pacsv.read_csv(path)
-    missing = [c for c in _POSE_COLUMNS if c not in table.column_names]
-    if missing:
-        raise ParamError(f"expected the columns {list(_POSE_COLUMNS)} in {path}, missing {missing}")
-    cols = {c: table.column(c).to_numpy() for c in _POSE_COLUMNS}
+    try:
+        p = read_poses(groundtruth_dir)
+    except FlightFormatError as e:
+        raise ParamError(str(e)) from None
     return {
-        int(k): Pose(*(float(cols[c][i]) for c in _POSE_COLUMNS[1:]))
-        for i, k in enumerate(cols["frame_idx"])
+        int(k): Pose(
+            *(float(c[i]) for c in (p.x_m, p.y_m, p.h_m, p.yaw_rad, p.pitch_rad, p.roll_rad))
+        )
+        for i, k in enumerate(p.frame_idx)
     }
 
 

@@ -13,7 +13,6 @@ corners; the raster keeps its size and ground geometry (``bounds_m`` still holds
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from collections.abc import Sequence
@@ -24,6 +23,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from skyquery.align.frames_table import FramesTable
 from skyquery.align.photos import PhotoAlignment, consistency_m
 from skyquery.arrays import FloatArray, Image
 from skyquery.errors import ParamError
@@ -132,53 +132,39 @@ def photo_consistency(al: PhotoAlignment) -> dict[str, dict[str, float]]:
     }
 
 
-def write_frames_csv(path: Path, al: PhotoAlignment) -> None:
-    """One row per photo: file, pose, ``H_img_to_world`` (H0..H8), footprint, quality."""
-    from skyquery.align.types import footprint_wkt
+#: The ``method`` of a photo set's rows in frames.csv.
+PHOTO_METHOD = "photos"
 
-    H = al.H_img_to_world().reshape(-1, 9)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(
-            [
-                "file",
-                "t",
-                "x_m",
-                "y_m",
-                "h_m",
-                "yaw_rad",
-                *(f"H{i}" for i in range(9)),
-                "footprint_wkt",
-                "align_quality",
-                "align_reason",
-                "n_obs",
-            ]
-        )
-        for k, name in enumerate(al.photos.files):
-            p = al.poses[k]
-            fp = Camera(al.intrinsics, p).footprint(samples_per_side=4)
-            w.writerow(
-                [
-                    name,
-                    f"{al.photos.t[k]:.3f}",
-                    f"{p.x_m:.4f}",
-                    f"{p.y_m:.4f}",
-                    f"{p.h_m:.4f}",
-                    f"{p.yaw_rad:.6f}",
-                    *(f"{v:.9g}" for v in H[k]),
-                    footprint_wkt(fp),
-                    f"{al.quality[k]:.3f}",
-                    al.reason[k],
-                    int(al.n_obs[k]),
-                ]
-            )
+
+def photo_frames_table(al: PhotoAlignment) -> FramesTable:
+    """One row per photo (``frame_idx`` is its index in time order): pose, H, footprint."""
+    n = len(al.photos)
+    return FramesTable(
+        frame_idx=np.arange(n, dtype=np.int64),
+        t=al.photos.t,
+        x_m=np.array([p.x_m for p in al.poses], dtype=np.float64),
+        y_m=np.array([p.y_m for p in al.poses], dtype=np.float64),
+        h_m=np.array([p.h_m for p in al.poses], dtype=np.float64),
+        yaw_rad=np.array([p.yaw_rad for p in al.poses], dtype=np.float64),
+        H_img_to_world=al.H_img_to_world(),
+        footprint=np.array(
+            [Camera(al.intrinsics, p).footprint(samples_per_side=4) for p in al.poses],
+            dtype=object,
+        ),
+        align_quality=al.quality,
+        align_reason=np.array(al.reason, dtype=object),
+        method=np.full(n, PHOTO_METHOD, dtype=object),
+    )
 
 
 def write_photo_outputs(al: PhotoAlignment, out_dir: Path, gsd_m: float = 0.2) -> dict[str, Any]:
-    """Write frames.csv, consistency.json and the two mosaics; return the JSON's content."""
+    """Write frames.csv, consistency.json and the two mosaics; return the JSON's content.
+
+    frames.csv is :meth:`FramesTable.write_csv`'s (row ``k`` is photo ``files[k]`` of
+    consistency.json).
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_frames_csv(out_dir / "frames.csv", al)
+    photo_frames_table(al).write_csv(out_dir / "frames.csv")
     ours, bounds = render_mosaic(al.photos.images, al.intrinsics, al.poses, gsd_m)
     direct, _ = render_mosaic(
         al.photos.images, al.direct_intrinsics, al.direct_poses, gsd_m, bounds
@@ -193,6 +179,7 @@ def write_photo_outputs(al: PhotoAlignment, out_dir: Path, gsd_m: float = 0.2) -
     report: dict[str, Any] = {
         "photos": str(al.photos.root),
         "n_photos": len(al.photos),
+        "files": list(al.photos.files),
         "n_pairs": len(al.pairs),
         "region": {"name": r.name, "anchor_lon": r.anchor_lon, "anchor_lat": r.anchor_lat},
         "consistency": photo_consistency(al),

@@ -5,8 +5,8 @@ The inlier matches of every photo pair are chained into ground landmarks
 ``(x, y, h, yaw)`` and two radial distortion terms shared by all photos from the
 keypoints' rays (the paper's equations (1)-(2) with the ground at ``h = 0``), with the GPS
 positions and EXIF heights as priors, by a robust (Huber) Levenberg-Marquardt in which the
-landmarks are eliminated analytically. It is hand-written because SciPy's ``least_squares``
-either stalled or took 20-60 s on the Toledo set, against about 5 s here.
+landmarks are eliminated analytically. It is hand-written rather than SciPy's
+``least_squares``; why, and the timings, are in docs/align.md ("Photo sets").
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 
-from skyquery.align.photos import PairMatches, PhotoAlignParams, PhotoSet
+from skyquery.align.photo_types import PairMatches, PhotoAlignParams, PhotoSet, ground_xy
 from skyquery.arrays import FloatArray, IndexArray
 from skyquery.geo.crs import wrap_angle_rad
 
@@ -65,11 +65,6 @@ def chain_landmarks(n_photos: int, pairs: Sequence[PairMatches]) -> Landmarks:
     return Landmarks(
         photo[keep].astype(np.intp), lm.astype(np.intp), uv[nodes[keep]], len(comp_kept)
     )
-
-
-def _undistort_terms(xd: FloatArray, yd: FloatArray) -> tuple[FloatArray, FloatArray]:
-    r2 = xd * xd + yd * yd
-    return r2, r2 * r2
 
 
 def bundle_adjust(
@@ -126,7 +121,7 @@ def bundle_adjust(
     def ground(z: FloatArray) -> FloatArray:
         pose, k = unpack(z)
         f = 1.0 + k[0] * r2 + k[1] * r2 * r2
-        return _ground(pose[pk], xd * f, yd * f)
+        return ground_xy(pose[pk], xd * f, yd * f)
 
     def fun(z: FloatArray) -> FloatArray:
         pose, _ = unpack(z)
@@ -218,28 +213,6 @@ def _huber_lm(
         if done:
             break
     return z
-
-
-def _ground(pose: FloatArray, xu: FloatArray, yu: FloatArray) -> FloatArray:
-    s, c = np.sin(pose[:, 3]), np.cos(pose[:, 3])
-    h = pose[:, 2]
-    return np.column_stack(
-        [pose[:, 0] + h * (s * xu - c * yu), pose[:, 1] + h * (-c * xu - s * yu)]
-    )
-
-
-def distortion_to_opencv(k_undist: FloatArray, r_max: float) -> FloatArray:
-    """OpenCV's forward ``(k1, k2, p1, p2, k3)`` that inverts an undistortion ``(k1, k2)``.
-
-    The undistortion ``xu = xd (1 + k1 rd^2 + k2 rd^4)`` is sampled out to ``r_max``
-    (normalised) and the forward model ``xd = xu (1 + d1 ru^2 + d2 ru^4 + d3 ru^6)``
-    fitted to it by least squares.
-    """
-    rd = np.linspace(1e-3, r_max, 200)
-    ru = rd * (1.0 + k_undist[0] * rd**2 + k_undist[1] * rd**4)
-    A = np.column_stack([ru**2, ru**4, ru**6])
-    d, *_ = np.linalg.lstsq(A, rd / ru - 1.0, rcond=None)
-    return np.array([d[0], d[1], 0.0, 0.0, d[2]])
 
 
 # ----- the pipeline -----------------------------------------------------------------------

@@ -47,6 +47,15 @@ import numpy as np
 import numpy.typing as npt
 from PIL import Image as PILImage
 
+from skyquery.align.photo_ba import bundle_adjust, chain_landmarks
+from skyquery.align.photo_types import (
+    PairMatches,
+    PhotoAlignParams,
+    PhotoSet,
+    distortion_to_opencv,
+    ground_xy,
+    undistort_terms,
+)
 from skyquery.align.pose import ground_points
 from skyquery.arrays import FloatArray, Image, IndexArray
 from skyquery.errors import ParamError, VideoError
@@ -70,143 +79,6 @@ _MODEL, _FOCAL, _FOCAL_35 = 0x0110, 0x920A, 0xA405
 
 #: Quality of a photo aligned without image matches (its telemetry pose).
 DIRECT_QUALITY = 0.3
-
-
-@dataclass(frozen=True)
-class PhotoAlignParams:
-    """Settings of :func:`align_photos`.
-
-    Parameters
-    ----------
-    scale : float
-        Processing scale: photos are decoded at this share of their size.
-    sift_features : int
-        Keypoints kept per photo.
-    ratio : float
-        Lowe ratio test of the pair matching.
-    ransac_px : float
-        RANSAC threshold of a pair's homography, in processing-scale pixels.
-    min_inliers : int
-        Fewest homography inliers for a pair to count as overlapping.
-    overlap_frac : float
-        Pairs are matched when their GPS distance is below this share of the footprint's
-        longer side (at the nominal camera and the EXIF height).
-    gps_sigma_m, height_sigma_m : float
-        Standard deviations of the GPS position and EXIF height priors.
-    pixel_sigma_px : float
-        Standard deviation of a keypoint, in processing-scale pixels.
-    huber_sigmas : float
-        Residuals beyond this many standard deviations count linearly (Huber loss).
-    fit_distortion : bool
-        Solve two radial distortion terms shared by all photos.
-    max_track_dev_deg : float
-        The track heading (flipped by 180 degrees where the images say so) is used as the
-        starting heading when it is within this of the image heading; otherwise the image
-        heading is (the camera is not aligned with the flight line).
-    """
-
-    scale: float = 0.25
-    sift_features: int = 2000
-    ratio: float = 0.8
-    ransac_px: float = 3.0
-    min_inliers: int = 25
-    overlap_frac: float = 0.8
-    gps_sigma_m: float = 3.0
-    height_sigma_m: float = 5.0
-    pixel_sigma_px: float = 1.0
-    huber_sigmas: float = 3.0
-    fit_distortion: bool = True
-    max_track_dev_deg: float = 30.0
-
-    def __post_init__(self) -> None:
-        for name in (
-            "scale",
-            "ransac_px",
-            "overlap_frac",
-            "gps_sigma_m",
-            "height_sigma_m",
-            "pixel_sigma_px",
-            "huber_sigmas",
-            "max_track_dev_deg",
-        ):
-            v = float(getattr(self, name))
-            if not (math.isfinite(v) and v > 0):
-                raise ParamError(f"PhotoAlignParams.{name} must be a finite number > 0, got {v!r}")
-        if self.scale > 1.0:
-            raise ParamError(f"PhotoAlignParams.scale must be in (0, 1], got {self.scale!r}")
-        if not (0.0 < self.ratio < 1.0):
-            raise ParamError(f"PhotoAlignParams.ratio must be in (0, 1), got {self.ratio!r}")
-        for name in ("sift_features", "min_inliers"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 4:
-                raise ParamError(f"PhotoAlignParams.{name} must be an integer >= 4, got {v!r}")
-
-
-@dataclass(frozen=True, eq=False)
-class PhotoSet:
-    """Photos decoded at the processing scale, with their GPS in a region frame.
-
-    Parameters
-    ----------
-    root : Path
-        The folder.
-    files : tuple of str
-        File names, in time order.
-    region : Region
-        Anchored at the mean GPS position.
-    t : (N,) array
-        Unix seconds.
-    gps_xy_m : (N, 2) array
-        GPS positions in the region frame.
-    alt_m : (N,) array
-        EXIF heights above take-off.
-    intrinsics : Intrinsics
-        The nominal full-resolution camera (no distortion).
-    images : list of (h, w, 3) uint8
-        BGR photos at the processing scale.
-    scale_xy : (2,) array
-        Processing-scale size over full size, per axis.
-    """
-
-    root: Path
-    files: tuple[str, ...]
-    region: Region
-    t: FloatArray
-    gps_xy_m: FloatArray
-    alt_m: FloatArray
-    intrinsics: Intrinsics
-    images: list[Image]
-    scale_xy: FloatArray
-
-    def __len__(self) -> int:
-        return len(self.files)
-
-    def to_full_px(self, uv_proc_px: FloatArray) -> FloatArray:
-        """Processing-scale pixels to full-resolution pixels."""
-        return np.asarray(uv_proc_px / self.scale_xy, dtype=np.float64)
-
-
-@dataclass(frozen=True)
-class PairMatches:
-    """The RANSAC-inlier matches of two overlapping photos ``i < j``.
-
-    ``uv_i_px``/``uv_j_px`` are full-resolution pixels (N, 2); ``kp_i``/``kp_j`` the
-    keypoint indices; ``H_i_to_j`` the RANSAC homography between their full-resolution
-    pixels; ``rot_rad`` the rotation from photo ``i``'s image to photo ``j``'s
-    (``yaw_i - yaw_j``, counter-clockwise with the image's y axis pointing up).
-    """
-
-    i: int
-    j: int
-    kp_i: IndexArray
-    kp_j: IndexArray
-    uv_i_px: FloatArray
-    uv_j_px: FloatArray
-    H_i_to_j: FloatArray
-    rot_rad: float
-
-    def __len__(self) -> int:
-        return len(self.kp_i)
 
 
 @dataclass(frozen=True)
@@ -531,14 +403,6 @@ def align_loaded(
     photos: PhotoSet, pairs: list[PairMatches], params: PhotoAlignParams | None = None
 ) -> PhotoAlignment:
     """:func:`align_photos` on photos already loaded and matched."""
-    from skyquery.align.photo_ba import (
-        _ground,
-        _undistort_terms,
-        bundle_adjust,
-        chain_landmarks,
-        distortion_to_opencv,
-    )
-
     p = params or PhotoAlignParams()
     n = len(photos)
     intr = photos.intrinsics
@@ -558,9 +422,9 @@ def align_loaded(
     pose, _, k = bundle_adjust(photos, lms, heads.yaw_rad, p)
     # The residual of each observation at the solution, in processing-scale pixels.
     xyn = intr.pixel_to_normalized(lms.uv_px)
-    r2, r4 = _undistort_terms(xyn[:, 0], xyn[:, 1])
+    r2, r4 = undistort_terms(xyn[:, 0], xyn[:, 1])
     f = 1.0 + k[0] * r2 + k[1] * r4
-    g = _ground(pose[lms.photo], xyn[:, 0] * f, xyn[:, 1] * f)
+    g = ground_xy(pose[lms.photo], xyn[:, 0] * f, xyn[:, 1] * f)
     lm = np.zeros((lms.n_landmarks, 2))
     np.add.at(lm, lms.landmark, g)
     lm /= np.bincount(lms.landmark, minlength=lms.n_landmarks)[:, None]

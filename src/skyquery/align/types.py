@@ -8,17 +8,13 @@ full-resolution image, the footprint, a quality score in [0, 1] and the reason f
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
-import shapely
-from shapely.geometry import Polygon
 
 from skyquery.arrays import FloatArray, Image
-from skyquery.errors import GeoError
 from skyquery.flight.interp import interpolate
 from skyquery.flight.model import Telemetry
 from skyquery.geo.camera import Camera, Intrinsics, Pose
@@ -130,39 +126,3 @@ def pose_homography(intr: Intrinsics, pose: Pose | None) -> FloatArray:
     if pose is None:
         return np.full((3, 3), np.nan)
     return Camera(intr, pose).H_img_to_world()
-
-
-def frames_to_columns(frames: Sequence[FramePose], intr: Intrinsics) -> dict[str, Any]:
-    """Columns for :meth:`skyquery.store.Catalog.put_frames` (and ``frames.csv``)."""
-    n = len(frames)
-    cols: dict[str, Any] = {
-        "frame_idx": np.array([f.frame_idx for f in frames], dtype=np.int64),
-        "t": np.array([f.t for f in frames], dtype=np.float64),
-    }
-    for name in ("x_m", "y_m", "h_m", "yaw_rad"):
-        cols[name] = np.array(
-            [getattr(f.pose, name) if f.pose is not None else np.nan for f in frames],
-            dtype=np.float64,
-        )
-    cols["H_img_to_world"] = (
-        np.stack([f.H_img_to_world for f in frames]) if n else np.zeros((0, 3, 3))
-    )
-    fps: list[Polygon | None] = []
-    for f in frames:
-        if f.pose is None:
-            fps.append(None)
-            continue
-        try:
-            fps.append(Camera(intr, f.pose).footprint(samples_per_side=1))
-        except GeoError:
-            fps.append(None)
-    cols["footprint"] = np.array(fps, dtype=object) if n else np.zeros(0, dtype=object)
-    cols["align_quality"] = np.array([f.quality for f in frames], dtype=np.float64)
-    cols["align_reason"] = np.array([f.reason for f in frames], dtype=object)
-    cols["method"] = np.array([f.method for f in frames], dtype=object)
-    return cols
-
-
-def footprint_wkt(poly: Polygon | None) -> str:
-    """WKT of a footprint ('' for none), for frames.csv."""
-    return "" if poly is None else str(shapely.to_wkt(poly, rounding_precision=3))

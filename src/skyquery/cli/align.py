@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
-import csv
 import math
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from skyquery.cli.progress import progress_bar
 from skyquery.errors import ParamError
 
-METHODS = ("fast", "fast-no-flow", "direct", "ortho-sift")
+if TYPE_CHECKING:
+    from skyquery.align import GlobalGroups
+    from skyquery.sim import World
+    from skyquery.store import Catalog
 
 
 def register(app: typer.Typer) -> None:
@@ -77,24 +81,17 @@ def register(app: typer.Typer) -> None:
             return
         if flight_dir is None:
             raise ParamError("align expects a FLIGHT_DIR or --photos DIR, got neither")
-        from skyquery.align import AlignParams, fixes_for_frames, frames_to_columns
         from skyquery.align.metrics import read_true_poses, truth_error
+        from skyquery.align.run import align_flight, align_params
         from skyquery.flight import read_flight_dir
-        from skyquery.flight.video import open_frames
 
-        if method not in METHODS:
-            raise ParamError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
-        params = AlignParams(scale=scale, use_flow=method != "fast-no-flow")
+        params = align_params(method, scale)
         out_dir = out or Path(f"{Path(flight_dir).resolve().name}-align")
         _check_out_dir(out_dir, flight_dir)
         fd = read_flight_dir(flight_dir)
         flight = fd.flight
-        media = fd.video_path or fd.frames_dir
-        if media is None:
-            raise ParamError(f"flight {flight_dir} has no video or frames/ to align")
         gt = fd.groundtruth_dir
         truth = read_true_poses(gt) if gt is not None else None
-        tel = fd.telemetry.shifted(flight.telemetry_offset_s)
         cat = None
         if store is not None:
             from skyquery.store import Catalog, ingest_flight_dir
@@ -103,27 +100,27 @@ def register(app: typer.Typer) -> None:
             if not cat.has_flight(flight.id):
                 ingest_flight_dir(cat, flight_dir)
         try:
-            aligner = _make(method, flight, fd, params, cat)
-            frames = []
-            with open_frames(media, fps=flight.fps or None) as src, progress_bar() as bar:
-                info = src.info
-                step = 1 if sample_fps is None else max(info.fps / sample_fps, 1.0)
-                task = bar.add_task(f"align ({method})", total=int(info.frame_count / step))
-                for fr in src.iter_frames(sample_fps=sample_fps):
-                    t = flight.start_t + fr.t_s
-                    fix = fixes_for_frames(tel, flight.region, [t])[0]
-                    frames.append(aligner.push(fr.frame_idx, t, fr.image, fix))
-                    bar.advance(task)
-            aligner.close()
-            cols = frames_to_columns(frames, flight.camera)
+            with progress_bar() as bar:
+                task = bar.add_task(f"align ({method})", total=None)
+                res = align_flight(
+                    fd,
+                    method,
+                    params,
+                    global_groups=_groups_from(cat, flight.region.name),
+                    world_of_seed=_sim_world,
+                    sample_fps=sample_fps,
+                    on_start=lambda n: bar.update(task, total=n),
+                    on_frame=lambda _: bar.advance(task),
+                )
+            frames = res.frames
             dest = out_dir / "frames.csv"
-            _write_csv(dest, cols)
+            res.table.write_csv(dest)
             if cat is not None:
-                cat.put_frames(flight.id, cols)
-                if hasattr(aligner, "groups"):
+                cat.put_frames(flight.id, res.table)
+                if res.groups is not None:
                     from skyquery.store.groups import save_groups
 
-                    save_groups(cat, flight.region.name, aligner.groups.to_columns())
+                    save_groups(cat, flight.region.name, res.groups.to_columns())
         finally:
             if cat is not None:
                 cat.close()
@@ -152,96 +149,32 @@ def _check_out_dir(out: Path, flight_dir: Path | None) -> None:
             )
 
 
-def _make(method, flight, fd, params, cat):
-    from skyquery.align import DirectGeoRef, FastAligner, GlobalGroups
+def _groups_from(cat: Catalog | None, region: str) -> Callable[[], GlobalGroups | None]:
+    """The store's global groups of ``region``, read when the fast method asks for them."""
 
-    if method == "direct":
-        return DirectGeoRef(flight.camera, params)
-    if method == "ortho-sift":
-        return _ortho(flight, fd, params)
-    groups = None
-    if cat is not None:
+    def load() -> GlobalGroups | None:
+        if cat is None:
+            return None
+        from skyquery.align import GlobalGroups
         from skyquery.store.groups import load_groups
 
-        cols = load_groups(cat, flight.region.name)
-        groups = GlobalGroups.from_columns(cols) if cols is not None else None
-    return FastAligner(flight.camera, params, groups)
+        cols = load_groups(cat, region)
+        return GlobalGroups.from_columns(cols) if cols is not None else None
+
+    return load
 
 
-def _ortho(flight, fd, params):
-    import numpy as np
-
-    from skyquery.align import OrthoimageSIFT
-    from skyquery.align.ortho import orthoimage
+def _sim_world(seed: int) -> World:
+    """The simulator's world of a seed (ortho-sift's basemap)."""
     from skyquery.sim import World, WorldParams
 
-    sim = dict(flight.extra).get("simulator")
-    if not isinstance(sim, dict) or "world_seed" not in sim:
-        raise ParamError(
-            f"ortho-sift needs a simulated flight (flight.json extra.simulator.world_seed), "
-            f"found none in {fd.root}"
-        )
-    world = World(WorldParams(seed=int(sim["world_seed"])))
-    r = world.region
-    if (
-        abs(r.anchor_lon - flight.region.anchor_lon) > 1e-9
-        or abs(r.anchor_lat - flight.region.anchor_lat) > 1e-9
-    ):
-        raise ParamError(
-            f"ortho-sift: the flight's region anchor differs from world seed "
-            f"{sim['world_seed']}'s default anchor in {fd.root}"
-        )
-    x, y = flight.region.to_local(fd.telemetry.lon, fd.telemetry.lat)
-    m = 60.0
-    bounds = (
-        float(np.min(x)) - m,
-        float(np.min(y)) - m,
-        float(np.max(x)) + m,
-        float(np.max(y)) + m,
-    )
-    gsd = 60.0 / flight.camera.fx / params.scale
-    img, H = orthoimage(world, bounds, gsd)
-    return OrthoimageSIFT(flight.camera, img, H, params)
-
-
-def _write_csv(path: Path, cols: dict) -> None:
-    from skyquery.align.types import footprint_wkt
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    H = cols["H_img_to_world"].reshape(-1, 9)
-    header = [
-        "frame_idx", "t", "x_m", "y_m", "h_m", "yaw_rad", *(f"H{i}" for i in range(9)),
-        "align_quality", "align_reason", "method", "footprint_wkt",
-    ]  # fmt: skip
-    # Written under a temporary name and renamed: a failure never leaves half a file.
-    tmp = path.with_name(f".{path.name}.partial")
-    try:
-        with open(tmp, "w", newline="", encoding="utf-8") as f:
-            w = csv.writer(f)
-            w.writerow(header)
-            for k in range(len(cols["frame_idx"])):
-                w.writerow(
-                    [
-                        int(cols["frame_idx"][k]),
-                        f"{cols['t'][k]:.6f}",
-                        *(f"{cols[c][k]:.4f}" for c in ("x_m", "y_m", "h_m")),
-                        f"{cols['yaw_rad'][k]:.6f}",
-                        *(f"{v:.9g}" for v in H[k]),
-                        f"{cols['align_quality'][k]:.3f}",
-                        cols["align_reason"][k],
-                        cols["method"][k],
-                        footprint_wkt(cols["footprint"][k]),
-                    ]
-                )
-        tmp.replace(path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    return World(WorldParams(seed=seed))
 
 
 def _align_photos(photos: Path, out: Path | None, scale: float) -> None:
     from skyquery.align.mosaic import write_photo_outputs
-    from skyquery.align.photos import PhotoAlignParams, align_loaded, load_photos, match_pairs
+    from skyquery.align.photo_types import PhotoAlignParams
+    from skyquery.align.photos import align_loaded, load_photos, match_pairs
 
     params = PhotoAlignParams(scale=scale)
     dest = out or Path(f"{photos.resolve().name.removesuffix('_photos')}-align")

@@ -5,12 +5,14 @@ A flight directory holds::
     flight.json      the :class:`~skyquery.flight.model.Flight` record (``Flight.to_dict``)
     video.mp4        the video, or frames/000000.jpg ... (one image per frame)
     telemetry.csv    t, lon, lat, alt_m, yaw_deg[, extras] -- or the drone's own .SRT / a .gpx
-    groundtruth/     simulator only: poses.csv, objects.csv (carried as a path)
+    groundtruth/     simulator only: poses.csv, footprints.csv, objects.csv, world/ (carried
+                     as a path; :mod:`skyquery.flight.groundtruth` reads and writes it)
 
 :func:`read_flight_dir` checks the layout and reads flight.json and the
-telemetry; it does not decode the video (:func:`skyquery.flight.video.probe_video`
-does that, at ingest). :func:`write_flight_dir` writes a directory atomically:
-everything goes to a temporary sibling folder, which is renamed into place.
+telemetry (:func:`read_flight_meta` reads flight.json alone, as a plain JSON object); it does
+not decode the video (:func:`skyquery.flight.video.probe_video` does that, at ingest).
+:func:`write_flight_dir` writes a directory atomically: everything goes to a temporary sibling
+folder, which is renamed into place.
 :func:`staged_dir` is that mechanism on its own, for writers that make a directory's files
 themselves (the simulator): the temporary folder is named ``.<name>.partial-<pid>...``
 beside the target, and is removed when the writer fails or is interrupted.
@@ -33,6 +35,7 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from skyquery.errors import FlightFormatError
 from skyquery.flight.model import Flight, Telemetry
@@ -282,7 +285,21 @@ def staged_dir(dest: str | Path) -> Iterator[Path]:
 # ----- reading ------------------------------------------------------------------------
 
 
-def _read_flight_json(p: Path) -> Flight:
+def read_flight_meta(path: str | Path) -> dict[str, Any]:
+    """The content of a flight directory's ``flight.json`` as a plain JSON object.
+
+    Unlike :func:`read_flight_dir`, nothing beyond the JSON object is checked: callers that
+    need one field (the id, the region) of a simulated flight use this.
+
+    Raises
+    ------
+    FlightFormatError
+        flight.json is missing, not UTF-8 JSON, or not a JSON object.
+    """
+    return _json_object(Path(path) / FLIGHT_JSON)
+
+
+def _json_object(p: Path) -> dict[str, Any]:
     if not p.is_file():
         raise FlightFormatError(f"expected {p}, found no such file")
     try:
@@ -296,6 +313,11 @@ def _read_flight_json(p: Path) -> Flight:
         ) from e
     if not isinstance(d, dict):
         raise FlightFormatError(f"{p}: expected a JSON object, found {type(d).__name__}")
+    return d
+
+
+def _read_flight_json(p: Path) -> Flight:
+    d = _json_object(p)
     try:
         return Flight.from_dict(d, source=str(p))
     except FlightFormatError:

@@ -53,6 +53,7 @@ from skyquery.engine.runner import (
     run_batches,
 )
 from skyquery.errors import NotFoundError, ParamError
+from skyquery.flight.groundtruth import FOOTPRINTS_CSV, OBJECTS_CSV, groundtruth_dir
 from skyquery.geo.crs import Region
 from skyquery.store.catalog import Catalog
 from skyquery.store.queries import (
@@ -80,7 +81,7 @@ def flight_dir(catalog: Catalog, flight_id: str) -> Path | None:
 
 def _groundtruth_dir(catalog: Catalog, flight_id: str) -> Path:
     d = flight_dir(catalog, flight_id)
-    if d is None or not (d / "groundtruth" / "objects.csv").is_file():
+    if d is None or not (groundtruth_dir(d) / OBJECTS_CSV).is_file():
         raise NotFoundError(
             f"expected a simulated flight with groundtruth/objects.csv for {flight_id!r}, "
             f"found none in {d}"
@@ -157,7 +158,7 @@ class StoreFootprints:
             foot = Footprints.from_arrow(tbl)
         else:
             d = flight_dir(self.catalog, flight_id)
-            if d is None or not (d / "groundtruth" / "footprints.csv").is_file():
+            if d is None or not (groundtruth_dir(d) / FOOTPRINTS_CSV).is_file():
                 raise NotFoundError(
                     f"expected frames with footprints for flight {flight_id!r} in store "
                     f"{self.catalog.path} or groundtruth/footprints.csv in {d}, found neither"

@@ -8,8 +8,8 @@ the summary compares the drone's noisy GPS and both alignments with the simulato
 poses; two PNGs show the flight on the city map and one frame with its ground-truth objects
 boxed.
 
-The defaults (960 x 540 at 10 fps) keep the whole run, set-up included, well under five minutes
-on two cores; ``scale=1.0, fps=30`` gives the paper's 1080p30 video.
+The defaults are 960 x 540 at 10 fps; ``scale=1.0, fps=30`` gives the paper's 1080p30 video.
+Their run time is in docs/demo.md.
 
 The output folder. The demo writes a marker file (:data:`MARKER`) into every folder it
 writes, and writes only into a folder that is missing, empty, or marked. A rerun into a
@@ -28,21 +28,28 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.csv as pacsv
 from shapely.geometry import Polygon
 
 from skyquery.align import (
     AlignParams,
     DirectGeoRef,
     FastAligner,
+    FramesTable,
     fixes_for_frames,
-    frames_to_columns,
 )
 from skyquery.align.metrics import frame_errors_m
 from skyquery.align.types import FramePose
 from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError
+from skyquery.flight.groundtruth import (
+    WORLD_DIR,
+    TruePoses,
+    groundtruth_dir,
+    read_footprints,
+    read_objects,
+    read_poses,
+    read_world_truth,
+)
 from skyquery.flight.io import FlightDir, read_flight_dir
 from skyquery.flight.video import VideoSource, open_frames
 from skyquery.geo.camera import Pose
@@ -208,7 +215,8 @@ def _run(out: Path, p: DemoParams, on_frame: Callable[[int, int], None] | None) 
     run_flight(world, route, scen, flight_dir, on_frame=on_frame)
 
     fd = read_flight_dir(flight_dir)
-    poses = pacsv.read_csv(flight_dir / "groundtruth" / "poses.csv")
+    gt = groundtruth_dir(flight_dir)
+    poses = read_poses(gt)
     with Catalog.open(out / "skyquery.duckdb") as cat:
         res = ingest_flight_dir(cat, flight_dir)
         fast_m, direct_m, n_ok = _align(cat, flight_dir, fd, poses)
@@ -216,9 +224,7 @@ def _run(out: Path, p: DemoParams, on_frame: Callable[[int, int], None] | None) 
             name: count_rows(cat, name) for name in ("regions", "flights", "telemetry", "frames")
         }
 
-    t_true = poses.column("t").to_numpy()
-    x_true = poses.column("x_m").to_numpy()
-    y_true = poses.column("y_m").to_numpy()
+    t_true, x_true, y_true = poses.t, poses.x_m, poses.y_m
     tel = fd.telemetry
     gx, gy = fd.flight.region.to_local(tel.lon, tel.lat)
     inside = (tel.t >= t_true[0]) & (tel.t <= t_true[-1])
@@ -226,14 +232,12 @@ def _run(out: Path, p: DemoParams, on_frame: Callable[[int, int], None] | None) 
     ey = gy[inside] - np.interp(tel.t[inside], t_true, y_true)
     err = np.hypot(ex, ey)
 
-    objects = pacsv.read_csv(flight_dir / "groundtruth" / "objects.csv")
-    obj_frame = objects.column("frame_idx").to_numpy()
-    obj_cls = np.asarray(objects.column("cls").to_pylist(), dtype=object)
+    objects = read_objects(gt)
+    obj_frame = objects.frame_idx
+    obj_cls = objects.cls
     per_class = {str(c): int(np.sum(obj_cls == c)) for c in sorted(set(obj_cls.tolist()))}
 
-    footprints = _footprints(
-        flight_dir / "groundtruth" / "footprints.csv", every=max(1, int(p.fps * 10))
-    )
+    footprints = [Polygon(q) for q in read_footprints(gt).corners_m[:: max(1, int(p.fps * 10))]]
     map_png = world_map_png(
         world.plan,
         out / "world_map.png",
@@ -249,9 +253,7 @@ def _run(out: Path, p: DemoParams, on_frame: Callable[[int, int], None] | None) 
     with VideoSource(flight_dir / "video.mp4") as src:
         frame = src.read(k)
     sel = obj_frame == k
-    boxes = np.column_stack(
-        [objects.column(c).to_numpy()[sel] for c in ("x0_px", "y0_px", "x1_px", "y1_px")]
-    )
+    boxes = objects.box_px[sel]
     frame_png = frame_boxes_png(
         frame.image,
         boxes,
@@ -260,15 +262,15 @@ def _run(out: Path, p: DemoParams, on_frame: Callable[[int, int], None] | None) 
         title=f"frame {k} of {fd.flight.id}, ground truth:",
     )
 
-    world_dir = flight_dir / "groundtruth" / "world"
+    world_truth = read_world_truth(gt / WORLD_DIR)
     return DemoSummary(
         out_dir=out,
         flight_id=fd.flight.id,
         n_frames=res.media.frame_count,
         n_telemetry=res.telemetry_rows,
         objects_per_class=per_class,
-        n_parked_intervals=pacsv.read_csv(world_dir / "parked_intervals.csv").num_rows,
-        n_jaywalks=pacsv.read_csv(world_dir / "jaywalks.csv").num_rows,
+        n_parked_intervals=len(world_truth.parked.object_id),
+        n_jaywalks=len(world_truth.jaywalks.object_id),
         gps_error_median_m=float(np.median(err)),
         gps_error_p90_m=float(np.quantile(err, 0.9)),
         align_fast_median_m=float(np.nanmedian(fast_m)),
@@ -283,7 +285,7 @@ def _run(out: Path, p: DemoParams, on_frame: Callable[[int, int], None] | None) 
 
 
 def _align(
-    cat: Catalog, flight_dir: Path, fd: FlightDir, poses: pa.Table
+    cat: Catalog, flight_dir: Path, fd: FlightDir, poses: TruePoses
 ) -> tuple[FloatArray, FloatArray, int]:
     """Align every frame (fast and direct); store the fast frames; per-frame errors (m).
 
@@ -305,15 +307,14 @@ def _align(
             got["fast"].append(fast.push(fr.frame_idx, t, fr.image, fix))
             got["direct"].append(direct.push(fr.frame_idx, t, fr.image, fix))
     fast.close()
-    cat.put_frames(flight.id, frames_to_columns(got["fast"], intr))
-    cols = {c: poses.column(c).to_numpy() for c in poses.column_names}
-    by_idx = {int(k): i for i, k in enumerate(cols["frame_idx"])}
+    cat.put_frames(flight.id, FramesTable.from_frames(got["fast"], intr))
+    by_idx = {int(k): i for i, k in enumerate(poses.frame_idx)}
 
     def errors(frames: list[FramePose]) -> FloatArray:
         rows = [by_idx[f.frame_idx] for f in frames]
         truth = [
-            Pose(cols["x_m"][i], cols["y_m"][i], cols["h_m"][i], cols["yaw_rad"][i],
-                 cols["pitch_rad"][i], cols["roll_rad"][i])
+            Pose(poses.x_m[i], poses.y_m[i], poses.h_m[i], poses.yaw_rad[i],
+                 poses.pitch_rad[i], poses.roll_rad[i])
             for i in rows
         ]  # fmt: skip
         H = np.stack([f.H_img_to_world for f in frames])
@@ -321,10 +322,3 @@ def _align(
 
     n_ok = sum(1 for f in got["fast"] if f.reason == "ok")
     return errors(got["fast"]), errors(got["direct"]), n_ok
-
-
-def _footprints(path: Path, every: int) -> list[Polygon]:
-    fp = pacsv.read_csv(path)
-    cols = [fp.column(f"{a}{i}_m").to_numpy() for i in range(4) for a in ("x", "y")]
-    xy = np.column_stack(cols).reshape(-1, 4, 2)
-    return [Polygon(q) for q in xy[::every]]

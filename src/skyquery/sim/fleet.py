@@ -38,6 +38,7 @@ from typing import Protocol
 import numpy as np
 
 from skyquery.errors import ParamError
+from skyquery.flight.groundtruth import WORLD_DIR
 from skyquery.flight.io import staged_dir
 from skyquery.sim.agents import Agents, AgentsParams
 from skyquery.sim.drone import DroneParams, Route, Trajectory
@@ -291,8 +292,8 @@ def _write_fleet(
         params.start_t,
         window_s + 1.0,
     )
-    write_world_truth(world, agents, tmp / "world")
-    write_layers(world, tmp / "world" / LAYERS_DIR)
+    write_world_truth(world, agents, tmp / WORLD_DIR)
+    write_layers(world, tmp / WORLD_DIR / LAYERS_DIR)
     schedule = plan_sorties(world, source, params)
     flights: list[FleetFlight] = []
     for i, (k, sortie, t0, dur, route) in enumerate(schedule):
@@ -316,7 +317,7 @@ def _write_fleet(
             tmp / "flights" / fid,
             agents=agents,
             world_truth=False,
-            layers_src=tmp / "world" / LAYERS_DIR,
+            layers_src=tmp / WORLD_DIR / LAYERS_DIR,
         )
         flights.append(
             FleetFlight(fid, k, sortie, t0, t0 + dur, out / "flights" / fid, res.n_frames)

@@ -8,13 +8,10 @@ Output (``out_dir``)::
     video.mp4                H.264 (libx264, yuv420p); absent in fast mode
     telemetry.csv            t,lon,lat,alt_m,yaw_deg,speed_mps,battery_pct (noisy, 10 Hz),
                              written by skyquery.flight.telemetry.csv.write_csv
-    groundtruth/poses.csv    frame_idx,t,x_m,y_m,h_m,yaw_rad,pitch_rad,roll_rad (true)
-    groundtruth/footprints.csv  frame_idx, then the image corners on the ground (x0_m..y3_m)
-    groundtruth/objects.csv  frame_idx,object_id,cls,x_m,y_m,heading_rad,length_m,width_m,
-                             x0_px,y0_px,x1_px,y1_px (every object seen, box clipped to the image)
-    groundtruth/world/       spots.csv, lots.csv, parked_intervals.csv, jaywalks.csv,
-                             cycle_lane_stops.csv (the events the applications must find;
-                             a fleet scenario writes these once, beside its flights)
+    groundtruth/             poses.csv, footprints.csv, objects.csv and world/ (the true poses,
+                             footprints, objects in view and world events; written by
+                             skyquery.flight.groundtruth, which lists the columns; a fleet
+                             scenario writes world/ once, beside its flights)
     layers/                  roads, crosswalks, cycling-lanes, parking-stalls: 0/255 PNG
                              masks with .pgw world files (skyquery.sim.layers)
 
@@ -40,11 +37,33 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 
 from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError
-from skyquery.flight.io import FILES_KEY, FLIGHT_JSON, TELEMETRY_CSV, staged_dir, write_flight_json
+from skyquery.flight.groundtruth import (
+    WORLD_DIR,
+    CycleLaneStops,
+    Jaywalks,
+    Lots,
+    ParkedIntervals,
+    Spots,
+    TrueFootprints,
+    TrueObjects,
+    TruePoses,
+    WorldTruth,
+    write_footprints,
+    write_objects,
+    write_poses,
+)
+from skyquery.flight.groundtruth import write_world_truth as write_world_files
+from skyquery.flight.io import (
+    FILES_KEY,
+    FLIGHT_JSON,
+    GROUNDTRUTH_DIR,
+    TELEMETRY_CSV,
+    staged_dir,
+    write_flight_json,
+)
 from skyquery.flight.model import Flight, Telemetry
 from skyquery.flight.telemetry.csv import write_csv
 from skyquery.geo.camera import Camera, Pose
@@ -232,7 +251,7 @@ def _write_flight(
     world_truth: bool,
 ) -> tuple[int, int, Telemetry]:
     """Telemetry, ground truth and video into the (empty, temporary) folder ``out``."""
-    gt = out / "groundtruth"
+    gt = out / GROUNDTRUTH_DIR
     gt.mkdir()
     duration_s = params.minutes * 60.0
     traj = Trajectory(route, params.drone)
@@ -246,20 +265,12 @@ def _write_flight(
     t_rel = np.arange(n_frames, dtype=np.float64) / params.fps
     truth = traj.sample(t_rel)
     t_abs = params.start_t + t_rel
-    _write_csv(
-        gt / "poses.csv",
-        "frame_idx,t,x_m,y_m,h_m,yaw_rad,pitch_rad,roll_rad",
-        [
-            np.arange(n_frames),
-            t_abs,
-            truth.x_m,
-            truth.y_m,
-            truth.h_m,
-            truth.yaw_rad,
-            np.zeros(n_frames),
-            np.zeros(n_frames),
-        ],
-        ["%d", "%.6f", "%.4f", "%.4f", "%.4f", "%.6f", "%.6f", "%.6f"],
+    zeros = np.zeros(n_frames)
+    write_poses(
+        gt,
+        TruePoses(
+            np.arange(n_frames), t_abs, truth.x_m, truth.y_m, truth.h_m, truth.yaw_rad, zeros, zeros
+        ),
     )
     if agents is None:
         agents = Agents(
@@ -269,7 +280,7 @@ def _write_flight(
             duration_s + 1.0,
         )
     if world_truth:
-        write_world_truth(world, agents, gt / "world")
+        write_world_truth(world, agents, gt / WORLD_DIR)
 
     renderer = (
         Renderer(world, intr, params.render_params or RenderParams(seed=params.seed))
@@ -340,74 +351,55 @@ def _write_flight(
     finally:
         if writer is not None:
             writer.close()
-    _write_csv(
-        gt / "footprints.csv",
-        "frame_idx," + ",".join(f"x{i}_m,y{i}_m" for i in range(4)),
-        [np.arange(n_frames), *corners.T],
-        ["%d"] + ["%.4f"] * 8,
-    )
+    write_footprints(gt, TrueFootprints(np.arange(n_frames), corners.reshape(-1, 4, 2)))
     obj = np.vstack(rows) if rows else np.zeros((0, 12))
-    _write_objects(gt / "objects.csv", obj)
+    write_objects(
+        gt,
+        TrueObjects(
+            frame_idx=obj[:, 0].astype(np.int64),
+            object_id=obj[:, 1].astype(np.int64),
+            cls=np.asarray(CLASSES, dtype=object)[obj[:, 2].astype(np.int64)],
+            x_m=obj[:, 3],
+            y_m=obj[:, 4],
+            heading_rad=obj[:, 5],
+            length_m=obj[:, 6],
+            width_m=obj[:, 7],
+            box_px=obj[:, 8:12],
+        ),
+    )
     return n_frames, len(obj), tel
-
-
-def _write_csv(path: Path, header: str, cols: list[npt.ArrayLike], fmt: list[str]) -> None:
-    data = np.column_stack([np.asarray(c, dtype=np.float64) for c in cols]) if cols else None
-    with open(path, "w", encoding="utf-8", newline="\n") as f:
-        f.write(header + "\n")
-        if data is not None and len(data):
-            np.savetxt(f, data, fmt=fmt, delimiter=",")
-
-
-def _write_objects(path: Path, obj: FloatArray) -> None:
-    cls_names = np.asarray(CLASSES)[obj[:, 2].astype(np.int64)] if len(obj) else np.zeros(0, str)
-    with open(path, "w", encoding="utf-8", newline="\n") as f:
-        f.write(
-            "frame_idx,object_id,cls,x_m,y_m,heading_rad,length_m,width_m,x0_px,y0_px,x1_px,y1_px\n"
-        )
-        fmt = (
-            "%d,%d,%s,"
-            + ",".join(["%.4f", "%.4f", "%.6f", "%.3f", "%.3f"])
-            + ","
-            + ",".join(["%.2f"] * 4)
-        )
-        for r, c in zip(obj, cls_names, strict=True):
-            f.write(fmt % (int(r[0]), int(r[1]), c, *r[3:]) + "\n")
 
 
 def write_world_truth(world: World, agents: Agents, d: str | Path) -> None:
     """Write the world's ground truth (spots, lots and every event) into folder ``d``.
 
-    Files: ``spots.csv``, ``lots.csv``, ``parked_intervals.csv``, ``jaywalks.csv`` and
-    ``cycle_lane_stops.csv`` (columns in docs/simulator.md).
+    The tables and their files are those of :func:`skyquery.flight.groundtruth.write_world_truth`
+    (columns in docs/simulator.md).
     """
-    d = Path(d)
-    d.mkdir(parents=True, exist_ok=True)
     pl = world.plan
-    with open(d / "spots.csv", "w", encoding="utf-8", newline="\n") as f:
-        f.write("spot_id,lot_id,road_id,kind,heading_rad,wkt\n")
-        for i, g in enumerate(pl.spots):
-            lot = pl.spot_lot[i]
-            kind = pl.lot_kind[lot] if lot >= 0 else "kerb"
-            f.write(f'{i},{lot},{pl.spot_road[i]},{kind},{pl.spot_heading_rad[i]:.6f},"{g.wkt}"\n')
-    with open(d / "lots.csv", "w", encoding="utf-8", newline="\n") as f:
-        f.write("lot_id,kind,sale_start_t,wkt\n")
-        for i, g in enumerate(pl.lots):
-            sale = agents.sales.get(i)
-            f.write(f'{i},{pl.lot_kind[i]},{"" if sale is None else f"{sale:.3f}"},"{g.wkt}"\n')
-    pk = agents.parked
-    _write_csv(
-        d / "parked_intervals.csv",
-        "object_id,spot_id,t_start,t_end",
-        [pk.object_id, pk.spot_id, pk.t_start, pk.t_end],
-        ["%d", "%d", "%.3f", "%.3f"],
-    )
-    cr = agents.crossings
+    n_spots, n_lots = len(pl.spots), len(pl.lots)
+    sales = [agents.sales.get(i) for i in range(n_lots)]
+    pk, cr, cs = agents.parked, agents.crossings, agents.cycle_stops
     j = cr.jaywalk
-    _write_csv(
-        d / "jaywalks.csv",
-        "object_id,road_id,x0_m,y0_m,x1_m,y1_m,t_start,t_end",
-        [
+    truth = WorldTruth(
+        spots=Spots(
+            spot_id=np.arange(n_spots),
+            lot_id=np.asarray(pl.spot_lot, dtype=np.int64),
+            road_id=np.asarray(pl.spot_road, dtype=np.int64),
+            kind=np.asarray(
+                [pl.lot_kind[lot] if lot >= 0 else "kerb" for lot in pl.spot_lot], dtype=object
+            ),
+            heading_rad=np.asarray(pl.spot_heading_rad, dtype=np.float64),
+            wkt=np.asarray([g.wkt for g in pl.spots], dtype=object),
+        ),
+        lots=Lots(
+            lot_id=np.arange(n_lots),
+            kind=np.asarray(pl.lot_kind, dtype=object),
+            sale_start_t=np.asarray([np.nan if s is None else s for s in sales], dtype=np.float64),
+            wkt=np.asarray([g.wkt for g in pl.lots], dtype=object),
+        ),
+        parked=ParkedIntervals(pk.object_id, pk.spot_id, pk.t_start, pk.t_end),
+        jaywalks=Jaywalks(
             cr.object_id[j],
             cr.road_id[j],
             cr.x0_m[j],
@@ -416,13 +408,9 @@ def write_world_truth(world: World, agents: Agents, d: str | Path) -> None:
             cr.y1_m[j],
             cr.t_start[j],
             cr.t_end[j],
-        ],
-        ["%d", "%d"] + ["%.3f"] * 6,
+        ),
+        cycle_stops=CycleLaneStops(
+            cs.object_id, cs.lane_id, cs.x_m, cs.y_m, cs.heading_rad, cs.t_start, cs.t_end
+        ),
     )
-    cs = agents.cycle_stops
-    _write_csv(
-        d / "cycle_lane_stops.csv",
-        "object_id,lane_id,x_m,y_m,heading_rad,t_start,t_end",
-        [cs.object_id, cs.lane_id, cs.x_m, cs.y_m, cs.heading_rad, cs.t_start, cs.t_end],
-        ["%d", "%d", "%.3f", "%.3f", "%.6f", "%.3f", "%.3f"],
-    )
+    write_world_files(d, truth)

@@ -13,9 +13,10 @@ Tables (see DESIGN.md "Core tables"):
 ``detections``   id, flight_id, frame_idx, t, cls, score, xmin_m, ymin_m, xmax_m, ymax_m,
                  polygon_wkb (optional, region metres), xmin_px, ymin_px, xmax_px, ymax_px, model
 
-Rows go in and come out as columns: a dict of NumPy arrays or a ``pyarrow.Table``,
-handed to DuckDB through Arrow, never row by row. Reads run on their own DuckDB
-cursor with no Python lock: DuckDB's MVCC gives each one a consistent snapshot.
+Rows go in and come out as columns (frames as a typed
+:class:`~skyquery.align.frames_table.FramesTable`, other rows as a dict of NumPy arrays or
+a ``pyarrow.Table``), handed to DuckDB through Arrow, never row by row. Reads run on their
+own DuckDB cursor with no Python lock: DuckDB's MVCC gives each one a consistent snapshot.
 Times are float seconds since the Unix epoch (``created_t`` too).
 """
 
@@ -36,6 +37,7 @@ import numpy.typing as npt
 import pyarrow as pa
 import shapely
 
+from skyquery.align.frames_table import FramesTable
 from skyquery.errors import NotFoundError, StoreError
 from skyquery.flight.model import Flight, Telemetry
 from skyquery.geo.crs import Region
@@ -74,7 +76,8 @@ CREATE TABLE IF NOT EXISTS detections (
 #: Row tables keyed by flight, in the order a flight's rows are deleted.
 ROW_TABLES: tuple[str, ...] = ("detections", "frames", "telemetry_extra", "telemetry")
 
-# (column, Arrow type, required) for the columnar inputs of put_frames / put_detections.
+# (column, Arrow type, required) for the columnar inputs of put_frames / put_detections
+# (the frames columns are FramesTable's, with the footprint as WKB).
 _FRAME_COLUMNS: tuple[tuple[str, pa.DataType, bool], ...] = (
     ("frame_idx", pa.int64(), True),
     ("t", pa.float64(), True),
@@ -357,23 +360,22 @@ class Catalog:
         return self.query(f"SELECT * FROM {name} WHERE {key} = ? ORDER BY {order}", [flight_id])
 
     # ----- frames and detections ------------------------------------------------------------
-    def put_frames(self, flight_id: str, frames: Columns, *, replace: bool = True) -> int:
+    def put_frames(self, flight_id: str, frames: FramesTable, *, replace: bool = True) -> int:
         """Store per-frame poses and footprints for a flight; returns the rows written.
 
         Parameters
         ----------
         flight_id : str
             A complete flight in the store.
-        frames : dict of arrays or pyarrow.Table
-            ``frame_idx`` and ``t`` (required), and any of ``x_m, y_m, h_m, yaw_rad``,
-            ``H_img_to_world`` ((N, 3, 3) or (N, 9)), ``footprint`` (shapely
-            polygons) or ``footprint_wkb``, ``align_quality``, ``align_reason``, ``method``.
+        frames : FramesTable
+            The aligned frames; its absent optional columns are stored as NULL.
         replace : bool
             Drop the flight's other frames first. Otherwise rows with the same
             ``frame_idx`` are replaced and the rest kept (segments processed apart).
         """
-        tbl = _to_arrow(frames, _FRAME_COLUMNS, "frames", geometry=("footprint", "footprint_wkb"))
-        _check_unique(tbl["frame_idx"], "frames", "frame_idx")
+        tbl = _to_arrow(
+            frames.columns(), _FRAME_COLUMNS, "frames", geometry=("footprint", "footprint_wkb")
+        )
         names = ", ".join(c for c, _, _ in _FRAME_COLUMNS)
         with self.transaction() as cur:
             self._require_flight(flight_id, cur)
@@ -393,11 +395,11 @@ class Catalog:
             cur.unregister("_frames_in")
         return int(tbl.num_rows)
 
-    def get_frames(self, flight_id: str) -> dict[str, npt.NDArray[Any]]:
-        """A flight's frames as columns, by ``frame_idx``.
+    def get_frames(self, flight_id: str) -> FramesTable:
+        """A flight's frames, by ``frame_idx``.
 
-        ``H_img_to_world`` comes back as an (N, 3, 3) array and ``footprint`` as
-        shapely polygons (``None`` where a frame has none), besides ``footprint_wkb``.
+        Every column is present: NULLs come back as NaN (numbers, ``H_img_to_world``)
+        or ``None`` (footprints, reasons, methods).
         """
         self._require_flight(flight_id)
         tbl = self.table("frames", flight_id)
@@ -407,9 +409,19 @@ class Catalog:
         Hs = np.full((len(tbl), 9), np.nan)
         valid = np.asarray(H.is_valid().to_numpy(zero_copy_only=False), dtype=bool)
         Hs[valid] = flat.reshape(-1, 9)
-        out["H_img_to_world"] = Hs.reshape(-1, 3, 3)
-        out["footprint"] = shapely.from_wkb(out["footprint_wkb"])
-        return out
+        return FramesTable(
+            frame_idx=out["frame_idx"],
+            t=out["t"],
+            x_m=out["x_m"],
+            y_m=out["y_m"],
+            h_m=out["h_m"],
+            yaw_rad=out["yaw_rad"],
+            H_img_to_world=Hs.reshape(-1, 3, 3),
+            footprint=shapely.from_wkb(out["footprint_wkb"]),
+            align_quality=out["align_quality"],
+            align_reason=out["align_reason"],
+            method=out["method"],
+        )
 
     def put_detections(
         self, flight_id: str, detections: Columns, *, replace: bool = True
@@ -591,12 +603,6 @@ def _as_arrow_column(v: Any, typ: pa.DataType, name: str, what: str) -> pa.Array
         TypeError,
     ) as e:
         raise StoreError(f"{what}: column {name!r} cannot be read as {typ}: {e}") from e
-
-
-def _check_unique(col: pa.ChunkedArray | pa.Array, what: str, name: str) -> None:
-    a = np.asarray(col.to_numpy())
-    if len(np.unique(a)) != len(a):
-        raise StoreError(f"{what}: expected unique {name!r} values, got repeats")
 
 
 def media_info_from(info: Any, kind: str) -> MediaInfo:

@@ -10,7 +10,6 @@ flight id, so a flight gives the same detections in whatever batch it arrives.
 
 from __future__ import annotations
 
-import json
 import math
 import zlib
 from collections.abc import Collection, Sequence
@@ -25,6 +24,8 @@ from skyquery.engine.context import VideoBatch
 from skyquery.engine.dataframes import Detections, Footprints
 from skyquery.engine.registry import Operator, Video, operator, param
 from skyquery.errors import FlightFormatError, NotFoundError, ParamError
+from skyquery.flight.groundtruth import groundtruth_dir, read_footprints, read_objects, read_poses
+from skyquery.flight.io import FLIGHT_JSON, read_flight_meta
 from skyquery.geo.crs import Region
 
 #: The name of the built-in ground-truth detection source.
@@ -206,57 +207,45 @@ class GroundTruthSource:
 
 def flight_region(flight_dir: str | Path) -> Region | None:
     """The region of a flight directory's ``flight.json`` (None when it names none)."""
-    p = Path(flight_dir) / "flight.json"
-    try:
-        d = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as e:
-        raise FlightFormatError(f"expected a readable JSON flight.json at {p}, got: {e}") from None
-    if not isinstance(d, dict) or "region" not in d:
+    d = read_flight_meta(flight_dir)
+    if "region" not in d:
         return None
     try:
         return Region.from_dict(d["region"])
     except (AttributeError, KeyError, TypeError, ValueError) as e:
         raise FlightFormatError(
-            f"expected a region with name, lon and lat in {p}, got {d['region']!r} ({e})"
+            f"expected a region with name, lon and lat in {Path(flight_dir) / FLIGHT_JSON}, "
+            f"got {d['region']!r} ({e})"
         ) from None
 
 
 def read_groundtruth(flight_dir: str | Path) -> tuple[Detections, Footprints]:
     """The true objects and the frames' footprints of one simulated flight directory.
 
-    Reads ``flight.json`` (the id), ``groundtruth/poses.csv`` (frame times),
-    ``groundtruth/footprints.csv`` and ``groundtruth/objects.csv``.
+    Reads ``flight.json`` (the id) and, with :mod:`skyquery.flight.groundtruth`,
+    ``groundtruth/poses.csv`` (frame times), ``footprints.csv`` and ``objects.csv``.
     """
-    d = Path(flight_dir)
-    gt = d / "groundtruth"
-    try:
-        flight_id = str(json.loads((d / "flight.json").read_text(encoding="utf-8"))["id"])
-        poses = np.genfromtxt(gt / "poses.csv", delimiter=",", names=True, ndmin=1)
-        corners = np.genfromtxt(gt / "footprints.csv", delimiter=",", names=True, ndmin=1)
-        objs = np.genfromtxt(
-            gt / "objects.csv", delimiter=",", names=True, dtype=None, encoding="utf-8", ndmin=1
-        )
-    except (OSError, KeyError, ValueError) as e:
+    meta = read_flight_meta(flight_dir)
+    if "id" not in meta:
         raise FlightFormatError(
-            f"expected flight.json and groundtruth/poses.csv, footprints.csv, objects.csv "
-            f"in {d}, got: {e}"
-        ) from None
-    t_of = dict(zip(poses["frame_idx"].astype(int).tolist(), poses["t"].tolist(), strict=True))
-    fidx = corners["frame_idx"].astype(np.int64)
-    xy = np.column_stack([corners[f"{a}{k}_m"] for k in range(4) for a in ("x", "y")])
-    foot = Footprints.from_corners(
-        flight_id, fidx, [t_of[int(f)] for f in fidx], xy.reshape(-1, 4, 2)
-    )
-    of = objs["frame_idx"].astype(np.int64)
+            f"expected an id in {Path(flight_dir) / FLIGHT_JSON}, got the keys {sorted(meta)}"
+        )
+    flight_id = str(meta["id"])
+    gt = groundtruth_dir(flight_dir)
+    poses, corners, objs = read_poses(gt), read_footprints(gt), read_objects(gt)
+    t_of = dict(zip(poses.frame_idx.tolist(), poses.t.tolist(), strict=True))
+    fidx = corners.frame_idx
+    foot = Footprints.from_corners(flight_id, fidx, [t_of[int(f)] for f in fidx], corners.corners_m)
+    of = objs.frame_idx
     truth = Detections.from_columns(
         flight_id=flight_id,
         frame_idx=of,
         t=np.asarray([t_of[int(f)] for f in of], dtype=np.float64),
-        x_m=objs["x_m"], y_m=objs["y_m"], length_m=objs["length_m"], width_m=objs["width_m"],
-        heading_rad=objs["heading_rad"],
-        cls_=np.asarray(objs["cls"], dtype=object),
-        xyxy_px=np.column_stack([objs["x0_px"], objs["y0_px"], objs["x1_px"], objs["y1_px"]]),
+        x_m=objs.x_m, y_m=objs.y_m, length_m=objs.length_m, width_m=objs.width_m,
+        heading_rad=objs.heading_rad,
+        cls_=objs.cls,
+        xyxy_px=objs.box_px,
         model=GROUNDTRUTH,
-        extra={"object_id": objs["object_id"].astype(np.int64)},
+        extra={"object_id": objs.object_id},
     )  # fmt: skip
     return truth, foot

@@ -1,12 +1,16 @@
-"""Side-by-side timing of aligners on one frame stream, interleaved chunk by chunk.
+"""Side-by-side timing of aligners on one frame stream, interleaved chunk by chunk, for
+``bench/align.py`` and its tests.
+
+It is benchmark and test code, not part of the package: the bench imports it from here (it
+puts ``tests/align`` on its path). Why the timing is interleaved, and what sequential
+timing gave, is in docs/align.md ("Timing: interleaved, per chunk").
 
 Timing one method after the other on a shared machine measures the machine's load as
-much as the method: the ratio of two methods moved by up to 2x between runs. Here the
-stream is cut into chunks of ``chunk_frames`` frames and every aligner ("lane") pushes
-each chunk in turn, the order rotating from chunk to chunk (AB, BA, AB, ...), so that
-all lanes see the same load within a few seconds of each other. Each lane's time per
-frame is measured per chunk; the medians over chunks, their spread, and the median of
-the per-chunk ratios are what a benchmark quotes.
+much as the method. Here the stream is cut into chunks of ``chunk_frames`` frames and
+every aligner ("lane") pushes each chunk in turn, the order rotating from chunk to chunk
+(AB, BA, AB, ...), so that all lanes see the same load within a few seconds of each
+other. Each lane's time per frame is measured per chunk; the medians over chunks, their
+spread, and the median of the per-chunk ratios are what a benchmark quotes.
 
 A lane may take only every ``every``-th frame (a baseline without temporal state, such
 as OrthoimageSIFT, is timed on a sample of the frames) or only the first ``limit``
