@@ -28,6 +28,7 @@ from shapely.geometry import Polygon
 
 from skyquery.arrays import FloatArray, IntArray
 from skyquery.errors import ParamError
+from skyquery.flight.groundtruth import CycleLaneStops, ParkedIntervals
 from skyquery.sim.layout import CityPlan, Road
 from skyquery.sim.objects import CLASS_ID, ObjectStates
 
@@ -100,16 +101,6 @@ class AgentsParams:
 
 
 @dataclass(frozen=True)
-class ParkedIntervals:
-    """World ground truth: which car occupied which spot, from when to when (Unix s)."""
-
-    object_id: IntArray
-    spot_id: IntArray
-    t_start: FloatArray
-    t_end: FloatArray
-
-
-@dataclass(frozen=True)
 class Crossings:
     """Pedestrians crossing a carriageway on a straight line at constant speed."""
 
@@ -120,19 +111,6 @@ class Crossings:
     y0_m: FloatArray
     x1_m: FloatArray
     y1_m: FloatArray
-    t_start: FloatArray
-    t_end: FloatArray
-
-
-@dataclass(frozen=True)
-class CycleStops:
-    """Cars standing in a cycle lane (hazards)."""
-
-    object_id: IntArray
-    lane_id: IntArray
-    x_m: FloatArray
-    y_m: FloatArray
-    heading_rad: FloatArray
     t_start: FloatArray
     t_end: FloatArray
 
@@ -387,7 +365,7 @@ class Agents:
                 hd[k] = 0.0 if rng.uniform() < 0.5 else math.pi
         t0 = self.start_t + rng.uniform(0, dur, n)
         t1 = np.minimum(t0 + rng.uniform(60.0, 600.0, n), self.end_t)
-        self.cycle_stops = CycleStops(self._ids(n), lane.astype(np.int64), x, y, hd, t0, t1)
+        self.cycle_stops = CycleLaneStops(self._ids(n), lane.astype(np.int64), x, y, hd, t0, t1)
         self._cs_size = _car_sizes(rng, n)
         self._cs_rgb = _car_colours(rng, n)
 

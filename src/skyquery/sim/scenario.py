@@ -42,10 +42,8 @@ from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError
 from skyquery.flight.groundtruth import (
     WORLD_DIR,
-    CycleLaneStops,
     Jaywalks,
     Lots,
-    ParkedIntervals,
     Spots,
     TrueFootprints,
     TrueObjects,
@@ -379,7 +377,7 @@ def write_world_truth(world: World, agents: Agents, d: str | Path) -> None:
     pl = world.plan
     n_spots, n_lots = len(pl.spots), len(pl.lots)
     sales = [agents.sales.get(i) for i in range(n_lots)]
-    pk, cr, cs = agents.parked, agents.crossings, agents.cycle_stops
+    cr = agents.crossings
     j = cr.jaywalk
     truth = WorldTruth(
         spots=Spots(
@@ -398,7 +396,7 @@ def write_world_truth(world: World, agents: Agents, d: str | Path) -> None:
             sale_start_t=np.asarray([np.nan if s is None else s for s in sales], dtype=np.float64),
             wkt=np.asarray([g.wkt for g in pl.lots], dtype=object),
         ),
-        parked=ParkedIntervals(pk.object_id, pk.spot_id, pk.t_start, pk.t_end),
+        parked=agents.parked,
         jaywalks=Jaywalks(
             cr.object_id[j],
             cr.road_id[j],
@@ -409,8 +407,6 @@ def write_world_truth(world: World, agents: Agents, d: str | Path) -> None:
             cr.t_start[j],
             cr.t_end[j],
         ),
-        cycle_stops=CycleLaneStops(
-            cs.object_id, cs.lane_id, cs.x_m, cs.y_m, cs.heading_rad, cs.t_start, cs.t_end
-        ),
+        cycle_stops=agents.cycle_stops,
     )
     write_world_files(d, truth)
