@@ -36,6 +36,7 @@ from skyquery.engine.outputs import DEFAULT_FORMATS, check_out_dir, output_files
 from skyquery.engine.plan import Plan, PlanParams, SearchDir, plan_project
 from skyquery.engine.project import Project
 from skyquery.errors import ParamError
+from skyquery.flight.io import LAYERS_DIR
 from skyquery.geo.crs import Region
 from skyquery.geo.grid import Grid
 
@@ -206,7 +207,7 @@ def memory_inputs(
         gt = GroundTruthSource.from_flight_dirs(dirs, gt_params)
         region = anchor or one_region(gt.regions)
         layers = tuple(
-            SearchDir(d / "layers", f"the layers of flight {d} ({d / 'layers'})") for d in dirs
+            SearchDir(d / LAYERS_DIR, f"the layers of flight {d} ({d / LAYERS_DIR})") for d in dirs
         )
         return RunInputs(gt, gt.footprints, region, layers)
     if detections is None:  # pragma: no cover - excluded by the checks above

@@ -46,6 +46,8 @@ VIDEO_NAMES: tuple[str, ...] = ("video.mp4", "video.mov", "video.avi", "video.mk
 TELEMETRY_SUFFIXES: tuple[str, ...] = (".csv", ".srt", ".gpx")
 FRAMES_DIR = "frames"
 GROUNDTRUTH_DIR = "groundtruth"
+#: The folder of the world's layers (PNG masks with world files) a simulated flight holds.
+LAYERS_DIR = "layers"
 FLIGHT_JSON = "flight.json"
 TELEMETRY_CSV = "telemetry.csv"
 #: The ``flight.json`` ``extra`` key that lists the files a complete directory holds.

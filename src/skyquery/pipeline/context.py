@@ -54,6 +54,7 @@ from skyquery.engine.runner import (
 )
 from skyquery.errors import NotFoundError, ParamError
 from skyquery.flight.groundtruth import FOOTPRINTS_CSV, OBJECTS_CSV, groundtruth_dir
+from skyquery.flight.io import LAYERS_DIR
 from skyquery.geo.crs import Region
 from skyquery.store.catalog import Catalog
 from skyquery.store.queries import (
@@ -228,8 +229,8 @@ def layer_dirs(catalog: Catalog, flight_ids: Sequence[str]) -> list[SearchDir]:
     out = []
     for f in flight_ids:
         d = flight_dir(catalog, f)
-        if d is not None and (d / "layers").is_dir():
-            out.append(SearchDir(d / "layers", f"the layers of flight {f} ({d / 'layers'})"))
+        if d is not None and (d / LAYERS_DIR).is_dir():
+            out.append(SearchDir(d / LAYERS_DIR, f"the layers of flight {f} ({d / LAYERS_DIR})"))
     return out
 
 

@@ -39,11 +39,11 @@ import numpy as np
 
 from skyquery.errors import ParamError
 from skyquery.flight.groundtruth import WORLD_DIR
-from skyquery.flight.io import staged_dir
+from skyquery.flight.io import LAYERS_DIR, staged_dir
 from skyquery.sim.agents import Agents, AgentsParams
 from skyquery.sim.drone import DroneParams, Route, Trajectory
 from skyquery.sim.ids import check_flight_id, derived_id
-from skyquery.sim.layers import LAYERS_DIR, write_layers
+from skyquery.sim.layers import write_layers
 from skyquery.sim.outdir import FLEET_MARK, SCENARIO_JSON, check_out_dir
 from skyquery.sim.scenario import DEFAULT_START_T, ScenarioParams, run_flight, write_world_truth
 from skyquery.sim.world import World

@@ -35,8 +35,6 @@ from skyquery.geo.raster import rasterize_mask
 from skyquery.sim.layout import CityPlan
 from skyquery.sim.world import World
 
-#: The folder inside a flight directory that holds the layers.
-LAYERS_DIR = "layers"
 #: Default cell of the masks (metres).
 LAYER_CELL_M = 0.5
 #: Largest side of a layer in pixels; bigger worlds get coarser cells.

@@ -15,7 +15,14 @@ import json
 from pathlib import Path
 
 from skyquery.errors import ParamError
-from skyquery.flight.io import FLIGHT_JSON
+from skyquery.flight.groundtruth import WORLD_DIR
+from skyquery.flight.io import (
+    FLIGHT_JSON,
+    GROUNDTRUTH_DIR,
+    LAYERS_DIR,
+    TELEMETRY_CSV,
+    VIDEO_NAMES,
+)
 
 #: The value of ``"simulator"`` in a fleet's scenario.json.
 FLEET_MARK = "skyquery"
@@ -24,12 +31,12 @@ SCENARIO_JSON = "scenario.json"
 SIM_ENTRIES = frozenset(
     {
         FLIGHT_JSON,
-        "video.mp4",
-        "telemetry.csv",
-        "groundtruth",
-        "layers",
+        VIDEO_NAMES[0],
+        TELEMETRY_CSV,
+        GROUNDTRUTH_DIR,
+        LAYERS_DIR,
         SCENARIO_JSON,
-        "world",
+        WORLD_DIR,
         "flights",
     }
 )

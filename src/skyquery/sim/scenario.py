@@ -58,6 +58,7 @@ from skyquery.flight.io import (
     FILES_KEY,
     FLIGHT_JSON,
     GROUNDTRUTH_DIR,
+    LAYERS_DIR,
     TELEMETRY_CSV,
     staged_dir,
     write_flight_json,
@@ -68,7 +69,7 @@ from skyquery.geo.camera import Camera, Pose
 from skyquery.sim.agents import Agents, AgentsParams
 from skyquery.sim.drone import DroneParams, Route, Trajectory, simulate_telemetry
 from skyquery.sim.ids import check_flight_id, derived_id
-from skyquery.sim.layers import LAYERS_DIR, link_layers, write_layers
+from skyquery.sim.layers import link_layers, write_layers
 from skyquery.sim.objects import CLASSES
 from skyquery.sim.outdir import check_out_dir
 from skyquery.sim.render import Renderer, RenderParams, VideoWriter, object_boxes_px, paper_camera

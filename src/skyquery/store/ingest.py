@@ -33,7 +33,7 @@ from skyquery.errors import (
     TelemetryCoverageError,
     TelemetryWarning,
 )
-from skyquery.flight.io import FLIGHT_JSON, read_flight_dir
+from skyquery.flight.io import FLIGHT_JSON, LAYERS_DIR, read_flight_dir
 from skyquery.flight.model import Flight, Telemetry
 from skyquery.geo.camera import DEFAULT_FOV_X_DEG, Intrinsics
 from skyquery.geo.crs import Region
@@ -45,7 +45,7 @@ from skyquery.store.catalog import (
     media_info_from,
     now_t,
 )
-from skyquery.store.layers import LAYERS_DIR, RegionLayer, put_region_layers, read_layers_dir
+from skyquery.store.layers import RegionLayer, put_region_layers, read_layers_dir
 
 Progress = Callable[[str], None]
 

@@ -37,7 +37,6 @@ from skyquery.errors import ParamError, RasterError
 from skyquery.store.catalog import Catalog, now_t
 
 __all__ = [
-    "LAYERS_DIR",
     "RegionLayer",
     "export_region_layers",
     "load_region_layers",
@@ -46,8 +45,6 @@ __all__ = [
     "store_flight_layers",
 ]
 
-#: The folder of a flight directory that holds its world layers.
-LAYERS_DIR = "layers"
 #: A layer's image and world-file suffixes, as the simulator writes them.
 PNG_SUFFIX = ".png"
 WORLD_FILE_SUFFIX = ".pgw"
