@@ -3,7 +3,8 @@
 Each script builds its targets with :func:`target` (``met`` is computed from the value
 and the goal, never written by hand) and saves them with :func:`write_results`, which
 writes ``bench/results/<name>.json`` beside a plot the script saves with
-:func:`results_path`.
+:func:`results_path`. Every results file says by which command it was made (``how``, the
+script's command line) and when (``when_utc``).
 """
 
 from __future__ import annotations
@@ -11,11 +12,16 @@ from __future__ import annotations
 import json
 import os
 import platform
+import shlex
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
+ROOT = Path(__file__).resolve().parents[1]
+#: Top-level keys that :func:`write_results` writes itself.
+_OWN_KEYS = frozenset({"name", "how", "when_utc", "quick", "cores", "machine", "targets"})
 
 #: Comparison kinds: the value must be at most / at least / equal to the goal.
 _COMPARE = {
@@ -58,14 +64,41 @@ def results_path(name: str, suffix: str) -> Path:
     return RESULTS_DIR / f"{name}{suffix}"
 
 
+def command_line(argv: list[str] | None = None) -> str:
+    """The command that runs this process, as ``python bench/<script>.py [args]``.
+
+    ``argv`` defaults to ``sys.argv``; a script path inside the repository is written
+    relative to its root, so that the command runs from there.
+    """
+    args = list(sys.argv if argv is None else argv)
+    if args and args[0]:
+        script = Path(args[0]).resolve()
+        if script.is_relative_to(ROOT):
+            args[0] = script.relative_to(ROOT).as_posix()
+    return shlex.join(["python", *args])
+
+
 def write_results(name: str, *, quick: bool, targets: list[dict[str, Any]], **extra: Any) -> Path:
-    """Write ``bench/results/<name>.json`` with targets, quick flag and machine info."""
+    """Write ``bench/results/<name>.json`` with the command that made it, its time, the
+    targets, the quick flag and machine info.
+
+    Raises
+    ------
+    ValueError
+        ``extra`` names a key that this function writes itself.
+    """
+    clash = sorted(_OWN_KEYS & extra.keys())
+    if clash:
+        raise ValueError(f"write_results writes {clash} itself")
     out = results_path(name, ".json")
+    info = machine()
     doc = {
         "name": name,
+        "how": command_line(),
+        "when_utc": info["when_utc"],
         "quick": bool(quick),
-        "cores": machine()["usable_cores"] or machine()["cpu_count"],
-        "machine": machine(),
+        "cores": info["usable_cores"] or info["cpu_count"],
+        "machine": info,
         "targets": targets,
         **extra,
     }

@@ -28,7 +28,9 @@ Scores (the matching rules; all one-to-one, maximum matchings):
   comes from that flight, overlaps the run in time, and its detections come from the
   event's object (majority object id) or pass within 3 m of the event during the run.
   The per-event score (one truth row per event with a counted sighting; any sequence may
-  match its event) is reported beside it.
+  match its event) is reported beside it; for hazards it is also a target, with the same
+  goal, named "reported": the bench's pass/fail stays on the per-sighting score, the paper's
+  unit.
 * **ped_road** sightings count when the walker was in view on the carriageway (kerb to
   kerb, not the 0.5 m stepped beyond each kerb) in at least 4 frames, the program's
   ``length > 3``.
@@ -122,11 +124,11 @@ def max_matching(rows: np.ndarray, cols: np.ndarray, n_rows: int, n_cols: int) -
 
 def majority_object(seqs: Sequences) -> np.ndarray:
     """Each sequence's most frequent true object id among its detections (-1: none)."""
+    out = np.full(len(seqs), -1, dtype=np.int64)
+    if len(seqs) == 0:  # an empty frame's pool may have no ``object_id`` column
+        return out
     oid = seqs.detections.extra["object_id"][seqs.members]
     s = seqs.sequence_of_member
-    out = np.full(len(seqs), -1, dtype=np.int64)
-    if len(oid) == 0:
-        return out
     order = np.lexsort((oid, s))
     so, ss = oid[order], s[order]
     key_new = np.ones(len(so), bool)
@@ -503,6 +505,8 @@ def main() -> None:
         target("spots F1 (one-to-one)", sc["f1"], 0.9, "", ">="),
         target("ped_road F1 (per sighting)", sj["f1"], 0.8, "", ">="),
         target("hazards F1 (per sighting)", sh["f1"], 0.9, "", ">="),
+        # Reported beside the per-sighting target; the pass/fail is on per sighting.
+        target("hazards F1 (per event, reported)", sh_ev["f1"], 0.9, "", ">="),
     ]
     rows = [
         ("simulated hours x drones", f"{s.hours:g} x {s.n_drones}"),
@@ -514,13 +518,13 @@ def main() -> None:
         ("spots lenient P / R / F1",
          f"{sc['lenient_precision']:.3f} / {sc['lenient_recall']:.3f} / {sc['lenient_f1']:.3f}"),
         ("ped_road: seqs / sightings / matched",
-         f"{sj['predicted']} / {sj['events']} (of {len(jw['object_id'])} jaywalks) / {sj['tp']}"),
+         f"{sj['predicted']} / {sj['events']} (of {len(jw.object_id)} jaywalks) / {sj['tp']}"),
         ("ped_road P / R / F1 (per sighting)",
          f"{sj['precision']:.3f} / {sj['recall']:.3f} / {sj['f1']:.3f}"),
         ("ped_road per event: events / P / R / F1",
          f"{sj_ev['events']} / {_prf(sj_ev)}"),
         ("hazards: seqs / sightings / matched",
-         f"{sh['predicted']} / {sh['events']} (of {len(cs['object_id'])} stops) / {sh['tp']}"),
+         f"{sh['predicted']} / {sh['events']} (of {len(cs.object_id)} stops) / {sh['tp']}"),
         ("hazards P / R / F1 (per sighting)",
          f"{sh['precision']:.3f} / {sh['recall']:.3f} / {sh['f1']:.3f}"),
         ("hazards per event: events / P / R / F1",

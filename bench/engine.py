@@ -11,8 +11,8 @@ is ``examples/programs/parking.sky`` with the ``'groundtruth'`` model.
 Timed, in one process:
 
 * **whole**: a fresh executor, one batch of all flights;
-* **incremental**: an executor that has processed all flights but the last, then the last
-  flight as one batch (the time of that batch only);
+* **incremental**: an executor that has processed all flights but the last, one batch per
+  flight, then the last flight as one batch (the time of that batch only);
 * the per-operator seconds of both (``Executor.timings``);
 * side by side, the tracking step alone on one flight: the reference loop
   (:func:`skyquery.engine.track.track`, per flight, as ObjectTracking ran before) and the
@@ -22,7 +22,11 @@ Timed, in one process:
 
 The incremental batch computes only the new rows of the append operators (ObjectDetection,
 ObjectTracking, Select on appended input) and keeps their full outputs as sorted runs,
-merged when first read; the ``whole == incremental`` row check reads them after timing.
+merged when first read. Two checks are targets, computed after timing and written either
+way (the script then exits non-zero when one fails): every named dataframe after the
+flight-by-flight batches equals the one batch over all flights, column for column (compared
+by a digest of its Arrow columns, so that one executor is held at a time), and the batched
+SORT's tracks equal the reference loop's.
 
 Peak memory is the process peak (the largest of ``ru_maxrss`` and the phases'), and per
 phase (generate; whole run; incremental) the Linux ``VmHWM``, reset between phases; the
@@ -37,12 +41,14 @@ from __future__ import annotations
 import argparse
 import contextlib
 import gc
+import hashlib
 import resource
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "engine"))
@@ -51,7 +57,8 @@ from _synth_lot import SynthParams, synth_parking
 from _common import results_path, target, write_results
 from skyquery.engine import parse_project
 from skyquery.engine.context import MemoryContext
-from skyquery.engine.execute import Executor
+from skyquery.engine.dataframes import Frame
+from skyquery.engine.execute import Executor, Output
 from skyquery.engine.ops._common import flight_codes
 from skyquery.engine.plan import plan_project
 from skyquery.engine.track import TrackParams, track
@@ -82,7 +89,55 @@ def _groups(det: np.ndarray, tid: np.ndarray) -> list[tuple[int, ...]]:
     return sorted(tuple(g.tolist()) for g in np.split(d, cuts))
 
 
-def main() -> None:
+def _hash_array(h: hashlib._Hash, a: pa.Array) -> None:
+    """Feed one Arrow array's values (not its buffer layout) to ``h``; NaNs and signed
+    zeros are made equal, as ``np.array_equal(..., equal_nan=True)`` does."""
+    if pa.types.is_dictionary(a.type):
+        a = a.dictionary_decode()
+    h.update(f"{a.type}|{len(a)}|{a.null_count}|".encode())
+    if a.null_count:
+        h.update(np.asarray(a.is_null().to_numpy(zero_copy_only=False)).tobytes())
+    if pa.types.is_list(a.type) or pa.types.is_large_list(a.type):
+        off = np.asarray(a.offsets.to_numpy(), dtype=np.int64)
+        h.update((off - off[0]).tobytes())
+        _hash_array(h, a.flatten())
+    elif pa.types.is_fixed_size_list(a.type):
+        _hash_array(h, a.flatten())
+    elif pa.types.is_struct(a.type):
+        for k in range(a.type.num_fields):
+            _hash_array(h, a.field(k))
+    elif pa.types.is_string(a.type) or pa.types.is_binary(a.type):
+        _hash_array(h, a.cast(pa.large_binary()))
+    elif pa.types.is_large_string(a.type) or pa.types.is_large_binary(a.type):
+        off = np.frombuffer(a.buffers()[1], np.int64)[a.offset : a.offset + len(a) + 1]
+        h.update((off - off[0]).tobytes())
+        data = a.buffers()[2]
+        h.update(b"" if data is None else memoryview(data)[off[0] : off[-1]])
+    elif pa.types.is_floating(a.type):
+        x = np.asarray(a.to_numpy(zero_copy_only=False), dtype=np.float64)
+        h.update(np.where(np.isnan(x), np.nan, x + 0.0).tobytes())
+    else:
+        h.update(np.ascontiguousarray(a.to_numpy(zero_copy_only=False)).tobytes())
+
+
+def _digest(frame: Frame) -> str:
+    """A digest of a dataframe's columns and schema metadata (equal frames, equal digests)."""
+    table = frame.to_arrow()
+    h = hashlib.sha256(type(frame).__name__.encode())
+    for k, v in sorted((table.schema.metadata or {}).items()):
+        h.update(k + b"=" + v + b";")
+    for name, col in zip(table.column_names, table.columns, strict=True):
+        h.update(f"|{name}|".encode())
+        _hash_array(h, col.combine_chunks())
+    return h.hexdigest()
+
+
+def _fingerprints(outputs: dict[str, Output]) -> dict[str, tuple[int, str]]:
+    """Rows and digest of every named dataframe."""
+    return {k: (len(o.frame), _digest(o.frame)) for k, o in outputs.items()}
+
+
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="3 flights of 5 minutes")
     args = ap.parse_args()
@@ -108,23 +163,39 @@ def main() -> None:
     whole = ex.run_batch(flights)
     whole_s = time.perf_counter() - t0
     whole_ops = {names[k]: v for k, v in ex.timings.items()}
-    whole_rows = {k: len(v.frame) for k, v in whole.items()}
-    parked = whole_rows["parked"]
+    whole_mib = _peak_mib(reset=False)  # before the digests below
+    whole_fp = _fingerprints(whole)
+    parked = whole_fp["parked"][0]
     # One executor at a time: the whole run's outputs go before the incremental one starts.
     del ex, whole
     gc.collect()
-    whole_mib = _peak_mib(reset=True)
+    _peak_mib(reset=True)
 
     ex2 = Executor(plan, ctx(), persist=False)
-    ex2.run_batch(flights[:-1])
+    for f in flights[:-1]:
+        ex2.run_batch([f])
     t0 = time.perf_counter()
     inc = ex2.run_batch(flights[-1:])
     inc_s = time.perf_counter() - t0
     inc_ops = {names[k]: v for k, v in ex2.timings.items()}
-    same = all(whole_rows[k] == len(inc[k].frame) for k in whole_rows)
+    inc_mib = _peak_mib(reset=False)
+    inc_fp = _fingerprints(inc)
     del ex2, inc
     gc.collect()
-    inc_mib = _peak_mib(reset=True)
+    _peak_mib(reset=True)
+    compared = {
+        k: {
+            "rows_one_batch": whole_fp[k][0],
+            "rows_flight_by_flight": inc_fp[k][0] if k in inc_fp else None,
+            "equal": k in inc_fp and inc_fp[k] == whole_fp[k],
+        }
+        for k in whole_fp
+    }
+    compared.update(
+        {k: {"rows_one_batch": None, "rows_flight_by_flight": inc_fp[k][0], "equal": False}
+         for k in inc_fp if k not in whole_fp}
+    )  # fmt: skip
+    n_equal = sum(c["equal"] for c in compared.values())
 
     # The tracking step alone, on the last flight: reference loop vs batched SORT.
     last = dets[dets.flight_id == flights[-1]]
@@ -137,8 +208,12 @@ def main() -> None:
     t0 = time.perf_counter()
     det, tid = sort_flights(code, last.frame_idx, xyxy, tp)
     ours_s = time.perf_counter() - t0
-    if _groups(ref.det, ref.ids) != _groups(det, tid):
-        raise SystemExit("batched SORT differs from the reference loop: stopping")
+    ref_tracks, our_tracks = set(_groups(ref.det, ref.ids)), set(_groups(det, tid))
+    sort_check = {
+        "reference_tracks": len(ref_tracks),
+        "batched_tracks": len(our_tracks),
+        "tracks_differing": len(ref_tracks ^ our_tracks),
+    }
     peaks = {"generate": gen_mib, "whole run": whole_mib, "incremental": inc_mib}
     # ru_maxrss restarts with each VmHWM reset: the process peak is the largest phase's.
     rss_now = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -149,6 +224,14 @@ def main() -> None:
         target("detections", n_det, 1_000_000, "rows", ">="),
         target("whole run", whole_s, 30.0, "s", "<="),
         target("incremental, one new flight", inc_s, 3.0, "s", "<="),
+        target("one batch equals flight by flight", n_equal, len(compared), "dataframes", "=="),
+        target(
+            "batched SORT equals the reference loop (tracks differing)",
+            sort_check["tracks_differing"],
+            0,
+            "tracks",
+            "==",
+        ),
     ]
     rows = [
         ("detections", f"{n_det:,}"),
@@ -162,11 +245,16 @@ def main() -> None:
         ("peak memory (MiB)", f"{peak_mib:.0f}"),
         *((f"  peak RSS during {k} (MiB)", f"{v:.0f}") for k, v in peaks.items()),
         ("parked sequences", f"{parked}"),
-        ("whole == incremental row counts", str(same)),
+        ("dataframes equal, one batch vs flight by flight", f"{n_equal} of {len(compared)}"),
+        ("tracks differing, batched SORT vs reference", f"{sort_check['tracks_differing']}"),
     ]
     w = max(len(a) for a, _ in rows)
     for a, b in rows:
         print(f"{a:<{w}}  {b}")
+    for k, c in compared.items():
+        if not c["equal"]:
+            print(f"  {k}: one batch {c['rows_one_batch']} rows, flight by flight "
+                  f"{c['rows_flight_by_flight']} rows, NOT equal")  # fmt: skip
     print("\nper operator (s): whole / incremental")
     for k in whole_ops:
         print(f"  {k:<24} {whole_ops[k]:7.2f} {inc_ops[k]:7.2f}")
@@ -207,9 +295,18 @@ def main() -> None:
         peak_rss_mib=peak_mib,
         peak_rss_phase_mib=peaks,
         parked=parked,
+        one_batch_vs_flight_by_flight={
+            "batches": [[f] for f in flights],
+            "dataframes_compared": len(compared),
+            "dataframes_equal": n_equal,
+            "compared_by": "sha256 of each dataframe's Arrow columns and schema metadata",
+            "dataframes": compared,
+        },
+        sort_one_flight_check=sort_check,
     )
     print(f"wrote {out}")
+    return 0 if n_equal == len(compared) and sort_check["tracks_differing"] == 0 else 1
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -9,8 +9,10 @@ issue's machine timing only its tracking loop; that figure is quoted, not measur
 
 Both trackers run over the 11 MOT15 training sequences in
 ``../shared/data/tracking/mot15/det/*/det.txt`` (5,500 frames), timing only the tracking
-loop, as the published script does. Their outputs, written in SORT's track format, must be
-identical, byte for byte, or the script stops. ``--quick`` times fewer repetitions.
+loop, as the published script does. Their outputs, written in SORT's track format, are
+compared byte for byte, per sequence and repetition; the count of sequences identical in
+every repetition is a target. The results are written either way, and the script exits
+non-zero (after writing) when a sequence differs. ``--quick`` times fewer repetitions.
 
 Usage: ``python bench/track.py [--quick]``. Writes bench/results/track.json and track.png.
 """
@@ -262,6 +264,17 @@ def ours_track(frame: np.ndarray, xyxy: np.ndarray) -> tuple[str, float]:
     return format_mot_tracks(f_col, ids, boxes), loop_s
 
 
+def first_difference(ours: str, baseline: str) -> int | None:
+    """The 1-based line at which two track texts first differ; None when identical."""
+    if ours == baseline:
+        return None
+    a, b = ours.splitlines(keepends=True), baseline.splitlines(keepends=True)
+    for k, (x, y) in enumerate(zip(a, b, strict=False)):
+        if x != y:
+            return k + 1
+    return min(len(a), len(b)) + 1
+
+
 def mota_scores(texts: dict[str, str]) -> dict[str, dict[str, float]]:
     """MOTA (motmetrics, IoU 0.5) of our tracks on every sequence with a ``gt/<seq>_gt.txt``."""
     import io
@@ -314,8 +327,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, mot in seqs.items():
             text_o, so = ours_track(mot.frame, mot.xyxy)
             text_r, sr = reference_track(mot.frame, mot.xyxy)
-            if text_o != text_r:
-                raise SystemExit(f"{name}: our output differs from the per-track baseline")
+            line = first_difference(text_o, text_r)
             tot_o += so
             tot_r += sr
             if r == 0:
@@ -323,8 +335,12 @@ def main(argv: list[str] | None = None) -> int:
                 per_seq[name] = {
                     "frames": int(mot.frame.max()),
                     "rows": text_o.count("\n"),
+                    "baseline_rows": text_r.count("\n"),
                     "identical": True,
                 }
+            if line is not None and per_seq[name]["identical"]:
+                per_seq[name]["identical"] = False
+                per_seq[name]["first_difference"] = {"repetition": r, "line": line}
         ours_s.append(tot_o)
         ref_s.append(tot_r)
     motas = mota_scores(texts)
@@ -333,6 +349,8 @@ def main(argv: list[str] | None = None) -> int:
     fps_o = frames_total / statistics.median(ours_s)
     fps_r = frames_total / statistics.median(ref_s)
     ratio = fps_o / fps_r
+    identical = sum(bool(s["identical"]) for s in per_seq.values())
+    differ = [name for name, s in per_seq.items() if not s["identical"]]
     targets = [
         target("speedup vs per-track re-implementation", ratio, 3.0, "x", ">="),
         target(
@@ -342,7 +360,7 @@ def main(argv: list[str] | None = None) -> int:
             "frames/s",
             ">=",
         ),
-        target("sequences with identical output", len(per_seq), len(seqs), "sequences", "=="),
+        target("sequences with identical output", identical, len(seqs), "sequences", "=="),
     ]
     table = Table(title=f"SORT on MOT15 train ({frames_total} frames, {reps} reps, median)")
     for col in ("tracker", "loop s", "frames/s"):
@@ -353,7 +371,13 @@ def main(argv: list[str] | None = None) -> int:
     table.add_row("skyquery vectorised", f"{statistics.median(ours_s):.3f}", f"{fps_o:,.0f}")
     con = Console()
     con.print(table)
-    con.print(f"speed-up {ratio:.2f}x; outputs identical on all {len(per_seq)} sequences")
+    con.print(f"speed-up {ratio:.2f}x; outputs identical on {identical} of {len(seqs)} sequences")
+    for name in differ:
+        where = per_seq[name]["first_difference"]
+        con.print(
+            f"[red]{name}: our output differs from the per-track baseline at line "
+            f"{where['line']} (repetition {where['repetition']})[/red]"
+        )
     for name, m in motas.items():
         con.print(
             f"{name}: MOTA {m['mota']:.4f} (recall {m['recall']:.3f}, precision "
@@ -386,7 +410,7 @@ def main(argv: list[str] | None = None) -> int:
         sequences=per_seq,
     )
     con.print(f"wrote {out}")
-    return 0
+    return 1 if differ else 0
 
 
 if __name__ == "__main__":
