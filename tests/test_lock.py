@@ -41,4 +41,7 @@ def test_lock_pins_every_range_of_pyproject_with_hashes() -> None:
     for spec in map(Requirement, wanted):
         version, _ = pins[canonicalize_name(spec.name)]
         assert spec.specifier.contains(version, prereleases=True), (spec, version)
-    assert "pip" in pins and "torch" not in pins
+    assert "pip" in pins
+    # torch is the CPU build on this machine's disk, exactly: any other pin would download a
+    # CUDA build of several GB.
+    assert pins["torch"] == ("2.13.0+cpu", 1)
