@@ -8,7 +8,7 @@ import pytest
 
 from skyquery.errors import ParamError
 from skyquery.routing import SOLVERS, Cells, Drone, RouteParams, RoutingProblem, solve
-from skyquery.routing.backends import BACKENDS, BackendEntry, Routes
+from skyquery.routing.backends import BACKENDS, DEFAULT_SOLVER, BackendEntry, Routes
 from skyquery.routing.backends import RouteParams as Params
 from skyquery.routing.scaled import ScaledProblem
 
@@ -26,6 +26,31 @@ def test_solvers_are_the_table_in_order() -> None:
     assert SOLVERS == tuple(BACKENDS) == ("ortools", "pyvrp", "best")
     assert RouteParams is Params
     assert all(entry.doc for entry in BACKENDS.values())
+
+
+def test_one_default_back_end_everywhere() -> None:
+    """solve(), RouteParams, `skyquery route --solver` and the scheduler share one default,
+    PyVRP; with an iteration budget its plan does not depend on the time limit."""
+    import inspect
+
+    from typer.testing import CliRunner
+
+    from skyquery.cli.app import app
+    from skyquery.experiments.scheduling.sim import ScheduleParams
+
+    assert DEFAULT_SOLVER == "pyvrp" in BACKENDS
+    assert inspect.signature(solve).parameters["solver"].default == DEFAULT_SOLVER
+    assert RouteParams().solver == DEFAULT_SOLVER
+    assert ScheduleParams().solver == DEFAULT_SOLVER
+    help_text = CliRunner().invoke(app, ["route", "--help"], terminal_width=200).output
+    assert "[default: pyvrp]" in help_text
+    p = _line_problem()
+    a = solve(p, time_limit_s=5.0, max_iterations=50)
+    b = solve(p, time_limit_s=60.0, max_iterations=50)
+    assert a.solver == b.solver == "pyvrp"
+    # 30 m out and home is 60 s of 70 s: the prize-5 cell with the prize-1 cells on the way.
+    assert a.score == b.score == 7.0
+    assert [r.cells.tolist() for r in a.routes] == [r.cells.tolist() for r in b.routes]
 
 
 def test_a_fake_back_end_is_one_row(monkeypatch: pytest.MonkeyPatch) -> None:

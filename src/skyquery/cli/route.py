@@ -9,7 +9,7 @@ from typing import Any
 import typer
 
 from skyquery.errors import ParamError
-from skyquery.routing.backends import BACKENDS
+from skyquery.routing.backends import BACKENDS, DEFAULT_SOLVER
 
 
 def solver_help() -> str:
@@ -32,7 +32,7 @@ def register(app: typer.Typer) -> None:
             "--problem",
             help="A problem JSON file (format: python -m pydoc skyquery.routing.problem).",
         ),
-        solver: str = typer.Option("pyvrp", "--solver", help=solver_help()),
+        solver: str = typer.Option(DEFAULT_SOLVER, "--solver", help=solver_help()),
         time_limit: float = typer.Option(1.0, "--time-limit", help="Search budget, seconds."),
         seed: int = typer.Option(0, "--seed", help="Random seed of the search."),
     ) -> None:

@@ -42,6 +42,13 @@ class BackendEntry:
     doc: str
 
 
+#: The one default back end of :func:`solve`, ``skyquery route`` and the scheduler: PyVRP
+#: meets every target of ``bench/route.py`` (as ``best`` does), and with an iteration
+#: budget its plan is the same on any machine and load, which ``best`` (a split of the
+#: wall-clock budget) and OR-Tools under a time limit are not.
+DEFAULT_SOLVER = "pyvrp"
+
+
 @dataclass(frozen=True)
 class RouteParams:
     """How :func:`solve` runs.
@@ -62,7 +69,7 @@ class RouteParams:
         fast or a loaded machine; a wall-clock budget alone is not reproducible.
     """
 
-    solver: str = "ortools"
+    solver: str = DEFAULT_SOLVER
     time_limit_s: float = 1.0
     seed: int = 0
     max_iterations: int | None = None

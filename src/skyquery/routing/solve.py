@@ -14,7 +14,7 @@ import numpy as np
 
 from skyquery.arrays import IntArray
 from skyquery.errors import RoutingError
-from skyquery.routing.backends import BACKENDS, RouteParams, Routes
+from skyquery.routing.backends import BACKENDS, DEFAULT_SOLVER, RouteParams, Routes
 from skyquery.routing.problem import BATTERY_RTOL, Plan, Route, RoutingProblem
 from skyquery.routing.scaled import reachable, scale
 
@@ -100,7 +100,7 @@ def _finish(problem: RoutingProblem, raw: Routes, cand: IntArray, solver: str, t
 
 def solve(
     problem: RoutingProblem,
-    solver: str = "ortools",
+    solver: str = DEFAULT_SOLVER,
     time_limit_s: float = 1.0,
     *,
     seed: int = 0,
@@ -113,7 +113,8 @@ def solve(
     problem : RoutingProblem
         Depot, drones and cells.
     solver : str
-        A back end of :data:`~skyquery.routing.backends.BACKENDS`: ``"ortools"``
+        A back end of :data:`~skyquery.routing.backends.BACKENDS` (the default,
+        :data:`~skyquery.routing.backends.DEFAULT_SOLVER`, is PyVRP): ``"ortools"``
         (multi-start, then guided local search), ``"pyvrp"`` (prize-collecting iterated
         local search), or ``"best"``: PyVRP for 80 % of the time, then OR-Tools from
         PyVRP's routes, keeping the better plan.

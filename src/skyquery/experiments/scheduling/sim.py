@@ -53,6 +53,7 @@ from skyquery.experiments.scheduling.program import (
 )
 from skyquery.experiments.scheduling.truth import GroundTruth
 from skyquery.routing import Cells, Drone, RouteParams, RoutingProblem, solve
+from skyquery.routing.backends import DEFAULT_SOLVER
 
 #: 40 mph in metres per second.
 MPH40_MPS = 40 * 1609.344 / 3600
@@ -149,7 +150,7 @@ class ScheduleParams:
     horizon_s: float = 3600.0
     rate_power: float = RATE_POWER
     per_objective: tuple[tuple[str, ForecastSetting], ...] = ()
-    solver: str = "pyvrp"
+    solver: str = DEFAULT_SOLVER
     time_limit_s: float = 1.0
     route_iterations: int | None = 100
     max_candidates: int = 150
