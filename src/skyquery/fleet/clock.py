@@ -1,0 +1,105 @@
+"""The simulated clock that every vehicle, controller and timeout of a fleet run reads.
+
+A :class:`SimClock` gives simulated Unix seconds (:meth:`SimClock.now_s`). It runs in one of
+two ways:
+
+* **accelerated real time** (``speedup`` > 0): simulated time runs ``speedup`` times as
+  fast as the wall clock, so a 10-minute mission takes 30 s of wall time at 20x. Vehicle
+  servers step their physics up to ``now_s()``; controllers sleep and wait with
+  :meth:`SimClock.sleep` and :meth:`SimClock.real_s`, so a timeout of 5 s means 5 simulated
+  seconds whatever the speed-up.
+* **manual stepping** (``speedup=None``): time stands still until :meth:`SimClock.advance`
+  moves it, for in-process loops (the landing controller's closed loop) that step the
+  vehicle themselves and must be exactly repeatable.
+
+The clock is thread-safe: one clock is shared by all the vehicles of a run.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+from skyquery.errors import ParamError
+
+#: The simulated start time when none is given: 2026-01-01 12:00 UTC.
+DEFAULT_START_S = 1767268800.0
+
+
+class SimClock:
+    """Simulated Unix time, accelerated from the wall clock or stepped by hand.
+
+    Parameters
+    ----------
+    speedup : float or None
+        Simulated seconds per wall second (1 = real time); None for manual stepping.
+    start_s : float
+        The simulated Unix time at creation.
+
+    Examples
+    --------
+    >>> c = SimClock(None, start_s=100.0)
+    >>> c.advance(2.5)
+    >>> c.now_s()
+    102.5
+    """
+
+    def __init__(self, speedup: float | None = 1.0, *, start_s: float = DEFAULT_START_S) -> None:
+        if speedup is not None and not (math.isfinite(speedup) and 0.0 < speedup <= 1000.0):
+            raise ParamError(f"expected a clock speed-up in (0, 1000], got {speedup!r}")
+        if not math.isfinite(start_s):
+            raise ParamError(f"expected a finite clock start time, got {start_s!r}")
+        self._speedup = speedup
+        self._start_s = float(start_s)
+        self._wall0 = time.monotonic()
+        self._manual_s = float(start_s)
+        self._lock = threading.Lock()
+
+    @property
+    def speedup(self) -> float | None:
+        """Simulated seconds per wall second, or None for a manually stepped clock."""
+        return self._speedup
+
+    @property
+    def manual(self) -> bool:
+        """Whether time moves only through :meth:`advance`."""
+        return self._speedup is None
+
+    @property
+    def start_s(self) -> float:
+        """The simulated Unix time at creation."""
+        return self._start_s
+
+    def now_s(self) -> float:
+        """The simulated time, in Unix seconds."""
+        if self._speedup is None:
+            with self._lock:
+                return self._manual_s
+        return self._start_s + (time.monotonic() - self._wall0) * self._speedup
+
+    def elapsed_s(self) -> float:
+        """Simulated seconds since the clock was made."""
+        return self.now_s() - self._start_s
+
+    def advance(self, dt_s: float) -> None:
+        """Move a manual clock forward by ``dt_s`` simulated seconds."""
+        if self._speedup is not None:
+            raise ParamError("only a manual clock (speedup=None) can be advanced by hand")
+        if not (math.isfinite(dt_s) and dt_s >= 0.0):
+            raise ParamError(f"expected a clock step >= 0 s, got {dt_s!r}")
+        with self._lock:
+            self._manual_s += dt_s
+
+    def real_s(self, sim_s: float) -> float:
+        """Wall seconds that ``sim_s`` simulated seconds take (0 for a manual clock)."""
+        if self._speedup is None:
+            return 0.0
+        return max(sim_s, 0.0) / self._speedup
+
+    def sleep(self, sim_s: float) -> None:
+        """Wait ``sim_s`` simulated seconds (a manual clock advances by it instead)."""
+        if self._speedup is None:
+            self.advance(max(sim_s, 0.0))
+        else:
+            time.sleep(self.real_s(sim_s))
