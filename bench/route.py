@@ -76,7 +76,15 @@ def city_problem(seed: int = 7) -> RoutingProblem:
     return RoutingProblem((0.0, 0.0), tuple(drones), cells, metric="manhattan")
 
 
-def run_set(files: list[Path], refs: dict[str, float], solver: str, limit_s: float) -> list[dict]:
+def run_set(
+    files: list[Path],
+    refs: dict[str, float],
+    solver: str,
+    limit_s: float,
+    literature: dict[str, float] | None = None,
+) -> list[dict]:
+    """Solve each instance; its gap to the reference, and to the literature's best-known
+    score where ``literature`` lists one (the same number except for the proven optima)."""
     rows = []
     for f in files:
         inst = read_instance(f)
@@ -97,11 +105,19 @@ def run_set(files: list[Path], refs: dict[str, float], solver: str, limit_s: flo
                 "ref": ref,
                 "score": plan.score,
                 "gap": gap,
+                **_literature_gap(f.name, plan.score, literature),
                 "time_s": wall,
                 "repaired": plan.repaired,
             }
         )
     return rows
+
+
+def _literature_gap(name: str, score: float, literature: dict[str, float] | None) -> dict:
+    if literature is None or name not in literature:
+        return {}
+    lit = literature[name]
+    return {"literature": lit, "gap_literature": 0.0 if lit == 0 else (lit - score) / lit}
 
 
 def main() -> None:
@@ -119,11 +135,13 @@ def main() -> None:
     }
     tsi_files = sorted((args.data / "tsiligirides").glob("set-*/*.txt"))
     top_refs = {}
+    top_literature = {}
     caveats = []
     for line in (args.data / "chao_top" / "best_known.txt").read_text().splitlines():
         if line.strip():
             name, val = line.split()
             top_refs[name] = REFERENCE_FIXES.get(name, float(val))
+            top_literature[name] = float(val)
             if name in REFERENCE_FIXES:
                 caveats.append(
                     {
@@ -155,7 +173,7 @@ def main() -> None:
     for s in solvers:
         console.print(f"[bold]{s}[/]: {len(tsi_files)} Tsiligirides, {len(top_files)} TOP")
         tsi = run_set(tsi_files, tsi_refs, s, limit)
-        top = run_set(top_files, top_refs, s, limit)
+        top = run_set(top_files, top_refs, s, limit, top_literature)
         city = city_problem()
         t0 = time.perf_counter()
         plan = solve(city, s, args.latency_limit)
@@ -175,6 +193,7 @@ def main() -> None:
         "Tsi max time s",
         "TOP mean gap %",
         "TOP max gap %",
+        "TOP mean / max gap vs literature %",
         "TOP max time s",
         "city latency s",
         "city score",
@@ -186,12 +205,18 @@ def main() -> None:
         all_t = [x["time_s"] for x in tsi + top]
         mean_gap = 100 * statistics.fmean(x["gap"] for x in top)
         max_gap = 100 * max(x["gap"] for x in top)
+        lit_gaps = [x["gap_literature"] for x in top]
+        r["top_gap_literature_pct"] = {
+            "mean": 100 * statistics.fmean(lit_gaps),
+            "max": 100 * max(lit_gaps),
+        }
         summary.add_row(
             s,
             f"{at_opt}/{len(tsi)}",
             f"{max(x['time_s'] for x in tsi):.2f}",
             f"{mean_gap:.3f}",
             f"{max_gap:.2f}",
+            f"{r['top_gap_literature_pct']['mean']:.3f} / {r['top_gap_literature_pct']['max']:.2f}",
             f"{max(x['time_s'] for x in top):.2f}",
             f"{r['latency_s']:.3f}",
             f"{r['city_score']:.2f}",
