@@ -1,0 +1,180 @@
+// One map layer per dataframe: a Matrix as a heatmap of its cells (with a legend and a time
+// slider), Sequences as polylines, Detections as points.
+//
+// A matrix's rows are observations (i, j, t, value). The heatmap at time T shows, for each
+// cell, its latest observation at or before T: the map "as of" T, which is what the slider
+// moves. A cell never observed by T is not drawn (not seen is not zero). The colour scale
+// spans all rows of the matrix, so moving the slider never changes what a colour means.
+
+import * as L from "/vendor/leaflet/leaflet-src.esm.js";
+import { CATEGORICAL, formatValue, gradientCss, linearScale, ramp } from "./colors.js";
+import { escapeHtml } from "./dsl.js";
+
+/** A popup's table of a feature's properties. */
+function propertiesHtml(title, props) {
+  const rows = Object.entries(props)
+    .map(([k, v]) => `<tr><th>${escapeHtml(k)}</th><td>${escapeHtml(cellText(k, v))}</td></tr>`)
+    .join("");
+  return `<div class="popup"><b>${escapeHtml(title)}</b><table>${rows}</table></div>`;
+}
+
+function cellText(key, v) {
+  if (typeof v === "number" && /(^t$|_t$)/.test(key)) return utcTime(v);
+  if (typeof v === "number") return formatValue(v);
+  return String(v);
+}
+
+/** Seconds since the epoch as "YYYY-MM-DD HH:MM:SS UTC". */
+export function utcTime(t_s) {
+  return `${new Date(t_s * 1000).toISOString().slice(0, 19).replace("T", " ")} UTC`;
+}
+
+/**
+ * The heatmap's state: its rows grouped by cell, the distinct times, the colour scale, and
+ * the features to draw as of a time.
+ */
+export class MatrixFrames {
+  constructor(features) {
+    this.byCell = new Map();
+    const times = new Set();
+    for (const f of features) {
+      const p = f.properties;
+      const key = `${p.i},${p.j}`;
+      if (!this.byCell.has(key)) this.byCell.set(key, []);
+      this.byCell.get(key).push(f);
+      times.add(p.t);
+    }
+    for (const list of this.byCell.values()) list.sort((a, b) => a.properties.t - b.properties.t);
+    this.times = [...times].sort((a, b) => a - b);
+    this.scale = linearScale(features.map((f) => f.properties.value));
+  }
+
+  /** Each cell's latest feature with t <= t_s. */
+  asOf(t_s) {
+    const out = [];
+    for (const list of this.byCell.values()) {
+      let pick = null;
+      for (const f of list) {
+        if (f.properties.t <= t_s) pick = f;
+        else break;
+      }
+      if (pick !== null) out.push(pick);
+    }
+    return out;
+  }
+}
+
+/** The legend and time slider of one heatmap, as a Leaflet control. */
+const HeatmapPanel = L.Control.extend({
+  options: { position: "bottomright" },
+
+  initialize(df, frames, onTime, options) {
+    L.setOptions(this, options);
+    this.df = df;
+    this.frames = frames;
+    this.onTime = onTime;
+  },
+
+  onAdd() {
+    const div = L.DomUtil.create("div", "heatmap-panel leaflet-bar");
+    div.dataset.dataframe = `${this.df.program}/${this.df.name}`;
+    const { min, max } = this.frames.scale;
+    const n = this.frames.times.length;
+    div.innerHTML =
+      `<div class="title">${escapeHtml(this.df.name)} <span class="muted">(${escapeHtml(this.df.program)}, value)</span></div>` +
+      `<div class="ramp" style="background: ${gradientCss()}"></div>` +
+      `<div class="ramp-labels"><span class="min">${formatValue(min)}</span>` +
+      `<span class="max">${formatValue(max)}</span></div>` +
+      `<label class="time">as of <output></output>` +
+      `<input type="range" min="0" max="${Math.max(0, n - 1)}" value="${Math.max(0, n - 1)}" step="1"` +
+      `${n <= 1 ? " disabled" : ""} aria-label="time of ${escapeHtml(this.df.name)}"></label>`;
+    const slider = div.querySelector("input");
+    const label = div.querySelector("output");
+    const show = () => {
+      const t = this.frames.times[Number(slider.value)];
+      label.textContent = t === undefined ? "no rows" : utcTime(t);
+      if (t !== undefined) this.onTime(t);
+    };
+    slider.addEventListener("input", show);
+    L.DomEvent.disableClickPropagation(div);
+    L.DomEvent.disableScrollPropagation(div);
+    this.show = show;
+    show();
+    return div;
+  },
+});
+
+/** Build the map layer (and, for a matrix, its panel) of dataframe `df` from its GeoJSON. */
+export function dataframeLayer(df, geojson, colourIndex) {
+  const colour = CATEGORICAL[colourIndex % CATEGORICAL.length];
+  const title = `${df.program}/${df.name}`;
+  const popup = (f, layer) => layer.bindPopup(propertiesHtml(title, f.properties));
+  if (df.type === "Matrix") {
+    const frames = new MatrixFrames(geojson.features);
+    const group = L.geoJSON(null, {
+      onEachFeature: popup,
+      style: (f) => ({
+          stroke: false,
+        fillOpacity: 0.7,
+        fillColor: ramp(frames.scale.fraction(f.properties.value)),
+      }),
+    });
+    const draw = (t_s) => {
+      group.clearLayers();
+      group.addData(frames.asOf(t_s));
+    };
+    const panel = new HeatmapPanel(df, frames, draw);
+    return { layer: group, panel, frames };
+  }
+  if (df.type === "Sequences") {
+    const layer = L.geoJSON(geojson, {
+      onEachFeature: popup,
+      style: () => ({ color: colour, weight: 3, opacity: 0.9 }),
+      pointToLayer: (f, latlng) =>
+        L.circleMarker(latlng, { radius: 4, color: colour, fillOpacity: 0.9 }),
+    });
+    return { layer, panel: null, frames: null };
+  }
+  // Detections (and any other frame): a point at each box's centre.
+  const points = geojson.features.map((f) => ({
+    type: "Feature",
+    properties: f.properties,
+    geometry: { type: "Point", coordinates: centre(f.geometry) },
+  }));
+  const layer = L.geoJSON(
+    { type: "FeatureCollection", features: points },
+    {
+      onEachFeature: popup,
+      pointToLayer: (f, latlng) =>
+        L.circleMarker(latlng, {
+              radius: 4,
+          weight: 1,
+          color: "#222",
+          fillColor: colour,
+          fillOpacity: 0.9,
+        }),
+    },
+  );
+  return { layer, panel: null, frames: null };
+}
+
+/** The centre of a GeoJSON geometry's bounding box, as [lon, lat]. */
+export function centre(geometry) {
+  if (geometry.type === "Point") return geometry.coordinates;
+  let w = Infinity;
+  let s = Infinity;
+  let e = -Infinity;
+  let n = -Infinity;
+  const walk = (c) => {
+    if (typeof c[0] === "number") {
+      w = Math.min(w, c[0]);
+      e = Math.max(e, c[0]);
+      s = Math.min(s, c[1]);
+      n = Math.max(n, c[1]);
+    } else {
+      c.forEach(walk);
+    }
+  };
+  walk(geometry.coordinates);
+  return [(w + e) / 2, (s + n) / 2];
+}

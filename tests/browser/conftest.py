@@ -1,0 +1,1 @@
+"""Fixtures of the browser tests: filled in with the server (see test_ui.py)."""
