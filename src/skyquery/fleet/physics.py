@@ -543,7 +543,6 @@ class SimVehicle:
         elif self._airborne:
             reason = "Arm: already flying"
         if reason is not None:
-            self._event("text", reason, severity=2)
             raise VehicleRejectedError(reason)
         s = self._s
         self._home_est = (s.x + s.bias_x, s.y + s.bias_y)
