@@ -12,27 +12,29 @@ import pytest
 
 from skyquery.fleet.clock import SimClock
 from skyquery.fleet.mavlink_env import mav, mavutil
-from skyquery.fleet.physics import SimVehicle
+from skyquery.fleet.physics import SimVehicle, VehicleParams
 from skyquery.fleet.vehicle_sim import SimRunner, VehicleServer
 
 HOME = (-83.5380, 41.6530)
-SPEEDUP = 40.0
+SPEEDUP = 20.0
 
 
 def _wait(conn, kind: str, clock: SimClock, timeout_s: float = 20.0, **cond):  # type: ignore[no-untyped-def]
     """The next message of ``kind`` whose fields match ``cond``, within ``timeout_s`` sim s."""
-    end = clock.now_s() + timeout_s
-    while clock.now_s() < end:
-        m = conn.recv_match(type=kind, blocking=True, timeout=clock.real_s(0.5))
+    deadline = clock.deadline(timeout_s)
+    while not deadline.expired():
+        m = conn.recv_match(type=kind, blocking=True, timeout=0.05)
         if m is not None and all(getattr(m, k) == v for k, v in cond.items()):
             return m
     raise AssertionError(f"no {kind} {cond} within {timeout_s} s")
 
 
 @pytest.fixture()
-def sim():  # type: ignore[no-untyped-def]
+def sim(request):  # type: ignore[no-untyped-def]
     clock = SimClock(SPEEDUP)
-    v = SimVehicle(*HOME, seed=3, gps_error_m=0.0, start_s=clock.now_s())
+    fix_after_s = getattr(request, "param", 2.0)
+    params = VehicleParams(gps_error_m=0.0, gps_fix_after_s=fix_after_s)
+    v = SimVehicle(*HOME, seed=3, params=params, start_s=clock.now_s())
     srv = VehicleServer(v, clock, tcp_port=0)
     with SimRunner([srv], clock):
         yield clock, v, srv
@@ -99,6 +101,7 @@ def test_stock_client_uploads_and_flies_a_mission(sim) -> None:  # type: ignore[
         conn.close()
 
 
+@pytest.mark.parametrize("sim", [1e6], indirect=True)  # the GPS never gets a fix
 def test_stock_client_is_refused_arming_before_gps_fix(sim) -> None:  # type: ignore[no-untyped-def]
     """Arming before the GPS fix is DENIED in COMMAND_ACK, with ArduCopter's PreArm text."""
     clock, v, srv = sim

@@ -25,6 +25,10 @@ from skyquery.errors import ParamError
 
 #: The simulated start time when none is given: 2026-01-01 12:00 UTC.
 DEFAULT_START_S = 1767268800.0
+#: The shortest wall time any timeout lasts. Sockets, schedulers and other processes are
+#: slow in real time, whatever the speed-up: at 50x a 5 s timeout would be 0.1 s of wall
+#: time, less than a loaded machine may take to answer.
+MIN_TIMEOUT_WALL_S = 1.0
 
 
 class SimClock:
@@ -97,9 +101,45 @@ class SimClock:
             return 0.0
         return max(sim_s, 0.0) / self._speedup
 
+    def deadline(self, timeout_s: float) -> Deadline:
+        """A :class:`Deadline` ``timeout_s`` simulated seconds from now."""
+        return Deadline(self, timeout_s)
+
     def sleep(self, sim_s: float) -> None:
         """Wait ``sim_s`` simulated seconds (a manual clock advances by it instead)."""
         if self._speedup is None:
             self.advance(max(sim_s, 0.0))
         else:
             time.sleep(self.real_s(sim_s))
+
+
+class Deadline:
+    """A timeout in simulated seconds that also lasts at least :data:`MIN_TIMEOUT_WALL_S`.
+
+    On a manual clock only simulated time counts (nothing else moves it).
+
+    Examples
+    --------
+    >>> c = SimClock(None, start_s=0.0)
+    >>> d = c.deadline(5.0)
+    >>> d.expired()
+    False
+    >>> c.advance(5.0)
+    >>> d.expired()
+    True
+    """
+
+    def __init__(self, clock: SimClock, timeout_s: float) -> None:
+        self.clock = clock
+        self.timeout_s = float(timeout_s)
+        self._sim_end = clock.now_s() + self.timeout_s
+        self._wall_end = time.monotonic() + (0.0 if clock.manual else MIN_TIMEOUT_WALL_S)
+
+    def expired(self) -> bool:
+        """Whether both the simulated timeout and the wall-time floor have passed."""
+        return self.clock.now_s() >= self._sim_end and time.monotonic() >= self._wall_end
+
+    def remaining_real_s(self) -> float:
+        """Wall seconds left (at least 0), for a blocking wait."""
+        sim_left = self.clock.real_s(self._sim_end - self.clock.now_s())
+        return max(sim_left, self._wall_end - time.monotonic(), 0.0)

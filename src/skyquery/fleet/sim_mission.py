@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from skyquery.fleet.clock import Deadline
 from skyquery.fleet.mavlink_env import mav
 from skyquery.fleet.physics import SUPPORTED_COMMANDS, NavItem, VehicleRejectedError
 
@@ -48,8 +49,8 @@ class _Upload:
     sysid: int
     compid: int
     items: list[NavItem] = field(default_factory=list)
-    asked_s: float = 0.0
-    started_s: float = 0.0
+    resend: Deadline | None = None
+    give_up: Deadline | None = None
 
 
 class MissionServer:
@@ -90,8 +91,7 @@ class MissionServer:
         up = self._up
         if up is None:
             return
-        now = self._srv.vehicle.t_s
-        if now - up.started_s > UPLOAD_TIMEOUT_S and now - up.asked_s > RETRY_S:
+        if up.give_up is not None and up.give_up.expired():
             self._srv.statustext("Mission upload timed out", mav.MAV_SEVERITY_WARNING)
             self._send(
                 up.peer,
@@ -100,7 +100,7 @@ class MissionServer:
                 ),
             )
             self._up = None
-        elif now - up.asked_s > RETRY_S:
+        elif up.resend is not None and up.resend.expired():
             self._request(up)
 
     def _count(self, peer: Any, m: Any) -> None:
@@ -118,13 +118,12 @@ class MissionServer:
         if m.count > 700:  # ArduPilot's storage holds about 700 items on a typical board
             self._ack(peer, m, mav.MAV_MISSION_NO_SPACE)
             return
-        now = self._srv.vehicle.t_s
         self._up = _Upload(peer, int(m.count), m.get_srcSystem(), m.get_srcComponent())
-        self._up.started_s = now
+        self._up.give_up = self._srv.clock.deadline(UPLOAD_TIMEOUT_S)
         self._request(self._up)
 
     def _request(self, up: _Upload) -> None:
-        up.asked_s = self._srv.vehicle.t_s
+        up.resend = self._srv.clock.deadline(RETRY_S)
         seq = len(up.items)
         self._send(up.peer, mav.MAVLink_mission_request_int_message(up.sysid, up.compid, seq, 0))
 
@@ -135,7 +134,7 @@ class MissionServer:
         if int(m.seq) != len(up.items):
             self._request(up)  # out of order: ask for the one we need
             return
-        up.started_s = self._srv.vehicle.t_s
+        up.give_up = self._srv.clock.deadline(UPLOAD_TIMEOUT_S)
         item = _decode(m)
         if isinstance(item, int):  # the MAV_MISSION_RESULT that refuses it
             self._up = None
