@@ -45,6 +45,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "track",
     "align",
     "schedule_sim",
+    "detect",
+    "serve",
 )
 
 _state = {"debug": False}

@@ -1,0 +1,65 @@
+"""What every route shares: the open store, the server's folders, the event hub, the jobs.
+
+One :class:`ServerContext` per app (``app.state.server``). The server owns its store: it
+opens the DuckDB file read-write once (``docs/api.md``, "Who owns the store") and every read
+runs on its own cursor. Its folder (``data_dir``) holds ``programs/``, ``uploads/`` and
+``outputs/``. :attr:`generation` counts changes to what tiles and caches show (an ingest, a
+finished run), so cached answers are keyed by it.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from skyquery.server.dataframes import Dataframes
+from skyquery.server.events import EventHub
+from skyquery.server.jobs import JobQueue
+from skyquery.server.programs import ProgramStore
+from skyquery.store.catalog import Catalog
+
+#: The default upload limit, bytes (2 GiB).
+DEFAULT_MAX_UPLOAD_BYTES = 2 * 1024**3
+
+
+def default_data_dir(store_path: Path) -> Path:
+    """``<store stem>-server/`` beside the store file."""
+    return store_path.parent / f"{store_path.stem}-server"
+
+
+@dataclass
+class ServerContext:
+    """The server's shared state (see the module docstring)."""
+
+    store_path: Path
+    catalog: Catalog
+    data_dir: Path
+    token: str
+    hub: EventHub
+    jobs: JobQueue
+    programs: ProgramStore
+    dataframes: Dataframes
+    max_upload_bytes: int = DEFAULT_MAX_UPLOAD_BYTES
+    generation: int = 0
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    @property
+    def uploads_dir(self) -> Path:
+        """Where uploaded flights are kept (ingest points at them)."""
+        return self.data_dir / "uploads"
+
+    @property
+    def cache_dir(self) -> Path:
+        """Scratch files the server derives from the store (the region layers for tiles)."""
+        return self.data_dir / "cache"
+
+    def bump(self) -> None:
+        """Say that the store's flights, frames or a run's outputs changed."""
+        with self._lock:
+            self.generation += 1
+
+    def close(self) -> None:
+        """Stop the jobs and close the store."""
+        self.jobs.close()
+        self.catalog.close()
