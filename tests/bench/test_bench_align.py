@@ -1,4 +1,4 @@
-"""bench/align.py's GPS floor: the approximate and the exact floor on hand values and limits.
+"""bench/_align.py's GPS floor: the approximate and the exact floor on hand values and limits.
 
 Both floors are ``sigma * RADIAL_MEDIAN * sqrt(var / sigma^2)`` with sigma = 1.5 m, tau =
 120 s and RADIAL_MEDIAN = sqrt(2 ln 2) = 1.17741, so the cap (one GPS draw, var = sigma^2)
@@ -20,8 +20,8 @@ CAP = 1.5 * math.sqrt(2.0 * math.log(2.0))  # 1.76612 m
 
 
 def _load() -> ModuleType:
-    """bench/align.py as a module (it puts bench/ on sys.path for its ``_common``)."""
-    spec = importlib.util.spec_from_file_location("_bench_align", ROOT / "bench" / "align.py")
+    """bench/_align.py as a module (it puts bench/ on sys.path for its helpers)."""
+    spec = importlib.util.spec_from_file_location("_bench_align", ROOT / "bench" / "_align.py")
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
     sys.modules.setdefault("_bench_align", mod)
