@@ -10,7 +10,8 @@ occupancy of March and April 2021 when the data are there, else the synthetic ci
 results say which).
 
 Targets: the ratio per objective >= 1.7 (the issue's goal) and >= 3 (its aim); no flight
-over the battery; a simulated week of the largest fleet (one simulation) in minutes.
+over the battery; a simulated week of the largest fleet (one simulation, timed whole; a
+day in ``--quick``) in under 10 minutes.
 
 Usage: ``python bench/schedule.py [--quick]``. ``--quick`` simulates 1, 2 and 4 drones for
 a day and a half (half a day of warm-up); the full run simulates ``--drones`` (1, 2, 3, 4, 6)
@@ -144,17 +145,21 @@ def main() -> None:
         result = run_experiment(truth, params, tick)
     wall_s = time.perf_counter() - t0
 
-    # One simulated day of the largest fleet under ForecastRates, alone, for the speed claim.
+    # One simulated week of the largest fleet under ForecastRates (counts), alone, timed
+    # whole for the speed claim (--quick: one day, and the label says so).
+    speed_days = 1.0 if args.quick else 7.0
     t1 = time.perf_counter()
     simulate(
         truth,
         ScheduleParams(
             n_drones=max(drones), rates="ForecastRates", estimates=("forecast",),
-            objectives=("counts",), duration_s=86400.0, warmup_s=0.0, seed=args.seed,
+            objectives=("counts",), duration_s=speed_days * 86400.0, warmup_s=0.0,
+            seed=args.seed,
             model_params=model, rate_power=args.rate_power, per_objective=per_objective,
         ),
     )  # fmt: skip
-    week_s = (time.perf_counter() - t1) * 7
+    speed_s = time.perf_counter() - t1
+    speed_label = "week" if speed_days == 7.0 else "day"
 
     console = Console()
     console.print(error_table(result, "Scheduling: MAE per policy and fleet"))
@@ -188,7 +193,12 @@ def main() -> None:
     over = max(f["max_over_battery_s"] for f in result.flights.values())
     targets.append(target("longest flight over the battery", max(over, 0.0), 0.0, "s", "<="))
     targets.append(
-        target(f"one simulated week, {max(drones)} drones, ForecastRates", week_s, 600.0, "s")
+        target(
+            f"one simulated {speed_label}, {max(drones)} drones, ForecastRates (counts)",
+            speed_s,
+            600.0 if speed_label == "week" else 600.0 / 7,
+            "s",
+        )
     )
     png = plot(result, results_path(args.name, ".png"))
     out = write_results(
