@@ -424,7 +424,12 @@ class Catalog:
         )
 
     def put_detections(
-        self, flight_id: str, detections: Columns, *, replace: bool = True
+        self,
+        flight_id: str,
+        detections: Columns,
+        *,
+        replace: bool = True,
+        model: str | None = None,
     ) -> npt.NDArray[np.int64]:
         """Store detections for a flight; returns the ids the store gave them.
 
@@ -438,6 +443,9 @@ class Catalog:
             ``xmin_px, ymin_px, xmax_px, ymax_px``, and ``model``.
         replace : bool
             Drop the flight's earlier detections first (else append).
+        model : str, optional
+            With ``replace``, drop only the earlier detections of this model (a detector
+            rerun on a flight keeps the other models' rows).
         """
         tbl = _to_arrow(
             detections, _DETECTION_COLUMNS, "detections", geometry=("polygon", "polygon_wkb")
@@ -445,7 +453,11 @@ class Catalog:
         names = ", ".join(c for c, _, _ in _DETECTION_COLUMNS)
         with self.transaction() as cur:
             self._require_flight(flight_id, cur)
-            if replace:
+            if replace and model is not None:
+                cur.execute(
+                    "DELETE FROM detections WHERE flight_id = ? AND model = ?", [flight_id, model]
+                )
+            elif replace:
                 cur.execute("DELETE FROM detections WHERE flight_id = ?", [flight_id])
             n = tbl.num_rows
             if n:

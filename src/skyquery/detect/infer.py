@@ -1,0 +1,351 @@
+"""Inference: a model directory's detector over stacks, a flight, or one picture.
+
+A detector is a :class:`ModelInfo` plus a backend that turns a batch of stacks into
+objectness maps (one score per cell). Centres are the peaks of the map: a cell that is the
+maximum of its neighbourhood (``nms_cells``, about the object's size, so two peaks are never
+closer than one object) and above ``min_score``, refined to sub-cell position by the mean of
+the 3 x 3 scores around it. Each centre becomes the class's box in metres: a rectangle in
+the frame's pixels mapped to a world polygon through the frame's pose.
+
+The torch backend runs batched under ``torch.inference_mode`` in channels-last layout with
+the thread count set. :func:`detect_flight` streams: frames are decoded, stacked and
+detected ``batch_size`` at a time, so memory is bounded whatever the flight's length.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import cv2
+import numpy as np
+import shapely
+
+from skyquery.arrays import Float32Array, FloatArray, Image
+from skyquery.detect.registry import ModelInfo, read_model_info, read_weights
+from skyquery.detect.stack import LongTermMemory, Stack, StackParams, apply_h, stacks
+from skyquery.errors import ParamError
+
+
+class Backend(Protocol):
+    """What turns a batch of stacks into objectness maps."""
+
+    def heatmaps(self, batch: Image) -> Float32Array:
+        """(N, H, W, C) uint8 stacks to (N, H / cell, W / cell) scores in [0, 1]."""
+        ...
+
+
+class TorchBackend:
+    """The network of :mod:`skyquery.detect.model`, batched, channels-last, no autograd."""
+
+    def __init__(self, net: Any, threads: int | None = None) -> None:
+        import torch
+
+        if threads is not None:
+            torch.set_num_threads(threads)
+        self.net = net.eval().to(memory_format=torch.channels_last)
+
+    def heatmaps(self, batch: Image) -> Float32Array:
+        """Scores of a (N, H, W, C) uint8 batch."""
+        import torch
+
+        with torch.inference_mode():
+            # NHWC bytes viewed as NCHW are already channels-last: no copy before the cast.
+            x = torch.from_numpy(np.ascontiguousarray(batch)).permute(0, 3, 1, 2)
+            x = x.float().div_(255.0)
+            y = torch.sigmoid(self.net(x))
+        return np.asarray(y[:, 0].numpy(), dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class PeakParams:
+    """Peak finding.
+
+    Parameters
+    ----------
+    min_score : float
+        Lowest objectness kept.
+    nms_cells : int or None
+        Side of the neighbourhood a peak must dominate, cells (odd); None: from the
+        object's size (its smaller side, at least 3 cells).
+    max_peaks : int
+        Most detections per frame (highest scores kept).
+    """
+
+    min_score: float = 0.05
+    nms_cells: int | None = None
+    max_peaks: int = 500
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.min_score < 1.0:
+            raise ParamError(f"expected min_score in [0, 1), got {self.min_score!r}")
+        if self.nms_cells is not None and (self.nms_cells < 1 or self.nms_cells % 2 == 0):
+            raise ParamError(f"expected an odd nms_cells >= 1, got {self.nms_cells!r}")
+        if self.max_peaks < 1:
+            raise ParamError(f"expected max_peaks >= 1, got {self.max_peaks!r}")
+
+
+def find_peaks(
+    heat: Float32Array, cell_px: int, min_score: float, nms_cells: int, max_peaks: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Peaks of one objectness map: ``(x_px, y_px, score)``, highest score first.
+
+    Pixel coordinates are those of the map's input (cell centres at ``(i + 0.5) * cell_px``).
+
+    Examples
+    --------
+    >>> h = np.zeros((8, 8), np.float32); h[2, 5] = 0.9; h[2, 6] = 0.3
+    >>> x, y, s = find_peaks(h, 4, 0.1, 3, 10)
+    >>> [round(float(v), 2) for v in (x[0], y[0], s[0])]
+    [22.8, 10.0, 0.9]
+    """
+    h = np.asarray(heat, dtype=np.float32)
+    # A plateau (an object centred between cells scores two cells alike) must give one
+    # peak: ties are broken by a ramp far below any score difference, in float64.
+    hb = h.astype(np.float64) + np.arange(h.size, dtype=np.float64).reshape(h.shape) * 1e-13
+    k = np.ones((nms_cells, nms_cells), np.uint8)
+    mx = cv2.dilate(hb, k)
+    ys, xs = np.nonzero((hb >= mx) & (h >= min_score) & (h > 0))
+    if len(ys) == 0:
+        z = np.zeros(0)
+        return z, z, z
+    s = h[ys, xs].astype(np.float64)
+    order = np.argsort(-s, kind="stable")[:max_peaks]
+    ys, xs, s = ys[order], xs[order], s[order]
+    # Sub-cell position: the score-weighted mean of the 3 x 3 cells around the peak.
+    pad = np.pad(h, 1)
+    dx = np.zeros(len(ys))
+    dy = np.zeros(len(ys))
+    w = np.zeros(len(ys))
+    for oy in (-1, 0, 1):
+        for ox in (-1, 0, 1):
+            v = pad[ys + 1 + oy, xs + 1 + ox].astype(np.float64)
+            dx += v * ox
+            dy += v * oy
+            w += v
+    dx /= w
+    dy /= w
+    return (xs + 0.5 + dx) * cell_px, (ys + 0.5 + dy) * cell_px, s
+
+
+@dataclass
+class Detector:
+    """A model directory's description and its backend."""
+
+    info: ModelInfo
+    backend: Backend
+    peaks: PeakParams = PeakParams()
+    name: str = ""
+
+    @property
+    def stack_params(self) -> StackParams:
+        """How this detector's stacks are built."""
+        i = self.info
+        return StackParams(
+            m_per_px=i.m_per_px, cell_px=i.cell_px, dt_s=i.dt_s, long_gap_s=i.long_gap_s,
+            in_channels=9 if i.in_channels == 9 or i.kind == "background" else 3,
+        )  # fmt: skip
+
+    def nms_cells(self) -> int:
+        """The peak neighbourhood, cells."""
+        if self.peaks.nms_cells is not None:
+            return self.peaks.nms_cells
+        side_px = min(self.info.size_m) / self.info.m_per_px
+        n = max(3, round(side_px / self.info.cell_px))
+        return n if n % 2 == 1 else n + 1
+
+    def detect_batch(self, images: Image) -> list[tuple[FloatArray, FloatArray, FloatArray]]:
+        """Peaks (processing pixels) of a (N, H, W, C) batch of stacks."""
+        if images.shape[-1] != self.info.in_channels and self.info.kind != "background":
+            images = images[..., : self.info.in_channels]
+        heat = self.backend.heatmaps(images)
+        n = self.nms_cells()
+        p = self.peaks
+        return [find_peaks(h, self.info.cell_px, p.min_score, n, p.max_peaks) for h in heat]
+
+
+def load_detector(
+    model_dir: str | Path, *, threads: int | None = None, peaks: PeakParams | None = None
+) -> Detector:
+    """The detector of a model directory (errors as :func:`read_model_info`)."""
+    info = read_model_info(model_dir)
+    backend: Backend
+    if info.kind in ("change-aware", "single-frame"):
+        from skyquery.detect.model import ChangeAwareNet
+
+        net = ChangeAwareNet(info.in_channels, info.width, info.cell_px)
+        sd = read_weights(model_dir)
+        try:
+            net.load_state_dict(sd)
+        except RuntimeError as e:
+            from skyquery.detect.registry import ModelDirError
+
+            first = str(e).strip().splitlines()[0]
+            raise ModelDirError(
+                f"expected weights of the network model.json describes in {model_dir}, "
+                f"got others ({first})"
+            ) from None
+        backend = TorchBackend(net, threads)
+    else:
+        from skyquery.detect.baselines import backend_for
+
+        backend = backend_for(info, Path(model_dir))
+    return Detector(info, backend, peaks or PeakParams(), Path(model_dir).name)
+
+
+#: Columns of :func:`detect_flight`'s result (the store's detections columns).
+DetectionColumns = dict[str, Any]
+
+
+def boxes_world(
+    stack: Stack, x_px: FloatArray, y_px: FloatArray, info: ModelInfo
+) -> tuple[FloatArray, Any]:
+    """World centres (N, 2) and box polygons of centres in a stack's pixels."""
+    n = len(x_px)
+    hw, hh = info.size_m[0] / info.m_per_px / 2, info.size_m[1] / info.m_per_px / 2
+    corners = np.stack(
+        [np.column_stack([x_px + ax * hw, y_px + ay * hh])
+         for ax, ay in ((-1, -1), (1, -1), (1, 1), (-1, 1))], axis=1,
+    )  # fmt: skip
+    world = apply_h(stack.H_proc_to_world, corners.reshape(-1, 2)).reshape(n, 4, 2)
+    centres = apply_h(stack.H_proc_to_world, np.column_stack([x_px, y_px]))
+    polys = shapely.polygons(world) if n else np.zeros(0, dtype=object)
+    return centres, polys
+
+
+def _columns(
+    stack: Stack, peaks: tuple[FloatArray, FloatArray, FloatArray], det: Detector
+) -> DetectionColumns:
+    x, y, s = peaks
+    info = det.info
+    centres, polys = boxes_world(stack, x, y, info)
+    b = shapely.bounds(polys) if len(x) else np.zeros((0, 4))
+    sx, sy = stack.scale
+    hw, hh = info.size_m[0] / info.m_per_px / 2, info.size_m[1] / info.m_per_px / 2
+    n = len(x)
+    return {
+        "frame_idx": np.full(n, stack.frame_idx, np.int64), "t": np.full(n, stack.t),
+        "cls": np.full(n, info.cls, object), "score": s,
+        "x_m": centres[:, 0], "y_m": centres[:, 1],
+        "xmin_m": b[:, 0], "ymin_m": b[:, 1], "xmax_m": b[:, 2], "ymax_m": b[:, 3],
+        "polygon": polys,
+        "xmin_px": (x - hw) / sx, "ymin_px": (y - hh) / sy,
+        "xmax_px": (x + hw) / sx, "ymax_px": (y + hh) / sy,
+        "model": np.full(n, det.name, object),
+    }  # fmt: skip
+
+
+def concat_columns(parts: Sequence[DetectionColumns]) -> DetectionColumns:
+    """Concatenate detection columns (an empty list gives empty columns)."""
+    if not parts:
+        z = np.zeros(0)
+        return {
+            "frame_idx": np.zeros(0, np.int64), "t": z, "cls": np.zeros(0, object), "score": z,
+            "x_m": z, "y_m": z, "xmin_m": z, "ymin_m": z, "xmax_m": z, "ymax_m": z,
+            "polygon": np.zeros(0, object), "xmin_px": z, "ymin_px": z, "xmax_px": z,
+            "ymax_px": z, "model": np.zeros(0, object),
+        }  # fmt: skip
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def batched(items: Iterable[Stack], size: int) -> Iterator[list[Stack]]:
+    """Lists of at most ``size`` stacks."""
+    buf: list[Stack] = []
+    for it in items:
+        buf.append(it)
+        if len(buf) == size:
+            yield buf
+            buf = []
+    if buf:
+        yield buf
+
+
+def detect_stacks(
+    det: Detector,
+    items: Iterable[Stack],
+    batch_size: int = 8,
+    on_frame: Callable[[int], None] | None = None,
+) -> DetectionColumns:
+    """Detections of a stream of stacks, batch by batch."""
+    if batch_size < 1:
+        raise ParamError(f"expected batch_size >= 1, got {batch_size}")
+    parts: list[DetectionColumns] = []
+    for batch in batched(items, batch_size):
+        shapes = {b.image.shape for b in batch}
+        groups = [batch] if len(shapes) == 1 else [[b] for b in batch]
+        for g in groups:
+            peaks = det.detect_batch(np.stack([b.image for b in g]))
+            parts.extend(_columns(b, p, det) for b, p in zip(g, peaks, strict=True))
+        if on_frame is not None:
+            on_frame(len(batch))
+    return concat_columns(parts)
+
+
+def detect_frames(
+    det: Detector,
+    frames: Iterable[tuple[int, float, Image, FloatArray]],
+    *,
+    batch_size: int = 8,
+    memory: LongTermMemory | None = None,
+    on_frame: Callable[[int], None] | None = None,
+) -> DetectionColumns:
+    """Detections of ``(frame_idx, t, image, H_img_to_world)`` frames in flight order."""
+    return detect_stacks(det, stacks(frames, det.stack_params, memory), batch_size, on_frame)
+
+
+def detect_image(
+    det: Detector, image: Image, m_per_px: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Single-frame detections in one picture: ``(x_px, y_px, score)`` in its own pixels,
+    highest score first. The picture is rescaled to the model's resolution; a change-aware
+    model sees the picture as all three frames (nothing changed)."""
+    if not (math.isfinite(m_per_px) and m_per_px > 0):
+        raise ParamError(f"expected --m-per-px > 0 (metres per pixel), got {m_per_px!r}")
+    info = det.info
+    h0, w0 = image.shape[:2]
+    s = m_per_px / info.m_per_px
+    from skyquery.detect.stack import processing_size
+
+    w, h = processing_size(w0, h0, s, info.cell_px)
+    interp = cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR
+    cur = np.asarray(cv2.resize(image, (w, h), interpolation=interp), dtype=np.uint8)
+    reps = info.in_channels // 3 if info.kind != "background" else 3
+    batch = np.asarray(np.concatenate([cur] * reps, axis=2)[None], dtype=np.uint8)
+    x, y, sc = det.detect_batch(batch)[0]
+    return x * w0 / w, y * h0 / h, sc
+
+
+def detect_flight(
+    fd: Any,
+    frames: Any,
+    det: Detector,
+    *,
+    batch_size: int = 8,
+    sample_fps: float | None = None,
+    memory: LongTermMemory | None = None,
+    on_frame: Callable[[int], None] | None = None,
+) -> DetectionColumns:
+    """Detections of a flight directory, warped and placed with an aligned frames table.
+
+    ``frames`` is the alignment's :class:`~skyquery.align.frames_table.FramesTable` (the
+    estimated poses; frames it lacks are skipped).
+    """
+    from skyquery.detect.data import flight_frames, homographies
+
+    H_of = homographies(fd, frames)
+    return detect_frames(
+        det, flight_frames(fd, H_of, sample_fps), batch_size=batch_size, memory=memory,
+        on_frame=on_frame,
+    )  # fmt: skip
+
+
+#: Columns of a detection result that the store's detections table does not keep.
+_NOT_STORED = ("x_m", "y_m")
+
+
+def store_columns(cols: DetectionColumns) -> DetectionColumns:
+    """The columns :meth:`skyquery.store.Catalog.put_detections` takes."""
+    return {k: v for k, v in cols.items() if k not in _NOT_STORED}

@@ -1,0 +1,70 @@
+"""Stacks: earlier frames warped into the current one through the poses; long-term memory."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from skyquery.detect.stack import FrameStacker, LongTermMemory, StackParams
+
+
+def _frames(n: int, shift_px: int, m_per_px: float = 0.1):  # type: ignore[no-untyped-def]
+    """Frames sliding east over a random texture by ``shift_px`` per frame (0.1 s apart)."""
+    rng = np.random.default_rng(0)
+    world = rng.integers(0, 255, (64, 64 + n * shift_px, 3), dtype=np.uint8)
+    for i in range(n):
+        img = world[:, i * shift_px : i * shift_px + 64].copy()
+        # Pixel (u, v) of frame i is ground point ((u + i * shift) * m, -v * m).
+        H = np.array([[m_per_px, 0, i * shift_px * m_per_px], [0, -m_per_px, 0], [0, 0, 1.0]])
+        yield i, 0.1 * i, img, H
+
+
+def test_recent_frame_is_warped_onto_the_current_one() -> None:
+    """Over a static scene the warped I_{j-dt} equals I_j where it overlaps, I_j elsewhere."""
+    st = FrameStacker(StackParams(m_per_px=0.1, dt_s=0.2, long_gap_s=5.0))
+    out = [st.push(*f) for f in _frames(5, 4)]
+    s = out[4]
+    assert s is not None and s.image.shape == (64, 64, 9)
+    cur, recent = s.image[..., :3].astype(int), s.image[..., 3:6].astype(int)
+    # dt = 0.2 s: frame 2, 8 px to the west, so it covers all but the last 8 columns.
+    assert np.abs(cur[:, :54] - recent[:, :54]).max() <= 1
+    assert np.array_equal(cur[:, 57:], recent[:, 57:])
+
+
+def test_change_shows_where_an_object_moved() -> None:
+    """An object present only in I_j differs from the warped I_{j-dt} exactly where it is."""
+    frames = list(_frames(4, 4))
+    fi, t, img, H = frames[3]
+    img = img.copy()
+    img[20:26, 30:36] = 255
+    frames[3] = (fi, t, img, H)
+    st = FrameStacker(StackParams(m_per_px=0.1, dt_s=0.2, long_gap_s=5.0))
+    s = [st.push(*f) for f in frames][-1]
+    assert s is not None
+    diff = np.abs(s.image[..., :3].astype(int) - s.image[..., 3:6].astype(int)).max(axis=2)
+    ys, xs = np.nonzero(diff[:, :50] > 2)
+    assert (ys.min(), ys.max(), xs.min(), xs.max()) == (20, 25, 30, 35)
+
+
+def test_scale_follows_the_ground_resolution() -> None:
+    """Frames at 0.05 m/px are halved for a 0.1 m/px model (sizes to multiples of 4)."""
+    st = FrameStacker(StackParams(m_per_px=0.1))
+    img = np.zeros((100, 200, 3), np.uint8)
+    s = st.push(0, 0.0, img, np.diag([0.05, -0.05, 1.0]))
+    assert s is not None and s.image.shape == (52, 100, 9)
+    assert st.push(1, 0.1, img, np.full((3, 3), np.nan)) is None
+
+
+def test_long_term_memory_keeps_the_earliest_frame_per_cell() -> None:
+    """The first frame over a cell is kept; a later one over it is not; the oldest is used."""
+    mem = LongTermMemory(cell_m=10.0, max_frames=2)
+    img = np.zeros((8, 8, 3), np.uint8)
+    H = np.diag([0.1, 0.1, 1.0])  # centre at (0.4, 0.4): cell (0, 0)
+    mem.add(0.0, img, H)
+    mem.add(30.0, img + 1, H)
+    assert len(mem) == 1
+    kept = mem.pick(40.0, np.array([0.4, 0.4]), min_age_s=0.4, long_gap_s=20.0)
+    assert kept is not None and kept.t == 0.0
+    assert mem.pick(0.2, np.array([0.4, 0.4]), min_age_s=0.4, long_gap_s=20.0) is None
+    for k in (1, 2):
+        mem.add(50.0 + k, img, np.array([[0.1, 0, 15.0 * k], [0, 0.1, 0], [0, 0, 1]]))
+    assert len(mem) == 2  # bounded: the least recently used cell went
