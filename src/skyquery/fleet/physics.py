@@ -292,6 +292,23 @@ class VehicleEvent:
     severity: int = 6
 
 
+@dataclass(frozen=True)
+class TruthLog:
+    """The true pose at the log's rate (parallel columns; ``t_s`` simulated Unix seconds,
+    ``yaw_rad`` counter-clockwise from east)."""
+
+    t_s: FloatArray
+    x_m: FloatArray
+    y_m: FloatArray
+    z_m: FloatArray
+    yaw_rad: FloatArray
+    pitch_rad: FloatArray
+    roll_rad: FloatArray
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
 @dataclass
 class _Charger:
     x_m: float
@@ -418,6 +435,9 @@ class SimVehicle:
         self._rtl_alt_m = p.rtl_alt_m
         self._batt_failsafe = 0  # 0 none, 1 low (RTL), 2 critical (LAND)
         self._events: list[VehicleEvent] = []
+        self._log_period_s = 0.0
+        self._log_next_s = math.inf
+        self._log: list[tuple[float, float, float, float, float, float, float]] = []
 
     # ----------------------------------------------------------------- read-outs
 
@@ -511,6 +531,22 @@ class SimVehicle:
     def mission_current(self) -> int:
         """The mission item being executed."""
         return self._mission.current
+
+    def start_truth_log(self, hz: float) -> None:
+        """Log the true pose at ``hz`` from now on (an autopilot's flight log, without the
+        estimation error): what the simulator renders the survey video from."""
+        if not (math.isfinite(hz) and 0.0 < hz <= 200.0):
+            raise ParamError(f"expected a truth-log rate in (0, 200] Hz, got {hz!r}")
+        self._log_period_s = 1.0 / hz
+        self._log_next_s = self._t_s
+        self._log = []
+
+    def stop_truth_log(self) -> TruthLog:
+        """Stop logging; returns what was logged since :meth:`start_truth_log`."""
+        self._log_next_s = math.inf
+        rows = np.asarray(self._log, dtype=np.float64).reshape(-1, 7)
+        self._log = []
+        return TruthLog(*(rows[:, k].copy() for k in range(7)))
 
     def pop_events(self) -> list[VehicleEvent]:
         """The events since the last call (oldest first)."""
@@ -675,6 +711,10 @@ class SimVehicle:
     def _substep(self, dt: float) -> None:
         s, p, w = self._s, self.params, self.wind
         self._t_s += dt
+        if self._t_s >= self._log_next_s:
+            self._log_next_s += self._log_period_s
+            att = self.attitude
+            self._log.append((self._t_s, s.x, s.y, s.z, s.yaw, att.pitch_rad, att.roll_rad))
         self._noise(dt)
         self._failsafes()
         wind_x = w.mean_east_mps + s.gust_x

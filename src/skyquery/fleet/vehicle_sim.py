@@ -11,7 +11,7 @@ the way ``sim_vehicle.py -I i`` puts ArduCopter SITL there:
 It speaks as ArduCopter does (HEARTBEAT with MAV_AUTOPILOT_ARDUPILOTMEGA and ArduCopter's
 ``custom_mode``), so a stock ground station sees a copter. Streams, in simulated time
 (change them with MAV_CMD_SET_MESSAGE_INTERVAL): HEARTBEAT, SYS_STATUS, GPS_RAW_INT,
-BATTERY_STATUS, EXTENDED_SYS_STATE, MISSION_CURRENT, HOME_POSITION at 1 Hz; VFR_HUD at
+BATTERY_STATUS, EXTENDED_SYS_STATE, MISSION_CURRENT, HOME_POSITION, SYSTEM_TIME at 1 Hz; VFR_HUD at
 4 Hz; GLOBAL_POSITION_INT and ATTITUDE at 10 Hz. It accepts COMMAND_LONG and COMMAND_INT
 (arm/disarm, DO_SET_MODE, NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, MISSION_START,
 DO_CHANGE_SPEED, SET_MESSAGE_INTERVAL, REQUEST_MESSAGE), SET_MODE, the mission protocol
@@ -54,6 +54,7 @@ DEFAULT_RATES_HZ: dict[str, float] = {
     "EXTENDED_SYS_STATE": 1.0,
     "MISSION_CURRENT": 1.0,
     "HOME_POSITION": 1.0,
+    "SYSTEM_TIME": 1.0,
     "VFR_HUD": 4.0,
     "GLOBAL_POSITION_INT": 10.0,
     "ATTITUDE": 10.0,
@@ -141,7 +142,7 @@ class VehicleServer:
             self._udp_peer = _Peer(self._send_udp, self._parser(), f"udp:{udp_out[0]}:{udp_out[1]}")
             self._peers.append(self._udp_peer)
         self._rates_hz = dict(DEFAULT_RATES_HZ)
-        self._next_s: dict[str, float] = {n: 0.0 for n in self._rates_hz}
+        self._next_s: dict[str, float] = {n: vehicle.t_s for n in self._rates_hz}
         self._boot_s = vehicle.t_s
         self._missions = MissionServer(self)
         self._params = param_table(vehicle.params)
@@ -246,15 +247,28 @@ class VehicleServer:
         """Read what has arrived, step the vehicle to the clock, send what is due."""
         self._read()
         v = self.vehicle
-        v.step_to(self.clock.now_s())
-        for ev in v.pop_events():
-            self._announce(ev)
+        now = self.clock.now_s()
+        # Every message that fell due since the last poll goes out with the state of its
+        # own moment: a late poll (a busy machine) delays messages but never drops or
+        # blurs them, so recorded telemetry keeps its rate.
+        while True:
+            name = min(
+                self._rates_hz, key=lambda n: self._next_s[n] if self._rates_hz[n] > 0 else math.inf
+            )
+            due = self._next_s[name]
+            if self._rates_hz[name] <= 0 or due > now:
+                break
+            v.step_to(due)
+            self._flush_events()
+            self._next_s[name] = due + 1.0 / self._rates_hz[name]
+            self.send(self.telemetry(name))
+        v.step_to(now)
+        self._flush_events()
         self._missions.poll()
-        now = v.t_s
-        for name, hz in self._rates_hz.items():
-            if hz > 0 and now >= self._next_s[name]:
-                self._next_s[name] = max(self._next_s[name] + 1.0 / hz, now)
-                self.send(self.telemetry(name))
+
+    def _flush_events(self) -> None:
+        for ev in self.vehicle.pop_events():
+            self._announce(ev)
 
     def next_due_s(self) -> float:
         """Simulated time of the next scheduled message."""
@@ -629,6 +643,10 @@ def _vfr_hud(s: VehicleServer) -> mav.MAVLink_message:
     return mav.MAVLink_vfr_hud_message(gs, gs, hdg, thr, alt, float(vel[2]))
 
 
+def _system_time(s: VehicleServer) -> mav.MAVLink_message:
+    return mav.MAVLink_system_time_message(int(s.vehicle.t_s * 1e6), s.time_boot_ms())
+
+
 def _autopilot_version(s: VehicleServer) -> mav.MAVLink_message:
     # flight_sw_version: major.minor.patch.type as bytes (4.5.0 official = 0xFF).
     sw = (4 << 24) | (5 << 16) | (0 << 8) | 0xFF
@@ -648,6 +666,7 @@ _TELEMETRY: dict[str, Callable[[VehicleServer], mav.MAVLink_message]] = {
     "MISSION_CURRENT": _mission_current,
     "HOME_POSITION": _home,
     "VFR_HUD": _vfr_hud,
+    "SYSTEM_TIME": _system_time,
     "AUTOPILOT_VERSION": _autopilot_version,
 }
 
