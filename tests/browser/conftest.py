@@ -1,1 +1,136 @@
-"""Fixtures of the browser tests: filled in with the server (see test_ui.py)."""
+"""The browser tests' world: a captured flight in a store, the real server, headless Chromium.
+
+One simulated flight (a few seconds over ``examples/worlds/city_small.json``) is ingested into
+a temporary store with ``skyquery simulate`` and ``skyquery ingest``, as a user would; the
+server (:func:`skyquery.server.app.create_app`) serves it from uvicorn in a thread on a free
+port of 127.0.0.1, and Debian's Chromium drives the page through Playwright. Every page
+records its console errors and every request it makes, so a test can assert that nothing
+went wrong and nothing left 127.0.0.1.
+
+Set ``SKYQUERY_SCREENSHOTS=DIR`` to save the tests' screenshots under ``DIR``.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import shutil
+import socket
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _ui import (
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    FLIGHT_ID,
+    ROUTE,
+    WAIT_S,
+    WORLD,
+    LiveServer,
+    Ui,
+)
+
+
+@pytest.fixture(scope="session")
+def chromium_path() -> Path:
+    """Debian's Chromium; the browser tests skip when it is not installed."""
+    if not CHROMIUM.is_file():
+        pytest.skip(f"the browser tests need Debian's chromium at {CHROMIUM}; it is absent")
+    return CHROMIUM
+
+
+@pytest.fixture(scope="session")
+def captured(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """A store holding one small simulated flight: ``{"store", "flight_dir"}``."""
+    from skyquery.cli.app import main
+
+    d = tmp_path_factory.mktemp("captured")
+    flight_dir = d / "flight1"
+    args = ["simulate", "--world", str(WORLD), "--route", str(ROUTE), "--minutes", "0.1",
+            "--scale", "0.1", "--fps", "5", "--seed", "3", "--flight-id", FLIGHT_ID,
+            "--out", str(flight_dir)]  # fmt: skip
+    assert main(args) == 0
+    store = d / "project.duckdb"
+    assert main(["ingest", str(flight_dir), "--store", str(store)]) == 0
+    return {"store": store, "flight_dir": flight_dir}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="session")
+def server(
+    chromium_path: Path, captured: dict[str, Path], tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[LiveServer]:
+    """The real app on uvicorn in a thread on a free port of 127.0.0.1, over a store copy."""
+    import uvicorn
+
+    from skyquery.server.app import create_app
+
+    d = tmp_path_factory.mktemp("served")
+    store = d / "project.duckdb"
+    shutil.copy(captured["store"], store)
+    token = secrets.token_hex(16)
+    app = create_app(store, token=token)
+    port = _free_port()
+    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error"))
+    thread = threading.Thread(target=srv.run, name="skyquery-ui-test-server", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + WAIT_S
+    while not srv.started:
+        if time.monotonic() > deadline or not thread.is_alive():
+            raise RuntimeError(f"the test server did not start on port {port}")
+        time.sleep(0.05)
+    try:
+        yield LiveServer(
+            url=f"http://127.0.0.1:{port}",
+            token=token,
+            hub=app.state.server.hub,
+            store=store,
+            flight_id=FLIGHT_ID,
+            flight_dir=captured["flight_dir"],
+        )
+    finally:
+        srv.should_exit = True
+        thread.join(timeout=WAIT_S)
+
+
+@pytest.fixture(scope="session")
+def browser(chromium_path: Path) -> Iterator[Any]:
+    """Headless Chromium (Debian's), shared by the session's pages."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=str(chromium_path), args=CHROMIUM_ARGS)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+@pytest.fixture()
+def ui(browser: Any, server: LiveServer) -> Iterator[Ui]:
+    """A fresh browser context and page on the server, recording errors and requests."""
+    context = browser.new_context(viewport={"width": 1440, "height": 900})
+    page = context.new_page()
+    page.set_default_timeout(WAIT_S * 1000)
+    shots = os.environ.get("SKYQUERY_SCREENSHOTS")
+    u = Ui(page=page, server=server, shots=Path(shots) if shots else None)
+    page.on("console", lambda m: u.console_errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: u.console_errors.append(f"uncaught: {e}"))
+    page.on("request", lambda r: u.requests.append(r.url))
+    try:
+        yield u
+    finally:
+        context.close()

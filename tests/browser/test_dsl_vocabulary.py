@@ -13,7 +13,8 @@ from _dsl_vocabulary import VOCAB_FILE, keywords, render
 def test_vocabulary_file_matches_registry() -> None:
     """dsl_vocabulary.json is what the grammar and the registry give (rewrite it if not)."""
     assert VOCAB_FILE.read_text(encoding="utf-8") == render(), (
-        "the UI's DSL vocabulary is stale: run .venv/bin/python tests/browser/_dsl_vocabulary.py --write"
+        "the UI's DSL vocabulary is stale: "
+        "run .venv/bin/python tests/browser/_dsl_vocabulary.py --write"
     )
 
 

@@ -26,6 +26,8 @@ export function initialToken(location = window.location, storage = window.localS
   if (m) {
     const token = decodeURIComponent(m[1]);
     storage.setItem(TOKEN_KEY, token);
+    // Keep the token out of the address bar (and so out of bookmarks and screenshots).
+    window.history.replaceState(null, "", location.pathname + location.search);
     return token;
   }
   return storage.getItem(TOKEN_KEY) || "";

@@ -104,14 +104,18 @@ const HeatmapPanel = L.Control.extend({
   },
 });
 
-/** Build the map layer (and, for a matrix, its panel) of dataframe `df` from its GeoJSON. */
-export function dataframeLayer(df, geojson, colourIndex) {
+/**
+ * Build the map layer (and, for a matrix, its panel) of dataframe `df` from its GeoJSON,
+ * drawn by `renderer` (a canvas: a matrix can have tens of thousands of cells).
+ */
+export function dataframeLayer(df, geojson, colourIndex, renderer) {
   const colour = CATEGORICAL[colourIndex % CATEGORICAL.length];
   const title = `${df.program}/${df.name}`;
   const popup = (f, layer) => layer.bindPopup(propertiesHtml(title, f.properties));
   if (df.type === "Matrix") {
     const frames = new MatrixFrames(geojson.features);
     const group = L.geoJSON(null, {
+      renderer,
       onEachFeature: popup,
       style: (f) => ({
           stroke: false,
@@ -128,10 +132,11 @@ export function dataframeLayer(df, geojson, colourIndex) {
   }
   if (df.type === "Sequences") {
     const layer = L.geoJSON(geojson, {
+      renderer,
       onEachFeature: popup,
       style: () => ({ color: colour, weight: 3, opacity: 0.9 }),
       pointToLayer: (f, latlng) =>
-        L.circleMarker(latlng, { radius: 4, color: colour, fillOpacity: 0.9 }),
+        L.circleMarker(latlng, { renderer, radius: 4, color: colour, fillOpacity: 0.9 }),
     });
     return { layer, panel: null, frames: null };
   }
@@ -147,7 +152,8 @@ export function dataframeLayer(df, geojson, colourIndex) {
       onEachFeature: popup,
       pointToLayer: (f, latlng) =>
         L.circleMarker(latlng, {
-              radius: 4,
+          renderer,
+          radius: 4,
           weight: 1,
           color: "#222",
           fillColor: colour,

@@ -14,6 +14,8 @@ import { StatusPanel } from "./status.js";
 const FLIGHTS_REFRESH_S = 15;
 /** Milliseconds to gather `rows` events before one refresh of the outputs. */
 const ROWS_DEBOUNCE_MS = 500;
+/** Seconds between reads of the drones and jobs while the WebSocket is down. */
+const POLL_S = 1;
 
 const $ = (sel) => document.querySelector(sel);
 
@@ -65,6 +67,8 @@ class App {
     this.dataframes = [];
     this.rowsTimer = null;
     this.pendingRun = null; // the job id of the run this page started
+    this.liveState = "connecting";
+    this.polling = false;
   }
 
   say(message, kind = "error") {
@@ -96,10 +100,15 @@ class App {
     const live = new LiveEvents(
       (e) => this.onEvent(e),
       (state) => {
-        $("#live").dataset.state = state;
-        $("#live").textContent = { open: "live", connecting: "connecting…", closed: "offline" }[
-          state
-        ];
+        this.liveState = state;
+        const shown = { open: "live", connecting: "connecting", closed: "polling" }[state];
+        $("#live").dataset.state = shown;
+        $("#live").textContent = shown === "connecting" ? "connecting…" : shown;
+        $("#live").title =
+          state === "open"
+            ? "live events over the WebSocket"
+            : "no WebSocket: drones and jobs are read every second";
+        if (state === "closed") this.poll();
       },
     );
     live.connect();
@@ -205,23 +214,28 @@ class App {
     this.pendingRun = job.id;
     this.status.updateJob(job);
     this.say(`running ${p.name} on the captured flights (job ${job.id})`, "info");
-    this.pollJob(job.id);
   }
 
-  /** Follow a job by REST as well, for when the WebSocket is down. */
-  async pollJob(id) {
-    for (;;) {
-      await new Promise((r) => setTimeout(r, 1000));
-      if ($("#live").dataset.state === "open") return; // the events carry it
-      let job;
-      try {
-        job = (await api.jobs()).find((j) => j.id === id);
-      } catch {
-        continue;
+  /**
+   * While the WebSocket is down (a proxy that refuses upgrades, a server restarting), read
+   * the drones and jobs from the REST routes every POLL_S seconds instead.
+   */
+  async poll() {
+    if (this.polling) return;
+    this.polling = true;
+    try {
+      while (this.liveState !== "open") {
+        try {
+          const [drones, jobs] = await Promise.all([api.drones(), api.jobs()]);
+          drones.forEach((d) => this.onDrone(d));
+          jobs.forEach((j) => this.onJob(j));
+        } catch {
+          // The server is away as well: the next round tries again.
+        }
+        await new Promise((r) => setTimeout(r, POLL_S * 1000));
       }
-      if (!job) return;
-      this.onJob(job);
-      if (["done", "failed", "cancelled"].includes(job.state)) return;
+    } finally {
+      this.polling = false;
     }
   }
 
@@ -255,6 +269,7 @@ class App {
 
   onJob(job) {
     const before = this.status.jobs.get(job.id);
+    if (before && JSON.stringify(before) === JSON.stringify(job)) return;
     this.status.updateJob(job);
     const finishedNow = job.state === "done" && (!before || before.state !== "done");
     if (finishedNow && job.kind === "run") this.afterRun(job).catch((err) => this.say(err.message));

@@ -15,13 +15,15 @@ export class SkyMap {
   constructor(element, api) {
     this.api = api;
     this.map = L.map(element, {
-      preferCanvas: true,
       zoomControl: true,
       maxZoom: MAX_ZOOM,
       attributionControl: true,
     });
     this.map.attributionControl.setPrefix("Leaflet");
     this.map.setView([0, 0], 2);
+    // Dataframes can have many thousands of features: they go on one canvas. The few
+    // flight tracks, footprints and drone routes stay SVG paths.
+    this.canvas = L.canvas({ padding: 0.5 });
     this.basemap = L.tileLayer("/tiles/{z}/{x}/{y}.png?layers=basemap", {
       maxZoom: MAX_ZOOM,
       maxNativeZoom: MAX_ZOOM,
@@ -118,7 +120,7 @@ export class SkyMap {
     const colour = old ? old.colour : this.colourCount++;
     const geojson = await this.api.geojson(df.geojson_url);
     if (old) this.removeDataframe(key);
-    const built = dataframeLayer(df, geojson, colour);
+    const built = dataframeLayer(df, geojson, colour, this.canvas);
     built.colour = colour;
     built.layer.addTo(this.map);
     if (built.panel) {
