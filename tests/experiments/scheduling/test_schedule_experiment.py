@@ -34,11 +34,14 @@ def test_drones_ratio_hand_case() -> None:
     r = drones_ratio([1, 2, 4], [8.0, 6.0, 4.0], [6.0, 4.0, 2.0])
     assert r.per_k == (1.0, 2.0, 2.0)
     assert r.lower_bound == (True, False, False)
+    assert r.kind == ("lower", "measured", "measured")
     assert r.ratio == 2.0
     r3 = drones_ratio([1, 2, 3, 6], [9.0, 6.0, 4.0, 2.0], [4.0, 2.0, 1.0, 0.5])
     # 6 drones of TTL (error 2) = 2 of ours; 3 (error 4) = 1 of ours; 2 (error 6) <= 1.
     assert r3.per_k == (1.0, 2.0, 3.0, 3.0)
-    assert r3.ratio == 2.5
+    assert r3.kind == ("lower", "lower", "measured", "measured")
+    # The median of the measured ratios alone (with the bounds it would be 2.5).
+    assert r3.ratio == 3.0
 
 
 def test_ratio_without_the_baseline_is_a_clear_error() -> None:
@@ -54,18 +57,21 @@ def test_ratio_without_the_baseline_is_a_clear_error() -> None:
 
 
 def test_jobs_share_ttl_flights_with_predictonly() -> None:
-    """Per fleet: one TTL run scored two ways, one ConstRates, one ForecastRates per objective."""
+    """Per fleet: one TTL run scored two ways, one TTLRates-retire, one ConstRates, one
+    ForecastRates per objective."""
     js = jobs(ExperimentParams(drones=(2,), sim=ScheduleParams()))
     keys = [j.key for j in js]
     assert keys == [
         "TTLRates/2",
+        "TTLRates-retire/2",
         "ConstRates/2",
         "ForecastRates:counts/2",
         "ForecastRates:open/2",
         "ForecastRates:total/2",
     ]
     assert js[0].params.estimates == ("latest", "forecast")
-    assert js[3].params.objective == "open" and js[3].params.objectives == ("open",)
+    assert js[1].params.rates == "TTLRates-retire" and js[1].params.estimates == ("latest",)
+    assert js[4].params.objective == "open" and js[4].params.objectives == ("open",)
     assert all(j.params.n_drones == 2 for j in js)
 
 
@@ -73,6 +79,8 @@ def test_jobs_share_ttl_flights_with_predictonly() -> None:
     ("kwargs", "match"),
     [
         ({"drones": ()}, "drones must be integers >= 1"),
+        ({"drones": (0.3,)}, "expected a fleet size that is a whole number >= 1 or a fraction"),
+        ({"drones": (1.5,)}, "fraction 1/m \\(m = 2..16\\), got 1.5"),
         ({"drones": (1, 1)}, "drones must not repeat"),
         ({"policies": ("Greedy",)}, "policies must be among"),
         ({"workers": 0}, "workers must be an integer >= 1"),

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from skyquery.engine.forecast import ArrivalsParams, MeanRevertParams, SimpleGaussianParams
 from skyquery.errors import NotFoundError, ParamError
 from skyquery.experiments.scheduling.program import ARRIVALS, RATE_POWER, ForecastSetting
+from skyquery.experiments.scheduling.split import Split
 from skyquery.experiments.scheduling.truth import (
     GroundTruth,
+    SeriesTruth,
     SyntheticCityParams,
     from_parking_city,
     synthetic_city,
@@ -50,7 +53,9 @@ def _missing_data(root: Path, data_dir: str | Path | None) -> NotFoundError:
     )
 
 
-def _parking_city(data_dir: str | Path | None, seed: int, deal: str = "bands") -> Any:
+def _parking_city(
+    data_dir: str | Path | None, seed: int, deal: str = "bands", split: Split | None = None
+) -> Any:
     from skyquery.experiments.scheduling.parking import load_occupancy
     from skyquery.experiments.scheduling.parking_city import ParkingCity, ParkingCityParams
 
@@ -58,6 +63,8 @@ def _parking_city(data_dir: str | Path | None, seed: int, deal: str = "bands") -
     if not root.is_dir():
         raise _missing_data(root, data_dir)
     series = load_occupancy(root)
+    if split is not None:
+        series = split.apply(series)
     return ParkingCity.from_series(series, ParkingCityParams(seed=seed, deal=deal))
 
 
@@ -68,6 +75,7 @@ def load_city(
     days: float = 7.0,
     seed: int = 0,
     deal: str = "bands",
+    split: Split | None = None,
 ) -> GroundTruth:
     """The ground truth of a run.
 
@@ -88,16 +96,28 @@ def load_city(
     deal : {"bands", "clustered"}
         How the parking city deals its lots to cells
         (:class:`~skyquery.experiments.scheduling.parking_city.ParkingCityParams`).
+    split : Split, optional
+        The parking city only: its half of the car parks and its month
+        (:mod:`~skyquery.experiments.scheduling.split`; ``seed`` is still this argument).
+        The synthetic city has no car parks to split, so a split is an error there.
     """
     if city not in CITIES:
         raise ParamError(f"city must be one of {list(CITIES)}, got {city!r}")
     if city == "auto":
         city = "parking" if parking_available(data_dir) else "synthetic"
     if city == "synthetic":
+        if split is not None:
+            raise ParamError(
+                f"expected the parking city for the {split.name!r} split (its car parks and "
+                "month), got the synthetic city"
+            )
         return synthetic_city(
             SyntheticCityParams(n_side=24, parking_fraction=0.4, days=days, seed=seed)
         )
-    return from_parking_city(_parking_city(data_dir, seed, deal))
+    truth = from_parking_city(_parking_city(data_dir, seed, deal, split))
+    if split is not None and isinstance(truth, SeriesTruth):
+        truth = replace(truth, label=f"{truth.label}[{split.name}]")
+    return truth
 
 
 def forecast_params(

@@ -65,8 +65,11 @@ from skyquery.geo.grid import Grid
 OBJECTIVES: tuple[str, ...] = ("counts", "open", "total")
 #: The program's names the simulation reads besides the bound ones.
 OUTPUTS: tuple[str, ...] = ("capacities", "open", "total")
+#: ``TTLRates`` with ForecastRates' retirement rule (a symmetric baseline, issue 22): a
+#: cell is retired only once its empty observations span ``retire_span_s``.
+TTL_RETIRE = "TTLRates-retire"
 #: The rate operators a simulation can route by.
-RATES: tuple[str, ...] = ("ForecastRates", "TTLRates", "ConstRates")
+RATES: tuple[str, ...] = ("ForecastRates", "TTLRates", TTL_RETIRE, "ConstRates")
 #: ForecastRates' floor, relative to the largest rate, on cells that TTLRates keeps.
 RATE_FLOOR = 1e-3
 #: The default power applied to ForecastRates' variance rate (see :meth:`ScheduleProgram.rates`).
@@ -200,9 +203,9 @@ class ScheduleProgram:
     ttl : int
         ``TTLRates``' empty observations before a cell is retired.
     retire_span_s : float
-        ``ForecastRates`` only: a cell that ``TTLRates`` retires stays in the rotation
-        until its empty observations span at least this long (0: as ``TTLRates``). See
-        :meth:`rates`.
+        ``ForecastRates`` and ``TTLRates-retire``: a cell that ``TTLRates`` retires stays
+        in the rotation until its empty observations span at least this long (0: as
+        ``TTLRates``). See :meth:`rates`.
     model : str
         ``ForecastRates``' forecasting model.
     horizon_s : float
@@ -420,6 +423,8 @@ class ScheduleProgram:
         ctx = self.context(now_s)
         if policy == "TTLRates":
             return self._ttl.run(ctx, self.outputs().counts)
+        if policy == TTL_RETIRE:
+            return self._keep(ctx)
         if policy == "ConstRates":
             return self._const.run(ctx)
         if policy != "ForecastRates":

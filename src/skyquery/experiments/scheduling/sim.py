@@ -79,8 +79,14 @@ class ScheduleParams:
     ----------
     n_drones : int
         Drones in the fleet (>= 1).
-    rates : {"ForecastRates", "TTLRates", "ConstRates"}
-        The rate operator whose priorities route the drones.
+    sortie_every : int
+        Time-sharing (>= 1): each drone flies one sortie in ``sortie_every`` and lends the
+        others out, i.e. after a flight of ``D`` seconds and its recharge it waits
+        ``(sortie_every - 1) * (D + recharge_s)`` more before its next take-off. One drone
+        with ``sortie_every=2`` is a fleet of half a drone (:attr:`fleet`).
+    rates : {"ForecastRates", "TTLRates", "TTLRates-retire", "ConstRates"}
+        The rate operator whose priorities route the drones (``TTLRates-retire``:
+        ``TTLRates`` with ForecastRates' ``retire_span_s``).
     objective : {"counts", "open", "total"}
         The matrix ``ForecastRates`` watches (its program version).
     estimates : tuple of {"latest", "forecast"}
@@ -97,8 +103,9 @@ class ScheduleParams:
     ttl : int
         ``TTLRates``' empty observations before a cell is retired.
     retire_span_s : float
-        ForecastRates only: a cell that ``TTLRates`` retires stays in the rotation until
-        its empty observations span this long (12 h; 0: retired as by ``TTLRates``).
+        ForecastRates and TTLRates-retire: a cell that ``TTLRates`` retires stays in the
+        rotation until its empty observations span this long (12 h; 0: retired as by
+        ``TTLRates``).
     model : str
         ``ForecastRates``' model.
     model_params : object or None
@@ -134,6 +141,7 @@ class ScheduleParams:
     """
 
     n_drones: int = 1
+    sortie_every: int = 1
     rates: str = "TTLRates"
     objective: str = "counts"
     estimates: tuple[str, ...] = ("latest",)
@@ -192,7 +200,7 @@ class ScheduleParams:
                 f"expected warmup_s shorter than duration_s ({self.duration_s:g} s), "
                 f"got {self.warmup_s:g} s"
             )
-        for name in ("ttl", "max_candidates"):
+        for name in ("ttl", "max_candidates", "sortie_every"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ParamError(f"{name} must be an integer >= 1, got {v!r}")
@@ -218,6 +226,11 @@ class ScheduleParams:
             RouteParams(self.solver, self.time_limit_s, self.seed, self.route_iterations)
         except ParamError as e:  # our name for RouteParams.max_iterations
             raise ParamError(str(e).replace("max_iterations", "route_iterations")) from None
+
+    @property
+    def fleet(self) -> float:
+        """Drones' worth of flying: ``n_drones / sortie_every``."""
+        return self.n_drones / self.sortie_every
 
     def dwell_s(self, cell_m: float) -> float:
         """Extra flight time of sweeping a ``cell_m`` cell with the ``fov_m`` camera."""
@@ -438,7 +451,9 @@ def simulate(
             fl = flights[fi]
             program.deliver(fl.cells, fl.t_s, fl.counts, fl.new)
             claimed[fl.cells] = False
-            heapq.heappush(events, (t_ev + p.recharge_s, 1, d, -1))
+            # Time-sharing: the sorties lent out last as long as this one and its recharge.
+            lent_s = (p.sortie_every - 1) * (f_dur[fi] + p.recharge_s)
+            heapq.heappush(events, (t_ev + p.recharge_s + lent_s, 1, d, -1))
         else:
             take_off(d, t_ev)
     while k_eval < len(evals):
