@@ -7,6 +7,6 @@ from pathlib import Path
 # same helpers by name.
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _server_fixtures import client, store, video
+from _server_fixtures import client, store, store_template, video
 
-__all__ = ["client", "store", "video"]
+__all__ = ["client", "store", "store_template", "video"]

@@ -13,7 +13,13 @@ def test_program_is_created_then_replaced_and_listed(client) -> None:  # type: i
     assert body["name"] == "parking" and body["source"] == PROGRAM
     assert body["check"]["valid"] and body["check"]["statements"] == 6
     assert [d["type"] for d in body["check"]["dataframes"]] == [
-        "Detections", "Sequences", "Sequences", "Matrix", "Matrix", "Matrix"]  # fmt: skip
+        "Detections",
+        "Sequences",
+        "Sequences",
+        "Matrix",
+        "Matrix",
+        "Matrix",
+    ]
     r = client.post("/api/programs", json={"name": "parking", "source": "x = Oops("}, headers=AUTH)
     assert r.status_code == 200 and r.json()["program"]["check"]["valid"] is False
     assert client.get("/api/programs/parking").json()["program"]["source"] == "x = Oops("

@@ -55,7 +55,7 @@ def register(app: typer.Typer) -> None:
         if not max_upload_mb > 0:
             raise ParamError(f"expected --max-upload-mb > 0, got {max_upload_mb}")
         if not host.strip():
-            raise ParamError("expected --host to name an address, got ''")
+            raise ParamError(f"expected --host to name an address, got {host!r}")
         check_store_path(store)
         token, generated = resolve_token()
         app = create_app(
@@ -63,4 +63,7 @@ def register(app: typer.Typer) -> None:
         )
         typer.echo(f"serving {store} on http://{host}:{port}/", err=True)
         typer.echo(f"token: {token}" if generated else "token: from $SKYQUERY_TOKEN", err=True)
-        uvicorn.run(app, host=host, port=port, log_level="warning")
+        try:
+            uvicorn.run(app, host=host, port=port, log_level="warning")
+        finally:
+            app.state.server.close()

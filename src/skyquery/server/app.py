@@ -15,8 +15,6 @@ Example
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
-from contextlib import asynccontextmanager
 from pathlib import Path
 
 import xstatic.pkg.leaflet
@@ -65,6 +63,10 @@ def create_app(
     hub
         The event hub the fleet and the loop publish to (default: a new one, as
         ``app.state.server.hub``).
+
+    The app holds the store open until ``app.state.server.close()``: its own lifespan
+    does not close it, since in-process clients (tests, the demo) start and stop an app's
+    lifespan many times.
     """
     check_token(token)
     if max_upload_bytes < 1:
@@ -87,17 +89,11 @@ def create_app(
         max_upload_bytes=max_upload_bytes,
     )
 
-    @asynccontextmanager
-    async def lifespan(_: FastAPI) -> AsyncIterator[None]:
-        yield
-        ctx.close()
-
     app = FastAPI(
         title="SkyQuery",
         version=__version__,
         description="Programs over drone video, their dataframes on a map, live drones. "
         "See docs/api.md.",
-        lifespan=lifespan,
     )
     app.state.server = ctx
     app.state.tiles = TileRenderer(catalog, ctx.cache_dir, lambda: ctx.generation)

@@ -42,6 +42,7 @@ class ServerContext:
     dataframes: Dataframes
     max_upload_bytes: int = DEFAULT_MAX_UPLOAD_BYTES
     generation: int = 0
+    closed: bool = False
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     @property
@@ -60,6 +61,10 @@ class ServerContext:
             self.generation += 1
 
     def close(self) -> None:
-        """Stop the jobs and close the store."""
+        """Stop the jobs and close the store (a second call does nothing)."""
+        with self._lock:
+            if self.closed:
+                return
+            self.closed = True
         self.jobs.close()
         self.catalog.close()

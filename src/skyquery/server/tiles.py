@@ -229,7 +229,9 @@ class TileRenderer:
         self, rgba: npt.NDArray[np.uint8], xm: Any, ym: Any, layers: list[_Layer]
     ) -> None:
         for la in layers:
-            col, row = la.inv * (xm, ym)
+            inv = la.inv
+            col = inv.a * xm + inv.b * ym + inv.c
+            row = inv.d * xm + inv.e * ym + inv.f
             c = np.floor(col).astype(np.int64)
             r = np.floor(row).astype(np.int64)
             h, w = la.mask.shape

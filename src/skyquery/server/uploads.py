@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from python_multipart.exceptions import MultipartParseError
 from python_multipart.multipart import MultipartParser, parse_options_header
 
 from skyquery.errors import FlightFormatError, ParamError, TelemetryWarning
@@ -202,6 +203,10 @@ async def receive_form(
             parser.write(chunk)
         parser.finalize()
         writer.close()
+    except MultipartParseError as e:
+        writer.close()
+        shutil.rmtree(form.folder, ignore_errors=True)
+        raise ParamError(f"expected a well-formed multipart/form-data body, got: {e}") from None
     except BaseException:
         writer.close()
         shutil.rmtree(form.folder, ignore_errors=True)
