@@ -28,7 +28,7 @@ DEFAULT_START_S = 1767268800.0
 #: The shortest wall time any timeout lasts. Sockets, schedulers and other processes are
 #: slow in real time, whatever the speed-up: at 50x a 5 s timeout would be 0.1 s of wall
 #: time, less than a loaded machine may take to answer.
-MIN_TIMEOUT_WALL_S = 1.0
+MIN_TIMEOUT_WALL_S = 0.5
 
 
 class SimClock:

@@ -127,6 +127,7 @@ class VehicleStatus:
     reached: list[int] = field(default_factory=list)
     home_lonlat: tuple[float, float] | None = None
     gps_fix_type: int = 0
+    heartbeat_t_s: float = -math.inf
     boot_unix_s: float | None = None
     texts: list[str] = field(default_factory=list)
 
@@ -292,6 +293,7 @@ class MavLink:
             mode = mode_by_number(m.custom_mode)
             s.mode = mode.name if mode else f"MODE{m.custom_mode}"
             s.armed = bool(m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+            s.heartbeat_t_s = now
         elif t == "GLOBAL_POSITION_INT":
             vt = s.vehicle_time_s(m.time_boot_ms)
             s.t_s = now if vt is None else vt

@@ -442,7 +442,9 @@ class DroneMission:
             link_lost=True,
         )
         deadline = self.clock.deadline(p.link_regain_s)
-        while link.link_age_s > 1.0:
+        # Back when a HEARTBEAT newer than the loss arrives (it carries the mode the
+        # vehicle chose meanwhile).
+        while link.status.heartbeat_t_s <= lost_at + p.link_lost_s:
             if deadline.expired():
                 raise LinkError(
                     f"link lost at {lost_at:.1f} s and not back within {p.link_regain_s:g} s; "
@@ -480,7 +482,7 @@ class DroneMission:
 
     def _return(self, why: str) -> None:
         link, p = self.link, self.params
-        self._to(State.RETURN, why)
+        self._to(State.RETURN, why, vehicle_mode=link.status.mode)
         self._stop_recording()
         if self._vehicle_returning:
             return  # the vehicle's own RTL brings it down; _land waits for it

@@ -35,8 +35,8 @@ What the autopilot does (a subset of ArduCopter 4.x, with its parameter names)
       and is skipped, as in ArduPilot. A waypoint is reached within ``wp_radius_m``; the
       mission then loiters at its last item, as ArduCopter's does.
     * **Failsafes**: battery below ``fs_batt_low_pct`` -> RTL, below ``fs_batt_crit_pct`` ->
-      LAND; no ground-station heartbeat (:meth:`gcs_heartbeat`) for ``fs_gcs_timeout_s``
-      while flying -> RTL (FS_GCS_ENABLE = 1), once a heartbeat has been seen.
+      LAND; :meth:`gcs_lost` (the MAVLink server calls it when no ground-station heartbeat
+      came for ``fs_gcs_timeout_s``) while flying -> RTL (FS_GCS_ENABLE = 1).
 
 Physics and sensors (the simplifications are deliberate and listed in docs/fleet.md)
     * The navigation filter's position is the true position plus the GPS bias, so a
@@ -430,7 +430,6 @@ class SimVehicle:
         self._hold_est: tuple[float, float] | None = None
         self._land_target: tuple[float, float] | None = None
         self._land_target_t_s = -math.inf
-        self._gcs_seen_s: float | None = None
         self._gcs_failsafe = False
         self._rtl_alt_m = p.rtl_alt_m
         self._batt_failsafe = 0  # 0 none, 1 low (RTL), 2 critical (LAND)
@@ -680,9 +679,18 @@ class SimVehicle:
         self.upload_mission([])
 
     def gcs_heartbeat(self) -> None:
-        """Note a heartbeat from the ground station (for the GCS failsafe)."""
-        self._gcs_seen_s = self._t_s
+        """Note a heartbeat from the ground station (it re-arms the GCS failsafe)."""
         self._gcs_failsafe = False
+
+    def gcs_lost(self) -> None:
+        """The ground station has been silent for ``fs_gcs_timeout_s`` (the MAVLink server
+        times it): a flying vehicle returns (RTL), once per loss."""
+        if self._gcs_failsafe or not (self._airborne and self._armed):
+            return
+        self._gcs_failsafe = True
+        self._event("text", "GCS Failsafe: no heartbeat, returning", severity=2)
+        if self._mode.name not in ("RTL", "LAND"):
+            self._enter_mode("RTL")
 
     def add_charger(self, lon: float, lat: float, radius_m: float = 0.5) -> None:
         """A charging pad: landed and disarmed within ``radius_m`` of it, the battery charges."""
@@ -812,15 +820,6 @@ class SimVehicle:
             self._batt_failsafe = 1
             self._event("text", "Battery Failsafe: low battery, returning", severity=2)
             if self._mode.name != "LAND":
-                self._enter_mode("RTL")
-        if (
-            self._gcs_seen_s is not None
-            and not self._gcs_failsafe
-            and self._t_s - self._gcs_seen_s > p.fs_gcs_timeout_s
-        ):
-            self._gcs_failsafe = True
-            self._event("text", "GCS Failsafe: no heartbeat, returning", severity=2)
-            if self._mode.name not in ("RTL", "LAND"):
                 self._enter_mode("RTL")
 
     # ----------------------------------------------------------------- guidance

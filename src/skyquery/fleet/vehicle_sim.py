@@ -34,7 +34,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from skyquery.errors import ParamError
-from skyquery.fleet.clock import SimClock
+from skyquery.fleet.clock import Deadline, SimClock
 from skyquery.fleet.mavlink_env import mav
 from skyquery.fleet.modes import MODES, mode_by_number
 from skyquery.fleet.physics import SimVehicle, VehicleEvent, VehicleRejectedError
@@ -146,6 +146,8 @@ class VehicleServer:
         self._boot_s = vehicle.t_s
         self._missions = MissionServer(self)
         self._params = param_table(vehicle.params)
+        #: The GCS failsafe's timer, from the last ground-station heartbeat (none before one).
+        self._gcs_deadline: Deadline | None = None
         self.closed = False
 
     # ------------------------------------------------------------------ network
@@ -263,6 +265,8 @@ class VehicleServer:
             self._next_s[name] = due + 1.0 / self._rates_hz[name]
             self.send(self.telemetry(name))
         v.step_to(now)
+        if self._gcs_deadline is not None and self._gcs_deadline.expired():
+            v.gcs_lost()
         self._flush_events()
         self._missions.poll()
 
@@ -308,6 +312,7 @@ class VehicleServer:
         if t == "HEARTBEAT":
             if m.type == mav.MAV_TYPE_GCS or m.get_srcSystem() != self.vehicle.sysid:
                 self.vehicle.gcs_heartbeat()
+                self._gcs_deadline = self.clock.deadline(self.vehicle.params.fs_gcs_timeout_s)
             return
         if hasattr(m, "target_system") and m.target_system not in (0, self.vehicle.sysid):
             return  # for another vehicle on a shared link
