@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import onnx
 import pytest
 import torch
+from onnx import TensorProto, helper
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -34,3 +36,20 @@ def sim_flight(tmp_path_factory: pytest.TempPathFactory) -> Path:
         )
     )
     return out
+
+
+@pytest.fixture()
+def cells_onnx(tmp_path: Path) -> Path:
+    """A tiny ONNX detector: the brightness of each 4 x 4 cell (N, 3, H, W) -> (N, 1, H/4, W/4)."""
+    mean = helper.make_node("ReduceMean", ["x"], ["m"], axes=[1], keepdims=1)
+    pool = helper.make_node("AveragePool", ["m"], ["y"], kernel_shape=[4, 4], strides=[4, 4])
+    graph = helper.make_graph(
+        [mean, pool], "cells",
+        [helper.make_tensor_value_info("x", TensorProto.FLOAT, ["N", 3, "H", "W"])],
+        [helper.make_tensor_value_info("y", TensorProto.FLOAT, ["N", 1, "h", "w"])],
+    )  # fmt: skip
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    path = tmp_path / "cells.onnx"
+    onnx.save(model, str(path))
+    return path

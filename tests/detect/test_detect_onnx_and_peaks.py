@@ -27,25 +27,12 @@ def test_peaks_nms_and_order() -> None:
     assert len(find_peaks(h, 4, 0.05, 3, 1)[0]) == 1
 
 
-def _mean_pool_onnx(path: Path) -> Path:
-    """A tiny ONNX detector: the brightness of each 4 x 4 cell (N, 3, H, W) -> (N, 1, H/4, W/4)."""
-    mean = helper.make_node("ReduceMean", ["x"], ["m"], axes=[1], keepdims=1)
-    pool = helper.make_node("AveragePool", ["m"], ["y"], kernel_shape=[4, 4], strides=[4, 4])
-    graph = helper.make_graph(
-        [mean, pool], "cells",
-        [helper.make_tensor_value_info("x", TensorProto.FLOAT, ["N", 3, "H", "W"])],
-        [helper.make_tensor_value_info("y", TensorProto.FLOAT, ["N", 1, "h", "w"])],
-    )  # fmt: skip
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
-    model.ir_version = 8
-    onnx.save(model, str(path))
-    return path
-
-
-def test_onnx_model_finds_bright_squares_in_picture_pixels(tmp_path: Path) -> None:
+def test_onnx_model_finds_bright_squares_in_picture_pixels(
+    tmp_path: Path, cells_onnx: Path
+) -> None:
     """Two white squares in a 0.05 m/px picture are found at their centres in its pixels."""
     d = import_onnx(
-        _mean_pool_onnx(tmp_path / "cells.onnx"), tmp_path / "m",
+        cells_onnx, tmp_path / "m",
         cls="car", size_m=(1.0, 1.0), m_per_px=0.1,
     )  # fmt: skip
     img = np.zeros((200, 320, 3), np.uint8)

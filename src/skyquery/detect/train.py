@@ -335,7 +335,7 @@ def train(
             loss.backward()
             opt.step()
             sched.step()
-            losses.append(float(loss))
+            losses.append(float(loss.detach()))
         ap = validation_ap(det, va, params.m_per_px)
         res.val_ap.append(ap)
         if best_state is None or ap > res.val_ap[res.best_epoch]:
