@@ -11,8 +11,8 @@ import numpy.typing as npt
 from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError
 
-#: Object classes, in the order of their integer codes.
-CLASSES: tuple[str, ...] = ("car", "pedestrian")
+#: Object classes, in the order of their integer codes (new classes go at the end).
+CLASSES: tuple[str, ...] = ("car", "pedestrian", "cyclist")
 CLASS_ID: dict[str, int] = {c: i for i, c in enumerate(CLASSES)}
 
 

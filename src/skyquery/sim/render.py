@@ -7,8 +7,9 @@ Per frame, the renderer
    (plus a one-tile margin, so that it is rebuilt only every few seconds of flight);
 2. warps the mosaic into the image with one ``cv2.warpPerspective`` through the flat-ground
    homography ``H_world_to_img`` of :class:`skyquery.geo.camera.Camera`;
-3. draws each visible object as an oriented sprite (a car body with windows, a pedestrian's
-   shoulders and head) over its shadow, cast in :data:`skyquery.sim.world.SHADOW_DIR_M`;
+3. composites each visible object's cached sprite (:mod:`skyquery.sim.sprites`: shaded car
+   models with glass, walkers and cyclists in their motion phase) with its soft shadow, cast
+   in :data:`skyquery.sim.world.SHADOW_DIR_M`;
 4. applies sensor effects: a slowly drifting exposure gain, a slight Gaussian blur (lens and
    demosaicing softness) and additive noise from a precomputed bank (drawing 6 M Gaussian
    samples per frame would cost more than everything else together).
@@ -32,8 +33,9 @@ import numpy as np
 from skyquery.arrays import FloatArray, Image
 from skyquery.errors import ParamError
 from skyquery.geo.camera import DEFAULT_FOV_X_DEG, Camera, Intrinsics, Pose
-from skyquery.sim.objects import CLASS_ID, ObjectStates
-from skyquery.sim.world import SHADOW_DIR_M, World
+from skyquery.sim.objects import ObjectStates
+from skyquery.sim.sprites import SpriteDrawer
+from skyquery.sim.world import World
 
 #: The paper's camera: 1080p video (its field of view is :data:`DEFAULT_FOV_X_DEG`).
 PAPER_WIDTH_PX, PAPER_HEIGHT_PX = 1920, 1080
@@ -146,6 +148,9 @@ class Renderer:
                     )
                 )
         self._phase = float(np.random.default_rng([self.params.seed, 18]).uniform(0, 2 * np.pi))
+        # Objects look the same in every flight over this world: their sprites follow the
+        # world's seed and their ids, not the camera's noise seed.
+        self._sprites = SpriteDrawer(world.params.seed)
 
     # ----- geometry -------------------------------------------------------------------
     def camera(self, pose: Pose) -> Camera:
@@ -268,87 +273,9 @@ class Renderer:
         keep &= (near[:, 1] > -pad) & (near[:, 1] < H0 + pad)
         if not keep.any():
             return
-        obj = obj.select(keep)
-        corners = obj.corners_m()  # (N, 4, 2)
-        n = len(obj)
-        if self.params.shadows:
-            sx, sy = SHADOW_DIR_M
-            off = np.stack([obj.height_m * sx, obj.height_m * sy], axis=-1)[:, None, :]
-            shadow = np.concatenate([corners, corners + off], axis=1)  # (N, 8, 2)
-            shadow_px = _project(H, shadow.reshape(-1, 2)).reshape(n, 8, 2)
-            self._shade(img, shadow_px)
-        corners_px = _project(H, corners.reshape(-1, 2)).reshape(n, 4, 2)
-        W, Hh = img.shape[1], img.shape[0]
-        lo = corners_px.min(axis=1)
-        hi = corners_px.max(axis=1)
-        vis = (hi[:, 0] > 0) & (lo[:, 0] < W) & (hi[:, 1] > 0) & (lo[:, 1] < Hh)
-        for k in np.flatnonzero(vis):
-            colour = tuple(int(c) for c in obj.rgb[k])
-            q = corners_px[k]
-            if obj.cls[k] == CLASS_ID["car"]:
-                _fill(img, q, colour)
-                # Windscreen and rear window: dark glass bands at 55-75 % and 15-25 % of
-                # the length from the rear.
-                rear, front = (q[3] + q[2]) / 2, (q[0] + q[1]) / 2
-                axis = front - rear
-                side_l, side_r = q[3] - rear, q[2] - rear
-                for a0, a1, shade in ((0.55, 0.75, 40), (0.12, 0.24, 55)):
-                    band = np.array(
-                        [
-                            rear + axis * a1 + side_l * 0.85,
-                            rear + axis * a1 + side_r * 0.85,
-                            rear + axis * a0 + side_r * 0.85,
-                            rear + axis * a0 + side_l * 0.85,
-                        ]
-                    )
-                    _fill(img, band, (shade, shade + 4, shade + 10))
-            else:
-                c = q.mean(axis=0)
-                r_px = float(np.linalg.norm(q[0] - q[2])) / 2
-                ellipse_axes = (max(r_px * 0.9, 1.0), max(r_px * 0.45, 1.0))
-                ang = math.degrees(math.atan2(q[0][1] - q[3][1], q[0][0] - q[3][0])) + 90.0
-                cv2.ellipse(
-                    img,
-                    (round(c[0] * 16 - 8), round(c[1] * 16 - 8)),
-                    (round(ellipse_axes[0] * 16), round(ellipse_axes[1] * 16)),
-                    ang,
-                    0,
-                    360,
-                    colour,
-                    -1,
-                    cv2.LINE_AA,
-                    4,
-                )
-                cv2.circle(
-                    img,
-                    (round(c[0] * 16 - 8), round(c[1] * 16 - 8)),
-                    round(max(r_px * 0.4, 1.0) * 16),
-                    (40, 30, 25),
-                    -1,
-                    cv2.LINE_AA,
-                    4,
-                )
-
-    def _shade(self, img: Image, shadow_px: FloatArray) -> None:
-        """Darken each object's shadow hull (the hull of its footprint and its cast copy).
-
-        Each shadow is blended in its own small bounding box, so the cost follows the
-        shadows' area, not the image's.
-        """
-        W, Hh = img.shape[1], img.shape[0]
-        for poly in shadow_px:
-            x0, y0 = (int(v) for v in np.floor(poly.min(axis=0)))
-            x1, y1 = (int(v) + 2 for v in np.ceil(poly.max(axis=0)))
-            x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, W), min(y1, Hh)
-            if x0 >= x1 or y0 >= y1:
-                continue
-            mask = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
-            hull = cv2.convexHull(np.round((poly - [x0 + 0.5, y0 + 0.5]) * 16).astype(np.int32))
-            cv2.fillConvexPoly(mask, hull, 255, cv2.LINE_AA, 4)
-            roi = img[y0:y1, x0:x1]
-            # Shadow factor 0.5: direct sun is blocked, the sky light remains.
-            f = 1.0 - mask.astype(np.float32) * np.float32(0.5 / 255.0)
-            roi[:] = (roi * f[..., None]).astype(np.uint8)
+        self._sprites.draw(
+            img, H, obj.select(keep), cam.ground_sample_distance_m(), self.params.shadows
+        )
 
     def _sensor(self, img: Image, t_s: float, frame_idx: int) -> None:
         p = self.params
@@ -370,11 +297,6 @@ class Renderer:
 def _project(H: FloatArray, xy: FloatArray) -> FloatArray:
     p = np.column_stack([xy, np.ones(len(xy))]) @ H.T
     return np.asarray(p[:, :2] / p[:, 2:3], dtype=np.float64)
-
-
-def _fill(img: Image, poly_px: FloatArray, colour: tuple[int, ...]) -> None:
-    pts = np.round((poly_px - 0.5) * 16).astype(np.int32)
-    cv2.fillConvexPoly(img, pts, colour, cv2.LINE_AA, 4)
 
 
 def object_boxes_px(cam: Camera, obj: ObjectStates) -> FloatArray:
