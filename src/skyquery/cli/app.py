@@ -44,9 +44,13 @@ COMMAND_MODULES: tuple[str, ...] = (
     "simulate",
     "track",
     "align",
+    "process",
     "schedule_sim",
     "detect",
     "serve",
+    "fly",
+    "fleet",
+    "vehicle_sim",
 )
 
 _state = {"debug": False}

@@ -38,8 +38,9 @@ class SimClock:
     ----------
     speedup : float or None
         Simulated seconds per wall second (1 = real time); None for manual stepping.
-    start_s : float
-        The simulated Unix time at creation.
+    start_s : float or None
+        The simulated Unix time at creation; None (the default) takes the wall clock's, so
+        that at speed-up 1 simulated time is real time and two processes agree on it.
 
     Examples
     --------
@@ -49,7 +50,9 @@ class SimClock:
     102.5
     """
 
-    def __init__(self, speedup: float | None = 1.0, *, start_s: float = DEFAULT_START_S) -> None:
+    def __init__(self, speedup: float | None = 1.0, *, start_s: float | None = None) -> None:
+        if start_s is None:
+            start_s = time.time()
         if speedup is not None and not (math.isfinite(speedup) and 0.0 < speedup <= 1000.0):
             raise ParamError(f"expected a clock speed-up in (0, 1000], got {speedup!r}")
         if not math.isfinite(start_s):

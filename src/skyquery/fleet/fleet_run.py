@@ -23,14 +23,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from skyquery.errors import ParamError
+from skyquery.errors import ParamError, SkyQueryError
 from skyquery.fleet.clock import SimClock
 from skyquery.fleet.mavlink import LinkParams, MavLink, check_url
-from skyquery.fleet.mission import DroneMission, MissionEvent, MissionParams, MissionResult
+from skyquery.fleet.mission import (
+    DroneMission,
+    MissionEvent,
+    MissionParams,
+    MissionResult,
+    State,
+)
 from skyquery.fleet.physics import SimVehicle, VehicleParams, WindParams
-from skyquery.fleet.routefile import FlightPlan
+from skyquery.fleet.routefile import FlightPlan, read_route_file
 from skyquery.fleet.upload import SurveyRecord, VideoParams, write_survey_flight
 from skyquery.fleet.vehicle_sim import SimRunner, VehicleServer
+from skyquery.sim.outdir import check_out_dir
 from skyquery.sim.world import World
 
 
@@ -202,6 +209,7 @@ def fly_fleet(
     if p.video and world is None:
         raise ParamError("video needs a simulated world (--world), got none")
     out = Path(out_dir)
+    check_out_dir(out)
     sim = start_sim_fleet(plans, p) if connect is None else None
     clock = sim.clock if sim is not None else SimClock(p.speedup)
     urls = sim.urls if sim is not None else list(connect or [])
@@ -271,3 +279,63 @@ def _scaled(scale: float) -> Any:
     from skyquery.sim.render import paper_camera
 
     return paper_camera(scale)
+
+
+class MissionFailedError(SkyQueryError, RuntimeError):
+    """A mission ended in the ``failed`` state (the message is its reason)."""
+
+
+def fly_one(
+    url: str,
+    plan: FlightPlan,
+    out_dir: str | Path,
+    *,
+    pad: tuple[float, float] | None = None,
+    speedup: float = 1.0,
+    mission: MissionParams | None = None,
+    link: LinkParams | None = None,
+    on_event: Callable[[MissionEvent], None] | None = None,
+) -> MissionResult:
+    """Fly ``plan`` on the vehicle at ``url`` and write its flight directory at ``out_dir``.
+
+    ``speedup`` must be the vehicle's (1 for a real vehicle or SITL in real time). Raises
+    :class:`~skyquery.fleet.mavlink.LinkError` when the vehicle does not answer and
+    :class:`MissionFailedError` when the mission fails (geofence, upload, link, ...).
+    """
+    check_url(url)
+    out = Path(out_dir)
+    check_out_dir(out)
+    clock = SimClock(speedup)
+    lk = MavLink.connect(url, clock, link)
+    try:
+
+        def upload(rec: SurveyRecord, fid: str, extra: dict[str, Any]) -> Path:
+            return write_survey_flight(out, fid, rec, extra=extra)
+
+        m = DroneMission(
+            lk,
+            plan,
+            upload,
+            params=mission,
+            pad_lonlat=pad,
+            flight_id=f"{plan.drone}-{int(clock.now_s())}",
+        )
+        if on_event is not None:
+            m.subscribe(on_event)
+        res = m.run()
+    finally:
+        lk.close()
+    if res.state is State.FAILED:
+        raise MissionFailedError(f"mission of {plan.drone} failed: {res.reason}")
+    return res
+
+
+def read_routes_dir(routes: str | Path) -> list[FlightPlan]:
+    """Every ``*.json`` route file of a folder, in name order (at least one)."""
+    d = Path(routes)
+    if not d.is_dir():
+        raise ParamError(f"expected a folder of route files for --routes, got {d}")
+    files = sorted(d.glob("*.json"))
+    if not files:
+        raise ParamError(f"expected route files (*.json) in {d}, found none")
+    return [read_route_file(f) for f in files]

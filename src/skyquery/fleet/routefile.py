@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -184,12 +185,57 @@ def plan_from_dict(d: Any, source: str = "route") -> FlightPlan:
     return FlightPlan(d["drone"], region, alt, speed, depot, tuple(wps), fence, source)
 
 
+def plan_from_cells(
+    drone: str,
+    region: Region,
+    alt_m: float,
+    speed_mps: float,
+    depot_xy_m: tuple[float, float],
+    cells_xy_m: Sequence[tuple[float, float]],
+    cell_ids: Sequence[int],
+    dwell_s: Sequence[float],
+) -> FlightPlan:
+    """A flight plan from a router's route: its cells (local metres) become lon/lat
+    waypoints at ``alt_m``; the fence is the default cylinder around the depot."""
+    if not cells_xy_m:
+        raise RouteFileError(f"drone {drone!r} has no cells to visit")
+    xs, ys = zip(*cells_xy_m, strict=True)
+    lon, lat = region.to_lonlat(list(xs), list(ys))
+    dlon, dlat = region.to_lonlat([depot_xy_m[0]], [depot_xy_m[1]])
+    depot = (float(dlon[0]), float(dlat[0]))
+    wps = tuple(
+        Waypoint(float(lon[k]), float(lat[k]), int(cell_ids[k]), float(dwell_s[k]))
+        for k in range(len(xs))
+    )
+    d = {"lon": depot[0], "lat": depot[1]}
+    plan = FlightPlan(
+        drone, region, alt_m, speed_mps, depot, wps, Geofence.from_dict({}, region, depot)
+    )
+    return plan_from_dict(plan.to_dict() | {"depot": d}, f"route of {drone}")
+
+
 def write_route_file(plan: FlightPlan, path: str | Path) -> Path:
     """Write ``plan`` as a route file; returns the path."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(json.dumps(plan.to_dict(), indent=1) + "\n", encoding="utf-8")
     return p
+
+
+def parse_lonlat(text: str, option: str) -> tuple[float, float]:
+    """``"LON,LAT"`` (WGS84 degrees) as a pair; :class:`RouteFileError` names the option."""
+    parts = text.split(",")
+    try:
+        lon, lat = (float(x) for x in parts)
+    except ValueError:
+        raise RouteFileError(f"expected {option} as LON,LAT in degrees, got {text!r}") from None
+    if not (
+        math.isfinite(lon) and -180.0 <= lon <= 180.0 and math.isfinite(lat) and -90.0 < lat < 90.0
+    ):
+        raise RouteFileError(
+            f"expected {option} with lon in [-180, 180] and lat in (-90, 90), got {text!r}"
+        )
+    return lon, lat
 
 
 def _number(v: Any, name: str, where: str, lo: float, hi: float) -> float:

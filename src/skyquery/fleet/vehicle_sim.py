@@ -751,3 +751,64 @@ class SimRunner:
             raise
         finally:
             sel.close()
+
+
+def run_vehicle_sim(
+    *,
+    instance: int,
+    home: str,
+    speedup: float = 1.0,
+    seed: int = 0,
+    gps_error_m: float = 1.5,
+    wind: str = "0,0",
+    gust_mps: float = 0.0,
+    battery_pct: float = 100.0,
+    gcs_host: str = "127.0.0.1",
+    minutes: float | None = None,
+    announce: Callable[[str], None] = print,
+) -> None:
+    """``skyquery vehicle-sim``: check the options, serve one vehicle on SITL's ports, run.
+
+    Runs until interrupted, or for ``minutes`` of wall time. Every option is checked before
+    a socket is opened.
+    """
+    from skyquery.fleet.physics import VehicleParams, WindParams
+    from skyquery.fleet.routefile import parse_lonlat
+
+    tcp_port, udp_port = sitl_ports(instance)
+    lon, lat = parse_lonlat(home, "--home")
+    try:
+        we, wn = (float(x) for x in wind.split(","))
+    except ValueError:
+        raise ParamError(f"expected --wind as EAST,NORTH in m/s, got {wind!r}") from None
+    if not (0 <= seed < 2**31):
+        raise ParamError(f"expected --seed in [0, 2**31), got {seed}")
+    if minutes is not None and not (math.isfinite(minutes) and minutes > 0):
+        raise ParamError(f"expected --minutes > 0, got {minutes!r}")
+    clock = SimClock(speedup)
+    w = WindParams(we, wn, gust_mps)
+    v = SimVehicle(
+        lon,
+        lat,
+        seed=seed,
+        params=VehicleParams(gps_error_m=gps_error_m),
+        wind=w,
+        start_s=clock.now_s(),
+        battery_pct=battery_pct,
+        sysid=instance + 1,
+    )
+    v.add_charger(lon, lat, radius_m=1.5)
+    srv = VehicleServer(v, clock, tcp_port=tcp_port, udp_out=(gcs_host, udp_port))
+    announce(
+        f"vehicle-sim {instance}: sysid {v.sysid}, TCP 127.0.0.1:{srv.tcp_port}, UDP to "
+        f"{gcs_host}:{udp_port}, home {lon:.7f},{lat:.7f}, speed-up {speedup:g}"
+    )
+    runner = SimRunner([srv], clock)
+    if minutes is None:
+        runner.run_forever()
+        return
+    runner.start()
+    try:
+        time.sleep(minutes * 60.0)
+    finally:
+        runner.stop()
