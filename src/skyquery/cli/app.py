@@ -44,7 +44,6 @@ COMMAND_MODULES: tuple[str, ...] = (
     "simulate",
     "track",
     "align",
-    "process",
     "schedule_sim",
     "detect",
     "serve",
