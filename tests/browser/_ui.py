@@ -5,9 +5,14 @@ Imported by ``conftest.py`` (which puts this folder on ``sys.path``) and by the 
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import math
+import secrets
+import socket
+import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -124,5 +129,61 @@ def value_label(v: float) -> str:
     if abs(v) >= 1000 or abs(v) < 0.01:
         mantissa, exp = f"{v:.2e}".split("e")
         return f"{mantissa}e{'-' if exp[0] == '-' else '+'}{int(exp[1:])}"
-    text = f"{v:.3g}" if abs(v) >= 1e-4 else f"{v:.3f}"
+    text = f"{v:.3g}"
     return text.rstrip("0").rstrip(".") if "." in text else text
+
+
+def capture_flight(folder: Path) -> tuple[Path, Path]:
+    """Simulate one short flight into ``folder`` and ingest it into a new store there, with
+    the CLI as a user would; returns ``(store, flight_dir)``."""
+    from skyquery.cli.app import main
+
+    flight_dir = folder / "flight1"
+    args = ["simulate", "--world", str(WORLD), "--route", str(ROUTE), "--minutes", "0.1",
+            "--scale", "0.1", "--fps", "5", "--seed", "3", "--flight-id", FLIGHT_ID,
+            "--out", str(flight_dir)]  # fmt: skip
+    if main(args) != 0:
+        raise RuntimeError(f"skyquery simulate failed for {flight_dir}")
+    store = folder / "project.duckdb"
+    if main(["ingest", str(flight_dir), "--store", str(store)]) != 0:
+        raise RuntimeError(f"skyquery ingest failed for {flight_dir}")
+    return store, flight_dir
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def serve(store: Path, flight_dir: Path) -> Iterator[LiveServer]:
+    """The real app (:func:`skyquery.server.app.create_app`) on uvicorn, in a thread, on a
+    free port of 127.0.0.1, with a fresh token; stopped on exit."""
+    import uvicorn
+
+    from skyquery.server.app import create_app
+
+    token = secrets.token_hex(16)
+    app = create_app(store, token=token)
+    port = _free_port()
+    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error"))
+    thread = threading.Thread(target=srv.run, name="skyquery-ui-server", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + WAIT_S
+    while not srv.started:
+        if time.monotonic() > deadline or not thread.is_alive():
+            raise RuntimeError(f"the server did not start on 127.0.0.1:{port}")
+        time.sleep(0.05)
+    try:
+        yield LiveServer(
+            url=f"http://127.0.0.1:{port}",
+            token=token,
+            hub=app.state.server.hub,
+            store=store,
+            flight_id=FLIGHT_ID,
+            flight_dir=flight_dir,
+        )
+    finally:
+        srv.should_exit = True
+        thread.join(timeout=WAIT_S)

@@ -13,12 +13,8 @@ Set ``SKYQUERY_SCREENSHOTS=DIR`` to save the tests' screenshots under ``DIR``.
 from __future__ import annotations
 
 import os
-import secrets
 import shutil
-import socket
 import sys
-import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -27,16 +23,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _ui import (
-    CHROMIUM,
-    CHROMIUM_ARGS,
-    FLIGHT_ID,
-    ROUTE,
-    WAIT_S,
-    WORLD,
-    LiveServer,
-    Ui,
-)
+from _ui import CHROMIUM, CHROMIUM_ARGS, WAIT_S, LiveServer, Ui, capture_flight, serve
 
 
 @pytest.fixture(scope="session")
@@ -50,23 +37,8 @@ def chromium_path() -> Path:
 @pytest.fixture(scope="session")
 def captured(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """A store holding one small simulated flight: ``{"store", "flight_dir"}``."""
-    from skyquery.cli.app import main
-
-    d = tmp_path_factory.mktemp("captured")
-    flight_dir = d / "flight1"
-    args = ["simulate", "--world", str(WORLD), "--route", str(ROUTE), "--minutes", "0.1",
-            "--scale", "0.1", "--fps", "5", "--seed", "3", "--flight-id", FLIGHT_ID,
-            "--out", str(flight_dir)]  # fmt: skip
-    assert main(args) == 0
-    store = d / "project.duckdb"
-    assert main(["ingest", str(flight_dir), "--store", str(store)]) == 0
+    store, flight_dir = capture_flight(tmp_path_factory.mktemp("captured"))
     return {"store": store, "flight_dir": flight_dir}
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @pytest.fixture(scope="session")
@@ -74,36 +46,11 @@ def server(
     chromium_path: Path, captured: dict[str, Path], tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[LiveServer]:
     """The real app on uvicorn in a thread on a free port of 127.0.0.1, over a store copy."""
-    import uvicorn
-
-    from skyquery.server.app import create_app
-
     d = tmp_path_factory.mktemp("served")
     store = d / "project.duckdb"
     shutil.copy(captured["store"], store)
-    token = secrets.token_hex(16)
-    app = create_app(store, token=token)
-    port = _free_port()
-    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error"))
-    thread = threading.Thread(target=srv.run, name="skyquery-ui-test-server", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + WAIT_S
-    while not srv.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError(f"the test server did not start on port {port}")
-        time.sleep(0.05)
-    try:
-        yield LiveServer(
-            url=f"http://127.0.0.1:{port}",
-            token=token,
-            hub=app.state.server.hub,
-            store=store,
-            flight_id=FLIGHT_ID,
-            flight_dir=captured["flight_dir"],
-        )
-    finally:
-        srv.should_exit = True
-        thread.join(timeout=WAIT_S)
+    with serve(store, captured["flight_dir"]) as live:
+        yield live
 
 
 @pytest.fixture(scope="session")

@@ -16,9 +16,14 @@ def test_ui_loads_offline_with_flight_and_tiles(ui: Ui) -> None:
     page.wait_for_selector("img.leaflet-tile[src*='/tiles/']", state="attached")
     tiles = [u for u in ui.requests if "/tiles/" in u]
     assert tiles and all("layers=" in u for u in tiles)
-    # The flight's track is a path on the map's canvas: the map was fitted to it, so the
-    # view's centre lies inside the flight's bounds.
-    page.wait_for_function("document.querySelector('#notice').hidden")
+    # The flight's track is drawn (an SVG path in the overlay pane) inside the map's view.
+    page.wait_for_selector("body[data-drawn='true']")
+    track = page.locator(".leaflet-overlay-pane svg path").first
+    box, view = track.bounding_box(), page.locator("#map").bounding_box()
+    assert box is not None and view is not None
+    assert view["x"] <= box["x"] and box["x"] + box["width"] <= view["x"] + view["width"]
+    assert view["y"] <= box["y"] and box["y"] + box["height"] <= view["y"] + view["height"]
+    assert page.locator("#notice").is_hidden()
     ui.snap("load")
     assert ui.offsite() == []
     assert ui.unexpected_console_errors() == []

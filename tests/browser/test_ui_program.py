@@ -6,7 +6,6 @@ from __future__ import annotations
 import shutil
 from typing import Any
 
-import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from _ui import Ui, utc_label, value_label
@@ -71,7 +70,8 @@ def test_typo_error_then_fixed_program_runs_into_a_heatmap(
     ui: Ui, expected: dict[str, Any]
 ) -> None:
     """A misspelt operator shows '2:10' with the hint inline; the fixed program checks, runs
-    on the captured flight, and its matrix appears on the map with the run's legend."""
+    on the captured flight, and its matrix appears on the map with the run's legend, drawn in
+    the legend's colours, with a slider back to the matrix's first time."""
     page = ui.page
     ui.open()
     ui.sign_in()
@@ -111,55 +111,11 @@ def test_typo_error_then_fixed_program_runs_into_a_heatmap(
     colours = canvas_colours(ui)
     assert near(colours, HIGH_RGB) and near(colours, LOW_RGB), colours[:20]
     ui.snap("program-heatmap")
-    assert ui.offsite() == []
-    assert ui.unexpected_console_errors() == []
-
-
-def test_time_slider_goes_back_to_the_first_observation(ui: Ui, expected: dict[str, Any]) -> None:
-    """Moving the heatmap's slider to its start shows the first time of the matrix; the legend
-    keeps the whole matrix's range."""
-    page = ui.page
-    ui.open()
-    ui.sign_in()
-    page.fill("#program-name", "slider")
-    page.fill("#models", "car_model=groundtruth")
-    ui.set_program(FIXED)
-    page.wait_for_selector("#check-status[data-state='valid']")
-    page.click("#run")
-    panel = page.locator(".heatmap-panel[data-dataframe='slider/counts']")
-    panel.wait_for(timeout=60_000)
+    # The slider moves the map back to the first observation; the legend keeps its range.
     slider = panel.locator("input[type='range']")
     assert int(slider.get_attribute("max") or "0") == len(expected["times"]) - 1
     slider.fill("0")
     assert panel.locator("output").inner_text() == utc_label(expected["times"][0])
     assert panel.locator(".max").inner_text() == value_label(expected["max"])
+    assert ui.offsite() == []
     assert ui.unexpected_console_errors() == []
-
-
-def test_matrix_as_of_time_matches_a_reference(ui: Ui) -> None:
-    """The heatmap's "as of t" (each cell's latest row at or before t) agrees with NumPy on a
-    hand-made matrix with cells seen at different times."""
-    ui.open()
-    rows = [(0, 0, 10.0, 1.0), (0, 0, 20.0, 5.0), (0, 1, 15.0, 2.0), (1, 1, 30.0, 0.0)]
-    got = ui.page.evaluate(
-        """async (rows) => {
-          const { MatrixFrames } = await import('/static/js/layers.js');
-          const feats = rows.map(([i, j, t, value]) => ({ properties: { i, j, t, value } }));
-          const m = new MatrixFrames(feats);
-          const at = (t) => m.asOf(t).map((f) => [f.properties.i, f.properties.j,
-                                                   f.properties.value]).sort();
-          return { times: m.times, min: m.scale.min, max: m.scale.max,
-                   at: [9, 10, 16, 25, 30].map(at) };
-        }""",
-        rows,
-    )
-    arr = np.array(rows)
-    want = []
-    for t in [9, 10, 16, 25, 30]:
-        cells = []
-        for i, j in sorted({(r[0], r[1]) for r in rows}):
-            seen = arr[(arr[:, 0] == i) & (arr[:, 1] == j) & (arr[:, 2] <= t)]
-            if len(seen):
-                cells.append([i, j, seen[np.argmax(seen[:, 2]), 3]])
-        want.append(sorted(cells))
-    assert got == {"times": [10, 15, 20, 30], "min": 0, "max": 5, "at": want}

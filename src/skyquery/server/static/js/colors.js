@@ -52,15 +52,6 @@ export function linearScale(values) {
   return { min, max, fraction: (v) => (span > 0 ? (v - min) / span : 0.5) };
 }
 
-/** A number for a legend: integers as they are, others with three significant digits. */
-export function formatValue(v) {
-  if (!Number.isFinite(v)) return String(v);
-  if (Number.isInteger(v)) return String(v);
-  const a = Math.abs(v);
-  if (a >= 1000 || a < 0.01) return v.toExponential(2);
-  return v.toPrecision(3).replace(/\.?0+$/, "");
-}
-
 /** Distinct colours for drones and flights (Okabe–Ito, colour-blind safe), by index. */
 export const CATEGORICAL = [
   "#E69F00",

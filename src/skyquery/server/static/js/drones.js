@@ -1,7 +1,7 @@
 // The drones on the map: a marker per drone that points where it heads, its planned route,
 // and the trail it has flown since the page opened, all moved by the WebSocket's drone events.
 
-import * as L from "/vendor/leaflet/leaflet-src.esm.js";
+import L from "./leaflet.js";
 import { CATEGORICAL } from "./colors.js";
 import { escapeHtml } from "./dsl.js";
 

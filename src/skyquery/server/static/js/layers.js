@@ -1,14 +1,12 @@
 // One map layer per dataframe: a Matrix as a heatmap of its cells (with a legend and a time
-// slider), Sequences as polylines, Detections as points.
-//
-// A matrix's rows are observations (i, j, t, value). The heatmap at time T shows, for each
-// cell, its latest observation at or before T: the map "as of" T, which is what the slider
-// moves. A cell never observed by T is not drawn (not seen is not zero). The colour scale
-// spans all rows of the matrix, so moving the slider never changes what a colour means.
+// slider that moves the map's "as of" time, matrix.js), Sequences as polylines, Detections as
+// points, each feature with a popup of its columns.
 
-import * as L from "/vendor/leaflet/leaflet-src.esm.js";
-import { CATEGORICAL, formatValue, gradientCss, linearScale, ramp } from "./colors.js";
+import L from "./leaflet.js";
+import { CATEGORICAL, gradientCss, ramp } from "./colors.js";
 import { escapeHtml } from "./dsl.js";
+import { formatValue, utcTime } from "./format.js";
+import { MatrixFrames } from "./matrix.js";
 
 /** A popup's table of a feature's properties. */
 function propertiesHtml(title, props) {
@@ -22,46 +20,6 @@ function cellText(key, v) {
   if (typeof v === "number" && /(^t$|_t$)/.test(key)) return utcTime(v);
   if (typeof v === "number") return formatValue(v);
   return String(v);
-}
-
-/** Seconds since the epoch as "YYYY-MM-DD HH:MM:SS UTC". */
-export function utcTime(t_s) {
-  return `${new Date(t_s * 1000).toISOString().slice(0, 19).replace("T", " ")} UTC`;
-}
-
-/**
- * The heatmap's state: its rows grouped by cell, the distinct times, the colour scale, and
- * the features to draw as of a time.
- */
-export class MatrixFrames {
-  constructor(features) {
-    this.byCell = new Map();
-    const times = new Set();
-    for (const f of features) {
-      const p = f.properties;
-      const key = `${p.i},${p.j}`;
-      if (!this.byCell.has(key)) this.byCell.set(key, []);
-      this.byCell.get(key).push(f);
-      times.add(p.t);
-    }
-    for (const list of this.byCell.values()) list.sort((a, b) => a.properties.t - b.properties.t);
-    this.times = [...times].sort((a, b) => a - b);
-    this.scale = linearScale(features.map((f) => f.properties.value));
-  }
-
-  /** Each cell's latest feature with t <= t_s. */
-  asOf(t_s) {
-    const out = [];
-    for (const list of this.byCell.values()) {
-      let pick = null;
-      for (const f of list) {
-        if (f.properties.t <= t_s) pick = f;
-        else break;
-      }
-      if (pick !== null) out.push(pick);
-    }
-    return out;
-  }
 }
 
 /** The legend and time slider of one heatmap, as a Leaflet control. */

@@ -112,9 +112,14 @@ class App {
       },
     );
     live.connect();
+    // The lists first (the page is usable once they are in), then the flights' drawings.
+    let flights = [];
     const tasks = [
       api.regions().then((r) => this.skymap.fitRegions(r)),
-      this.refreshFlights(),
+      api.flights().then((f) => {
+        flights = f;
+        this.showFlightList(f);
+      }),
       this.loadPrograms(),
       this.refreshDataframes(),
       api.jobs().then((jobs) => jobs.forEach((j) => this.status.updateJob(j))),
@@ -126,8 +131,14 @@ class App {
     const results = await Promise.allSettled(tasks);
     const failed = results.find((r) => r.status === "rejected");
     if (failed) this.say(failed.reason.message);
-    setInterval(() => this.refreshFlights().catch(() => {}), FLIGHTS_REFRESH_S * 1000);
     document.body.dataset.ready = "true";
+    try {
+      await this.skymap.showFlights(flights);
+    } catch (err) {
+      this.say(err.message);
+    }
+    document.body.dataset.drawn = "true";
+    setInterval(() => this.refreshFlights().catch(() => {}), FLIGHTS_REFRESH_S * 1000);
   }
 
   wireControls() {
@@ -243,10 +254,14 @@ class App {
     await this.guard(async () => this.status.updateJob(await api.cancelJob(id)));
   }
 
-  async refreshFlights() {
-    const flights = await api.flights();
+  showFlightList(flights) {
     this.status.setFlights(flights);
     $("#flight-count").textContent = String(flights.length);
+  }
+
+  async refreshFlights() {
+    const flights = await api.flights();
+    this.showFlightList(flights);
     await this.skymap.showFlights(flights);
   }
 
@@ -320,8 +335,9 @@ class App {
 
 async function main() {
   setToken(initialToken());
-  const vocab = await (await fetch("/static/dsl_vocabulary.json")).json();
-  await new App(vocab).start();
+  const resp = await fetch("/static/dsl_vocabulary.json");
+  if (!resp.ok) throw new Error(`expected the DSL vocabulary, got HTTP ${resp.status}`);
+  await new App(await resp.json()).start();
 }
 
 main().catch((err) => {

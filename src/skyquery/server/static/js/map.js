@@ -4,7 +4,7 @@
 // Everything on it comes from the SkyQuery server (tiles at /tiles/{z}/{x}/{y}.png, GeoJSON
 // from the API); nothing is fetched from the internet, so the page works offline.
 
-import * as L from "/vendor/leaflet/leaflet-src.esm.js";
+import L from "./leaflet.js";
 import { CATEGORICAL } from "./colors.js";
 import { dataframeLayer } from "./layers.js";
 
@@ -20,7 +20,8 @@ export class SkyMap {
       attributionControl: true,
     });
     this.map.attributionControl.setPrefix("Leaflet");
-    this.map.setView([0, 0], 2);
+    // No view yet: the tile layers wait for fitRegions() (a world view first would ask the
+    // server for tiles nobody looks at).
     // Dataframes can have many thousands of features: they go on one canvas. The few
     // flight tracks, footprints and drone routes stay SVG paths.
     this.canvas = L.canvas({ padding: 0.5 });
@@ -29,10 +30,11 @@ export class SkyMap {
       maxNativeZoom: MAX_ZOOM,
       attribution: "SkyQuery region layers",
     }).addTo(this.map);
+    // On the map once a flight has aligned frames (before, its tiles are all transparent).
     this.ortho = L.tileLayer("/tiles/{z}/{x}/{y}.png?layers=ortho", {
       maxZoom: MAX_ZOOM,
       attribution: "SkyQuery orthomosaic",
-    }).addTo(this.map);
+    });
     this.tracks = L.featureGroup().addTo(this.map);
     this.footprints = L.featureGroup().addTo(this.map);
     this.control = L.control
@@ -51,13 +53,15 @@ export class SkyMap {
     this.dfLayers = new Map();
     this.colourCount = 0;
     this.fitted = false;
+    this.orthoShown = false;
   }
 
-  /** Centre the map on the first region with bounds (once, at start). */
+  /** Centre the map on the first region with bounds (once, at start); the world without one. */
   fitRegions(regions) {
     const r = regions.find((x) => x.bounds_lonlat);
     if (!r) {
       if (regions.length) this.map.setView([regions[0].anchor_lat, regions[0].anchor_lon], 17);
+      else this.map.setView([0, 0], 2);
       return;
     }
     const [w, s, e, n] = r.bounds_lonlat;
@@ -70,6 +74,10 @@ export class SkyMap {
 
   /** Draw each flight's track and footprints (new flights only). */
   async showFlights(flights) {
+    if (flights.some((f) => f.aligned_frames > 0) && !this.orthoShown) {
+      this.orthoShown = true;
+      this.ortho.addTo(this.map);
+    }
     await Promise.all(
       flights
         .filter((f) => !this.flightLayers.has(f.id))

@@ -2,7 +2,7 @@
 // their mission states, kept current from the REST routes and the live events.
 
 import { escapeHtml } from "./dsl.js";
-import { utcTime } from "./layers.js";
+import { utcTime } from "./format.js";
 
 const FINISHED = new Set(["done", "failed", "cancelled"]);
 
