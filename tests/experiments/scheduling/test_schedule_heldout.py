@@ -232,3 +232,23 @@ def test_a_stopped_run_lists_what_is_missing() -> None:
     assert list(res.missing) == [j.key for j in jobs(_params())]
     assert all(math.isnan(e) for e in res.errors["TTLRates"]["counts"])
     assert res.ratio("counts").kind == ("missing", "missing")
+
+
+def test_policy_order_runs_whole_curves_first(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``order="policy"``: every fleet of TTLRates, then of ForecastRates, then of
+    TTLRates-retire (the runs a ratio needs first)."""
+    calls: list[tuple[str, float]] = []
+    real = experiment.simulate
+
+    def counting(truth: Any, p: ScheduleParams, tick: Any = None) -> Any:
+        calls.append((p.rates, p.fleet))
+        return real(truth, p, tick)
+
+    monkeypatch.setattr(experiment, "simulate", counting)
+    run_experiment(_city(), _params(), order="policy")
+    assert calls == [
+        ("TTLRates", 0.5), ("TTLRates", 1.0), ("ForecastRates", 0.5), ("ForecastRates", 1.0),
+        ("TTLRates-retire", 0.5), ("TTLRates-retire", 1.0),
+    ]  # fmt: skip
+    with pytest.raises(ParamError, match="order must be 'fleet' or 'policy', got 'size'"):
+        run_experiment(_city(), _params(), order="size")

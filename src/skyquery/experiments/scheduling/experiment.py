@@ -70,6 +70,15 @@ CHECKPOINT_VERSION = 1
 MONOTONE_NOTE = "running minimum over fleet size, applied to both curves (baseline and ours)"
 
 Progress = Callable[[float, float], None]
+#: The runs in ``order="policy"`` (:func:`run_experiment`): the ones the ratios need first.
+RUN_ORDER: tuple[str, ...] = (
+    "TTLRates",
+    "ForecastRates:counts",
+    "ForecastRates:open",
+    "ForecastRates:total",
+    TTL_RETIRE,
+    "ConstRates",
+)
 
 
 def fleet_parts(k: float) -> tuple[int, int]:
@@ -524,6 +533,7 @@ def run_experiment(
     *,
     checkpoint: str | Path | None = None,
     stop_at_s: float | None = None,
+    order: str = "fleet",
 ) -> ExperimentResult:
     """Simulate every job and collect the errors.
 
@@ -531,8 +541,13 @@ def run_experiment(
     read from a checkpoint count as done). With ``checkpoint`` (a folder), each finished
     run is written there and runs found there are not simulated again (:class:`Checkpoint`).
     With ``stop_at_s`` (a ``time.time()``), no run starts after that moment; the runs not
-    made are the result's ``missing``.
+    made are the result's ``missing``. ``order``: ``fleet`` runs every policy of the
+    smallest fleet first; ``policy`` every fleet of one run first, in :data:`RUN_ORDER`
+    (TTLRates, then ForecastRates on counts, ...), so that a run stopped early has whole
+    curves, and so whole ratios, for the first objectives.
     """
+    if order not in ("fleet", "policy"):
+        raise ParamError(f"order must be 'fleet' or 'policy', got {order!r}")
     todo = jobs(params)
     span = truth.end_s - truth.start_s
     per_job = span if params.sim.duration_s is None else min(span, params.sim.duration_s)
@@ -548,6 +563,9 @@ def run_experiment(
             if found is not None:
                 results[job.key] = found
     left = [j for j in todo if j.key not in results]
+    if order == "policy":
+        rank = {kind: i for i, kind in enumerate(RUN_ORDER)}
+        left.sort(key=lambda j: rank.get(j.key.split("/")[0], len(rank)))  # stable: by fleet
     by_key = {j.key: j for j in todo}
 
     def finish(key: str, summary: dict[str, Any]) -> None:
