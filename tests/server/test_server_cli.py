@@ -68,9 +68,10 @@ def test_serve_prints_a_token_that_the_api_accepts(tmp_path: Path) -> None:
     )
     try:
         assert proc.stderr is not None
-        lines = [proc.stderr.readline(), proc.stderr.readline()]
-        assert lines[0].strip() == f"serving {tmp_path / 's.duckdb'} on http://127.0.0.1:{port}/"
-        token = lines[1].strip().removeprefix("token: ")
+        lines = [proc.stderr.readline().strip() for _ in range(3)]
+        assert lines[0] == f"serving {tmp_path / 's.duckdb'} on http://127.0.0.1:{port}/"
+        token = lines[1].removeprefix("token: ")
+        assert lines[2] == f"open http://127.0.0.1:{port}/#token={token}"
         base = f"http://127.0.0.1:{port}"
         deadline = time.monotonic() + 20
         while True:
