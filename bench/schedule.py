@@ -34,7 +34,8 @@ whole curves for the first objectives.
 
 Usage: ``python bench/schedule.py [--quick]``. ``--quick`` simulates 1/2, 1 and 2 drones
 for a day and a half (half a day of warm-up); the full run simulates ``--drones``
-(1/4, 1/2, 1, 2, 3, 4: each split holds half the car parks) for ``--weeks`` (2).
+(1/4, 1/2, 1, 2, 3: each split holds half the car parks, so these are the full
+city's 1/2 to 6) for ``--weeks`` (2).
 ``--split`` runs ``heldout`` and ``tune`` (``both``, the default), one of them, or ``all``
 (every car park from 1 March, ``--seed``: the set-up before issue 22). ``--deal``,
 ``--pooling``, ``--bins``, ``--settings``, ``--rate-power``, ``--objectives``,
@@ -245,7 +246,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
     ap.add_argument("--seed", type=int, default=0, help="--split all: the city's seed")
     ap.add_argument("--route-seed", type=int, default=None, help="--split all: routing seed")
-    ap.add_argument("--drones", default="1/4,1/2,1,2,3,4", help="fleet sizes of the full run")
+    ap.add_argument("--drones", default="1/4,1/2,1,2,3", help="fleet sizes of the full run")
     ap.add_argument("--deal", default="clustered", help="clustered or bands (parking city)")
     ap.add_argument("--pooling", default="shrink", help="shrink or fallback (SimpleGaussian)")
     ap.add_argument("--bins", type=int, default=6, help="SimpleGaussian's bins per day")
@@ -258,6 +259,7 @@ def main() -> None:
     ap.add_argument("--no-checkpoint", action="store_true", help="neither read nor write them")
     ap.add_argument("--stop-at", default=None, help="HH:MM UTC: start no run after it")
     ap.add_argument("--report-only", action="store_true", help="simulate nothing")
+    ap.add_argument("--skip-speed", action="store_true", help="leave out the speed target")
     ap.add_argument(
         "--order",
         default="policy",
@@ -333,7 +335,7 @@ def main() -> None:
     # whole for the speed claim (--quick: one day, and the label says so). Only once every
     # run is done: a partial run leaves its time to the runs.
     speed: dict[str, Any] | None = None
-    if complete and speed_setup is not None:
+    if complete and speed_setup is not None and not args.skip_speed:
         truth, sim = speed_setup
         speed_days = 1.0 if args.quick else 7.0
         n, every = fleet_parts(max(drones))

@@ -116,7 +116,7 @@ def load_city(
         )
     truth = from_parking_city(_parking_city(data_dir, seed, deal, split))
     if split is not None and isinstance(truth, SeriesTruth):
-        truth = replace(truth, label=f"{truth.label}[{split.name}]")
+        truth = replace(truth, label=f"{truth.label}:{split.name}")
     return truth
 
 
