@@ -136,9 +136,7 @@ def plan_from_dict(d: Any, source: str = "route") -> FlightPlan:
     if d["format"] != FORMAT:
         raise RouteFileError(f"{source}: expected format {FORMAT!r}, got {d['format']!r}")
     if not isinstance(d["drone"], str) or not d["drone"]:
-        raise RouteFileError(
-            f"{source}: expected 'drone' to be a non-empty name, got {d['drone']!r}"
-        )
+        raise RouteFileError(f"{source}: expected 'drone' as a non-empty name, got {d['drone']!r}")
     reg = d["region"]
     if not isinstance(reg, dict):
         raise RouteFileError(f"{source}: expected 'region' as {{lon, lat}}, got {reg!r}")
@@ -169,7 +167,7 @@ def plan_from_dict(d: Any, source: str = "route") -> FlightPlan:
             off = math.hypot(xm - float(x[0]), ym - float(y[0]))
             if off > XY_TOLERANCE_M:
                 raise RouteFileError(
-                    f"{where}: x_m/y_m ({xm:g}, {ym:g}) are {off:.1f} m from its lon/lat "
+                    f"{where}: x_m/y_m ({xm:.1f}, {ym:.1f}) are {off:.1f} m from its lon/lat "
                     f"(expected within {XY_TOLERANCE_M:g} m in the region frame)"
                 )
         cell = w.get("cell", -1)
