@@ -9,7 +9,6 @@ from skyquery.arrays import Image
 from skyquery.errors import ParamError
 from skyquery.fleet.downcam import DownwardCamera
 from skyquery.fleet.landing_sim import LandingRunParams, fly_landing
-from skyquery.geo.camera import Camera
 from skyquery.sim.world import World, WorldParams
 
 
@@ -24,9 +23,6 @@ class Occluded:
 
     def __init__(self, cam: DownwardCamera, after_s: float) -> None:
         self.cam, self.after_s = cam, after_s
-
-    def camera(self, x_m: float, y_m: float, alt_m: float, yaw_rad: float) -> Camera:
-        return self.cam.camera(x_m, y_m, alt_m, yaw_rad)
 
     def frame(
         self, x_m: float, y_m: float, alt_m: float, yaw_rad: float, t_s: float = 0.0

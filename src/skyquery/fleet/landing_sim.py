@@ -45,8 +45,6 @@ METHODS = ("precision", "gps", "autopilot")
 class FrameSource(Protocol):
     """What the loop needs of a camera: a frame from a true pose (``DownwardCamera``)."""
 
-    def camera(self, x_m: float, y_m: float, alt_m: float, yaw_rad: float) -> object: ...
-
     def frame(
         self, x_m: float, y_m: float, alt_m: float, yaw_rad: float, t_s: float = 0.0
     ) -> Image: ...
@@ -114,6 +112,8 @@ class LandingResult:
     error_m : float
         Horizontal distance from the true touchdown point to the pad's centre; NaN when the
         vehicle did not land within the timeout.
+    touchdown_m : (float, float)
+        Where it ended, east and north of the pad's centre.
     landed : bool
         Whether the vehicle touched down and disarmed.
     duration_s : float
@@ -134,6 +134,7 @@ class LandingResult:
     method: str
     seed: int
     error_m: float
+    touchdown_m: tuple[float, float]
     landed: bool
     duration_s: float
     gps_offset_m: float
@@ -274,6 +275,7 @@ def fly_landing(
         method=method,
         seed=seed,
         error_m=math.hypot(end[0] - pad_x, end[1] - pad_y) if landed else math.nan,
+        touchdown_m=(float(end[0] - pad_x), float(end[1] - pad_y)),
         landed=landed,
         duration_s=v.t_s - t0,
         gps_offset_m=gps_offset,
