@@ -252,3 +252,26 @@ def test_policy_order_runs_whole_curves_first(monkeypatch: pytest.MonkeyPatch) -
     ]  # fmt: skip
     with pytest.raises(ParamError, match="order must be 'fleet' or 'policy', got 'size'"):
         run_experiment(_city(), _params(), order="size")
+
+
+@pytest.mark.parametrize(("span_s", "kept"), [(0.0, 0.0), (43200.0, 6.0)])
+def test_ttlrates_retire_keeps_a_cell_seen_empty_within_its_span(
+    span_s: float, kept: float
+) -> None:
+    """Two empty visits 1 h apart: TTLRates retires the cell (priority 0); TTLRates-retire
+    keeps it at rate 1 until the empty visits span 12 h (6 h since its visit: 6), and
+    retires it like TTLRates with a span of 0. The busy cell, seen 1 h ago, has 1 either way."""
+    from skyquery.experiments.scheduling import ScheduleProgram
+    from skyquery.geo.grid import Grid
+
+    t0 = 1_600_000_000.0
+    grid = Grid((0.0, 0.0), 512.0, (1, 2))
+    prog = ScheduleProgram(
+        grid, t0, ttl=2, model="SimpleGaussian", horizon_s=3600.0, retire_span_s=span_s
+    )
+    t = t0 + 3600.0 * np.arange(7)
+    prog.deliver(np.zeros(7, np.int64), t, np.array([0, 2, 0, 2, 0, 2, 1.0]), np.zeros(7))
+    prog.deliver(np.ones(2, np.int64), t[:2], np.zeros(2), np.zeros(2))
+    now = t0 + 7 * 3600.0
+    assert prog.priorities("TTLRates", now).tolist() == pytest.approx([1.0, 0.0])
+    assert prog.priorities("TTLRates-retire", now).tolist() == pytest.approx([1.0, kept])
