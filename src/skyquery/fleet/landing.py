@@ -52,7 +52,7 @@ STATES = ("hold", "descend", "final", "landed", "search", "gps_fallback")
 
 
 def _default_pid() -> PIDParams:
-    return PIDParams(kp=8.0, ki=4.0, out_limit=3.0, i_limit=1.5)
+    return PIDParams(kp=10.0, ki=5.0, out_limit=3.0, i_limit=1.5)
 
 
 @dataclass(frozen=True)
