@@ -141,3 +141,19 @@ def test_bad_updates() -> None:
     c.update(None, alt_m=5.0, now_s=3.0)
     with pytest.raises(ParamError, match=r"non-decreasing times, got 2\.0 after 3\.0"):
         c.update(None, alt_m=5.0, now_s=2.0)
+
+
+def test_lost_time_counts_from_the_last_fix_even_at_time_zero() -> None:
+    """A fix at t = 0 after updates at t < 0: lost for 0.3 s is still a current fix."""
+    c = LandingController(P_ONLY)
+    c.update(None, alt_m=8.0, now_s=-5.0)
+    c.update(fix_at(0.2, 0.0), alt_m=8.0, now_s=0.0)
+    assert c.update(None, alt_m=8.0, now_s=0.3).state == "descend"
+
+
+def test_gps_fallback_without_gps_goes_straight_down() -> None:
+    """No GPS offset given: the GPS landing ignores a carried estimate and only descends."""
+    c = LandingController(P_ONLY)
+    c.update(fix_at(0.5, 0.5), alt_m=8.0, now_s=0.0)
+    cmd = c.update(None, alt_m=8.0, now_s=12.5, vel_enu_mps=(0.0, 0.0))
+    assert (cmd.state, cmd.vx_mps, cmd.vy_mps, cmd.vz_mps) == ("gps_fallback", 0.0, 0.0, -0.8)

@@ -176,7 +176,7 @@ class LandingController:
         self._est: tuple[float, float] | None = None  # pad minus vehicle, ENU metres
         self._est_t_s = 0.0
         self._fix_t_s: float | None = None
-        self._lost_since_s: float | None = None
+        self._start_s: float | None = None
         self._last_t_s: float | None = None
 
     @property
@@ -229,9 +229,10 @@ class LandingController:
             self.state = "landed"
             return LandingCommand(0.0, 0.0, 0.0, "landed")
         self._propagate(fix, now_s, vel_enu_mps)
-        if self._lost_since_s is None:
-            self._lost_since_s = now_s
-        lost_s = 0.0 if fix is not None else now_s - (self._fix_t_s or self._lost_since_s)
+        if self._start_s is None:
+            self._start_s = now_s
+        seen_s = self._start_s if self._fix_t_s is None else self._fix_t_s
+        lost_s = 0.0 if fix is not None else now_s - seen_s
         self.state = self._next_state(fix is not None, alt_m, lost_s, vel_enu_mps is not None)
         return self._command(alt_m, now_s, gps_offset_m)
 
@@ -269,7 +270,8 @@ class LandingController:
     ) -> LandingCommand:
         p, s = self.params, self.state
         target = self._est
-        if gps_offset_m is not None and (s == "gps_fallback" or (s == "search" and target is None)):
+        # GPS landing steers by GPS alone; the search holds over the estimate while it has one.
+        if s == "gps_fallback" or (s == "search" and target is None):
             target = gps_offset_m
         if target is None:
             # Nothing to steer by: stop, and start the loops afresh when there is again.
