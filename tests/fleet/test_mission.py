@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from _plans import ANCHOR, REGION, plan
 from _sim import TEST_MISSION, TEST_VEHICLE, mission, rig, states, when
 
@@ -174,3 +175,41 @@ def test_battery_too_low_to_start_fails_preflight(tmp_path: Path) -> None:
 def test_vehicle_params_used_by_tests_are_fast_charging() -> None:
     """The rig's vehicle charges at 5 kW (seconds, not an hour, of simulated time)."""
     assert TEST_VEHICLE.charge_power_w == 5000.0
+
+
+def test_precision_landing_on_the_marker_over_mavlink(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With the simulated downward camera, the mission lands on the world's pad by
+    LANDING_TARGET fixes: closer than half a metre with 2 m of GPS error, where a GPS
+    landing is off by about the GPS error."""
+    from skyquery.fleet import fleet_run
+    from skyquery.fleet.fleet_run import FleetParams, fly_fleet, start_sim_fleet
+    from skyquery.fleet.physics import VehicleParams
+    from skyquery.fleet.routefile import plan_from_cells
+    from skyquery.sim.world import World, WorldParams
+
+    world = World(WorldParams(seed=1))
+    px, py = world.pad_center_m
+    p = plan_from_cells("d1", world.region, 20.0, 8.0, (px, py), [(px + 30, py)], [1], [0.0])
+    fleets = []
+
+    def keep(plans, fp):  # type: ignore[no-untyped-def]
+        fleets.append(start_sim_fleet(plans, fp))
+        return fleets[-1]
+
+    params = FleetParams(
+        speedup=10.0,
+        seed=3,
+        vehicle=VehicleParams(gps_error_m=2.0, charge_power_w=5000.0),
+        mission=TEST_MISSION,
+    )
+    monkeypatch.setattr(fleet_run, "start_sim_fleet", keep)  # to keep the vehicle
+    res = fly_fleet([p], tmp_path / "out", params, world=world)
+    assert res[0].state is State.IDLE
+    v = fleets[0].vehicles[0]
+    x, y, _ = v.true_position_enu_m()
+    assert math.hypot(x - px, y - py) < 0.5
+    assert next(e for e in res[0].events if e.state == "precision_landing").reason == (
+        "landing on the pad's marker"
+    )

@@ -104,11 +104,15 @@ class SimPadCamera:
         self.vehicle = vehicle
         self._cam = DownwardCamera(world)
         self._min_alt_m = LENS_HEIGHT_ON_GROUND_M
+        # The first frame draws the basemap's tiles around the pad (seconds of wall time):
+        # draw them now, on the ground, not during the landing.
+        px, py = world.pad_center_m
+        self._cam.frame(px, py, 10.0, 0.0)
 
     def capture(self, alt_m: float, t_s: float) -> tuple[Any, Any] | None:
         """The frame and camera model now (None below the lowest lens height)."""
         x, y, z = (float(c) for c in self.vehicle.true_position_enu_m())
-        h = z + self._min_alt_m
+        h = z + self._min_alt_m  # the lens above the skids (mission.LENS_HEIGHT_M)
         yaw = self.vehicle.attitude.yaw_rad
         img = self._cam.frame(x, y, h, yaw, t_s=t_s)
         return img, self._cam.camera(x, y, h, yaw)

@@ -15,9 +15,9 @@ Connection strings are mavutil's, as ground stations write them:
 What the link does, every wait in simulated seconds of its :class:`~skyquery.fleet.clock.
 SimClock` (a real-time clock, ``SimClock(1.0)``, for a real vehicle):
 
-* **Heartbeats both ways**: :meth:`MavLink.pump` sends ours (MAV_TYPE_GCS) once a second
-  and records the vehicle's; :attr:`MavLink.link_age_s` is the time since the vehicle was
-  last heard.
+* **Heartbeats both ways**: a thread sends ours (MAV_TYPE_GCS) once a (simulated) second;
+  :meth:`MavLink.pump` records the vehicle's; :attr:`MavLink.link_age_s` is the time since
+  the vehicle was last heard.
 * **Commands**: COMMAND_LONG with the COMMAND_ACK checked, resent ``command_retries``
   times; a DENIED or FAILED ack raises :class:`CommandRejectedError` with the vehicle's
   last STATUSTEXT as the reason.
@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
@@ -199,10 +200,15 @@ class MavLink:
         self.target_system = 0
         self.target_component = 0
         self._heard_s = -math.inf
-        self._next_hb_s = -math.inf
         self._acks: dict[int, Any] = {}
         self._mission_msgs: list[Any] = []
         self.listeners: list[Callable[[Any], None]] = []
+        # Heartbeats go out from their own thread, so that a controller busy with a
+        # camera frame never looks like a lost ground station to the vehicle.
+        self._send_lock = threading.Lock()
+        self._closed = threading.Event()
+        self._hb_thread = threading.Thread(target=self._heartbeats, daemon=True)
+        self._hb_thread.start()
 
     @classmethod
     def connect(
@@ -235,8 +241,20 @@ class MavLink:
             "(is it running, and is this the port it sends to?)"
         )
 
+    def _heartbeats(self) -> None:
+        while not self._closed.is_set():
+            with contextlib.suppress(LinkError):
+                self._send(
+                    lambda m: m.heartbeat_send(
+                        mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE
+                    )
+                )
+            period = self.clock.real_s(self.params.heartbeat_period_s)
+            self._closed.wait(min(max(period, 0.02), 1.0) if not self.clock.manual else 0.05)
+
     def close(self) -> None:
-        """Close the connection."""
+        """Stop the heartbeats and close the connection."""
+        self._closed.set()
         with contextlib.suppress(OSError, AttributeError):
             self._conn.close()
 
@@ -248,19 +266,11 @@ class MavLink:
         return self.clock.now_s() - self._heard_s
 
     def pump(self, wait_real_s: float = 0.0) -> int:
-        """Send our heartbeat when due, then read every message that has arrived.
+        """Read every message that has arrived (our heartbeats have their own thread).
 
         Blocks up to ``wait_real_s`` wall seconds for the first message. Returns how many
         were read.
         """
-        now = self.clock.now_s()
-        if now >= self._next_hb_s:
-            self._next_hb_s = now + self.params.heartbeat_period_s
-            self._send(
-                lambda m: m.heartbeat_send(
-                    mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE
-                )
-            )
         n = 0
         block = wait_real_s > 0
         while True:
@@ -346,7 +356,8 @@ class MavLink:
 
     def _send(self, f: Callable[[Any], None]) -> None:
         try:
-            f(self._conn.mav)
+            with self._send_lock:
+                f(self._conn.mav)
         except OSError as e:
             raise LinkError(f"cannot send on {self.url}: {e.strerror or e}") from e
 

@@ -72,6 +72,10 @@ from skyquery.fleet.routefile import FlightPlan
 from skyquery.fleet.upload import SurveyRecord
 
 log = logging.getLogger(__name__)
+#: How the precision landing is flown (see :class:`MissionParams`).
+PRECISION_METHODS = ("controller", "landing_target")
+#: Height of a downward camera's lens above the vehicle's skids (the simulator's, too).
+LENS_HEIGHT_M = 0.15
 
 
 class State(StrEnum):
@@ -147,6 +151,11 @@ class MissionParams:
         Limits of those phases; the survey's limit is computed from the route.
     control_period_s : float
         The precision-landing loop's period.
+    precision_method : {"controller", "landing_target"}
+        ``controller``: our landing controller flies GUIDED velocities (the camera-to-
+        command latency is in the loop, so it wants real time or a small speed-up);
+        ``landing_target``: the autopilot's LAND mode, fed LANDING_TARGET fixes
+        (ArduPilot's PLND_TYPE = 1), which closes the loop on board.
     """
 
     min_start_pct: float = 50.0
@@ -161,9 +170,16 @@ class MissionParams:
     takeoff_timeout_s: float = 120.0
     land_timeout_s: float = 240.0
     control_period_s: float = 0.1
+    precision_method: str = "landing_target"
 
     def __post_init__(self) -> None:
+        if self.precision_method not in PRECISION_METHODS:
+            raise ParamError(
+                f"expected precision_method in {PRECISION_METHODS}, got {self.precision_method!r}"
+            )
         for f in fields(self):
+            if f.name == "precision_method":
+                continue
             v = float(getattr(self, f.name))
             if not (math.isfinite(v) and v > 0):
                 raise ParamError(f"mission {f.name} must be a finite number > 0, got {v!r}")
@@ -546,6 +562,9 @@ class DroneMission:
         camera = self.pad_camera
         if camera is None:
             raise ParamError("precision landing needs a pad camera")
+        on_board = p.precision_method == "landing_target"
+        if on_board:
+            link.set_mode("LAND")
         while not (link.status.on_ground or deadline.expired()):
             self._pump()
             now = self.clock.now_s()
@@ -553,11 +572,20 @@ class DroneMission:
                 continue
             next_s = now + p.control_period_s
             s = link.status
-            shot = camera.capture(s.alt_m, now)
-            fix = None if shot is None else detect_marker(shot[0], shot[1], s.alt_m)
+            alt = max(s.alt_m, 0.0)
+            shot = camera.capture(alt, now) if alt > 0.05 else None
+            # The lens sits LENS_HEIGHT_M above the skids; the marker is that much farther.
+            fix = None if shot is None else detect_marker(shot[0], shot[1], alt + LENS_HEIGHT_M)
+            if on_board:
+                states["seen" if fix is not None else "unseen"] = (
+                    states.get("seen" if fix is not None else "unseen", 0) + 1
+                )
+                if fix is not None:
+                    link.landing_target(fix.angle_x_rad, fix.angle_y_rad, fix.distance_m)
+                continue
             cmd = ctl.update(
                 fix,
-                s.alt_m,
+                alt,
                 now,
                 vel_enu_mps=(s.ve_mps, s.vn_mps),
                 gps_offset_m=self._gps_offset_to_pad_m(),
@@ -615,6 +643,7 @@ class DroneMission:
 
     def _start_recording(self) -> None:
         self._recording = True
+        self._record.start_t_s = self.clock.now_s()
         if self.truth is not None:
             self.truth.start_truth_log(10.0)
 

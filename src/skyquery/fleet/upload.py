@@ -62,6 +62,8 @@ class SurveyRecord:
     pitch_deg: list[float] = field(default_factory=list)
     roll_deg: list[float] = field(default_factory=list)
     truth: TruthLog | None = None
+    #: When recording started (the flight's start when nothing was recorded).
+    start_t_s: float = math.nan
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -129,7 +131,7 @@ def write_survey_flight(
     fps = video.fps if video is not None else 0.0
     with staged_dir(out) as tmp:
         write_csv(tel, tmp / TELEMETRY_CSV)
-        start_t = float(tel.t[0]) if len(tel) else math.nan
+        start_t = float(tel.t[0]) if len(tel) else record.start_t_s
         if record.truth is not None and len(record.truth) >= 2:
             start_t = float(record.truth.t_s[0])
             rate = video.fps if video is not None else 10.0
