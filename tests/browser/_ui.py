@@ -113,7 +113,7 @@ class Ui:
         area.click()
         area.press("Control+a")
         area.press("Delete")
-        area.press_sequentially(source, delay=2)
+        area.press_sequentially(source)
 
 
 def utc_label(t_s: float) -> str:

@@ -79,9 +79,13 @@ def test_typo_error_then_fixed_program_runs_into_a_heatmap(
     page.fill("#models", "car_model=groundtruth")
     ui.set_program(TYPO)
 
+    # The check of the whole typed text (not of a prefix checked during a pause in typing).
+    page.wait_for_function(
+        "document.querySelector('#check-status').dataset.state === 'invalid'"
+        " && document.querySelector('#check-errors li .where')?.textContent === '2:10'"
+    )
     where = page.locator("#check-errors li .where")
-    where.wait_for()
-    assert where.inner_text() == "2:10"
+    assert where.count() == 1
     item = page.inner_text("#check-errors li")
     assert "unknown operator 'ObjectTrackng'" in item and "ObjectTracking" in item
     assert page.inner_text("mark.dsl-error") == "ObjectTrackng"

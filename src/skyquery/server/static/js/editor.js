@@ -28,6 +28,7 @@ export class ProgramEditor {
     this.pre = root.querySelector("pre.hl");
     this.gutter = root.querySelector(".gutter");
     this.errors = [];
+    this.stale = false;
     this.lastCheck = null;
     this.timer = null;
     this.inflight = null;
@@ -57,10 +58,12 @@ export class ProgramEditor {
   }
 
   changed(delayMs = CHECK_DELAY_MS) {
-    // The old marks point at text that may have moved: clear them until the new check.
-    this.errors = [];
+    // The old mark points at text that may have moved: it goes until the new check; the
+    // old errors stay listed, dimmed, so the panel does not jump on every keystroke.
+    this.stale = true;
     this.render();
-    this.setStatus("checking", "checking…");
+    this.out.errors.classList.add("stale");
+    this.out.status.dataset.state = "checking";
     clearTimeout(this.timer);
     this.timer = setTimeout(() => this.runCheck(), delayMs);
   }
@@ -76,6 +79,8 @@ export class ProgramEditor {
     } catch (err) {
       if (err.name === "AbortError") return;
       this.errors = [];
+      this.stale = false;
+      this.out.errors.classList.remove("stale");
       this.render();
       this.setStatus("failed", `could not check: ${err.message}`);
       return;
@@ -85,6 +90,8 @@ export class ProgramEditor {
     if (ctl.signal.aborted || source !== this.textarea.value) return;
     this.lastCheck = result;
     this.errors = result.errors || [];
+    this.stale = false;
+    this.out.errors.classList.remove("stale");
     this.render();
     if (result.valid) {
       const names = result.dataframes.map((d) => `${d.name} (${d.type})`).join(", ");
@@ -103,7 +110,7 @@ export class ProgramEditor {
 
   render() {
     const source = this.textarea.value;
-    const first = this.errors.find((e) => e.line > 0) || null;
+    const first = this.stale ? null : this.errors.find((e) => e.line > 0) || null;
     this.pre.innerHTML = highlight(source, this.vocab, first);
     const lines = source.split("\n").length;
     const bad = new Set(this.errors.map((e) => e.line));
@@ -147,7 +154,9 @@ export class ProgramEditor {
   showSignature() {
     const call = callAt(this.textarea.value, this.textarea.selectionStart);
     const op = call && this.vocab.operators[call.name];
-    this.out.hint.textContent = op ? `${op.signature}: ${op.doc.replaceAll("``", "")}` : "";
+    const text = op ? `${op.signature}: ${op.doc.replaceAll("``", "")}` : "";
+    this.out.hint.textContent = text;
+    this.out.hint.title = text;
   }
 
   syncScroll() {

@@ -89,13 +89,30 @@ export function dataframeLayer(df, geojson, colourIndex, renderer) {
     return { layer: group, panel, frames };
   }
   if (df.type === "Sequences") {
-    const layer = L.geoJSON(geojson, {
-      renderer,
-      onEachFeature: popup,
-      style: () => ({ color: colour, weight: 3, opacity: 0.9 }),
-      pointToLayer: (f, latlng) =>
-        L.circleMarker(latlng, { renderer, radius: 4, color: colour, fillOpacity: 0.9 }),
-    });
+    // A line per path and a dot where it ends (the object's last position), so that a
+    // stationary object, whose path has no length, still shows.
+    const ends = geojson.features
+      .filter((f) => f.geometry && f.geometry.type === "LineString")
+      .map((f) => ({
+        type: "Feature",
+        properties: f.properties,
+        geometry: { type: "Point", coordinates: f.geometry.coordinates.at(-1) },
+      }));
+    const dot = (f, latlng) =>
+      L.circleMarker(latlng, { renderer, radius: 3, weight: 1, color: colour, fillOpacity: 0.9 });
+    const layer = L.featureGroup([
+      L.geoJSON(geojson, {
+        renderer,
+        onEachFeature: popup,
+        style: () => ({ color: colour, weight: 3, opacity: 0.9 }),
+        pointToLayer: dot,
+      }),
+      L.geoJSON({ type: "FeatureCollection", features: ends }, {
+        renderer,
+        onEachFeature: popup,
+        pointToLayer: dot,
+      }),
+    ]);
     return { layer, panel: null, frames: null };
   }
   // Detections (and any other frame): a point at each box's centre.

@@ -54,6 +54,7 @@ class App {
         show: (df) => this.skymap.showDataframe(df),
         hide: (key) => this.skymap.removeDataframe(key),
         shown: (key) => this.skymap.hasDataframe(key),
+        zoom: (key) => this.skymap.zoomToDataframe(key),
       },
       (m) => this.say(m),
     );

@@ -5,11 +5,12 @@
 // from the API); nothing is fetched from the internet, so the page works offline.
 
 import L from "./leaflet.js";
-import { CATEGORICAL } from "./colors.js";
 import { dataframeLayer } from "./layers.js";
 
 /** The deepest zoom the map offers (the server renders tiles to z 24). */
 const MAX_ZOOM = 22;
+/** The flights' tracks and footprints. */
+const FLIGHT_COLOUR = "#3d4656";
 
 export class SkyMap {
   constructor(element, api) {
@@ -81,8 +82,9 @@ export class SkyMap {
     await Promise.all(
       flights
         .filter((f) => !this.flightLayers.has(f.id))
-        .map(async (f, k) => {
-          const colour = CATEGORICAL[(this.flightLayers.size + k) % CATEGORICAL.length];
+        .map(async (f) => {
+          // Flights are drawn in one neutral colour: the palette's colours are the dataframes'.
+          const colour = FLIGHT_COLOUR;
           this.flightLayers.set(f.id, null);
           const [track, prints] = await Promise.all([
             this.api.geojson(f.track_url),
@@ -145,6 +147,13 @@ export class SkyMap {
       this.fitted = true;
     }
     return built;
+  }
+
+  /** Fit the view to dataframe `key`'s features. */
+  zoomToDataframe(key) {
+    const l = this.dfLayers.get(key);
+    const b = l && l.layer.getBounds();
+    if (b && b.isValid()) this.map.fitBounds(b, { maxZoom: 20 });
   }
 
   /** Take dataframe `key` off the map. */

@@ -6,7 +6,8 @@ import { escapeHtml } from "./dsl.js";
 export class OutputsPanel {
   /**
    * @param {HTMLElement} list the <ul> of dataframes
-   * @param {{show: (df) => Promise<void>, hide: (key: string) => void, shown: (key) => bool}} map
+   * @param {{show, hide, shown, zoom}} map put a dataframe on the map, take it off, whether
+   *   it is on, fit the view to it (the last three by "program/name")
    * @param {(message: string) => void} notify shows an error line
    */
   constructor(list, map, notify) {
@@ -43,17 +44,22 @@ export class OutputsPanel {
       `<b>${escapeHtml(df.name)}</b></label> ` +
       `<span class="badge type-${escapeHtml(df.type)}">${escapeHtml(df.type)}</span> ` +
       `<span class="muted">${escapeHtml(df.program)} · ${df.rows} rows</span> ` +
-      `<a class="export" href="${escapeHtml(df.geojson_url)}" download="${escapeHtml(df.name)}.geojson">GeoJSON</a> ` +
-      `<a class="export" href="${escapeHtml(df.csv_url)}" download="${escapeHtml(df.name)}.csv">CSV</a>`;
+      `<a class="export" href="${escapeHtml(df.geojson_url)}" download="${escapeHtml(`${df.program}-${df.name}`)}.geojson">GeoJSON</a> ` +
+      `<a class="export" href="${escapeHtml(df.csv_url)}" download="${escapeHtml(`${df.program}-${df.name}`)}.csv">CSV</a>` +
+      ` <button type="button" class="zoom" title="zoom the map to ${escapeHtml(df.name)}"${this.map.shown(key) ? "" : " hidden"}>zoom</button>`;
+    const zoom = li.querySelector(".zoom");
+    zoom.addEventListener("click", () => this.map.zoom(key));
     const box = li.querySelector(".on-map");
     box.addEventListener("change", async () => {
       if (!box.checked) {
         this.map.hide(key);
+        zoom.hidden = true;
         return;
       }
       box.disabled = true;
       try {
         await this.map.show(df);
+        zoom.hidden = false;
       } catch (err) {
         box.checked = false;
         this.notify(`could not show ${key}: ${err.message}`);
@@ -66,7 +72,9 @@ export class OutputsPanel {
 
   /** Tick the dataframe's switch (it was put on the map by the page, not the user). */
   markShown(key) {
-    const box = this.list.querySelector(`li[data-dataframe="${CSS.escape(key)}"] .on-map`);
-    if (box) box.checked = true;
+    const li = this.list.querySelector(`li[data-dataframe="${CSS.escape(key)}"]`);
+    if (!li) return;
+    li.querySelector(".on-map").checked = true;
+    li.querySelector(".zoom").hidden = false;
   }
 }
