@@ -10,9 +10,10 @@ import torch
 
 from skyquery.detect.data import from_groundtruth
 from skyquery.detect.evaluate import centre_ap
-from skyquery.detect.infer import PeakParams, detect_flight, load_detector
+from skyquery.detect.infer import Detector, PeakParams, TorchBackend, detect_flight, load_detector
+from skyquery.detect.model import ChangeAwareNet
 from skyquery.detect.registry import WEIGHTS_PT, read_model_info
-from skyquery.detect.train import TrainParams, flight_samples, train
+from skyquery.detect.train import TrainParams, _split, flight_samples, train, validation_ap
 from skyquery.errors import ParamError
 from skyquery.flight.groundtruth import groundtruth_dir, read_objects
 from skyquery.flight.io import read_flight_dir
@@ -42,10 +43,13 @@ def test_a_tiny_model_learns_cars(sim_flight: Path, car_samples: list, tmp_path:
     """A few seconds of training beats the untrained network on held-out frames by far."""
     p = TrainParams(cls="car", epochs=4, steps_per_epoch=15, patience=4, lr=8e-3, **TINY)
     res = train(car_samples, p, tmp_path / "car")
-    # Untrained, it finds next to nothing (AP about 0.005); 60 steps reach about 0.2.
-    assert res.best_ap >= 0.1
-    assert res.best_ap > 3 * res.val_ap[0] + 0.05
+    # The same network untrained, on the same held-out frames, finds next to nothing.
+    torch.manual_seed(0)
     info = read_model_info(tmp_path / "car")
+    untrained = Detector(info, TorchBackend(ChangeAwareNet(9, info.width)), PeakParams(0.02))
+    base = validation_ap(untrained, _split(car_samples, p.val_fraction)[1], 0.3)
+    assert base < 0.05
+    assert res.best_ap >= 0.2
     assert info.metrics["best_val_ap"] == pytest.approx(res.best_ap, abs=1e-4)
     # Over the whole flight (true poses here), its detections land on true cars in metres.
     fd = read_flight_dir(sim_flight)

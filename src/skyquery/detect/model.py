@@ -7,9 +7,10 @@ near-constant size from a nadir drone, so there is no box regression: a centre i
 the objectness map, and the box is the class's size in metres.
 
 The first layer sees the three frames together, so differences between them (motion, a
-newly arrived object) are features from the start. Two stride-2 convolutions bring the map
-to cells of 4 px; a dilated layer widens the view to about 30 px (3 m at 0.1 m/px), enough
-for a pedestrian and its shadow or a car's outline, and a 1 x 1 layer gives the logit.
+newly arrived object) are features from the start. Two stride-2 convolutions (the first is
+the first layer) bring the map to cells of 4 px; two dilated layers widen the view to about
+50 px (5 m at 0.1 m/px), enough for a pedestrian and its shadow or a car's outline, and a
+1 x 1 layer gives the logit. About 1 GMAC per 1080p frame at 0.08 m/px.
 """
 
 from __future__ import annotations
@@ -50,11 +51,13 @@ class ChangeAwareNet(nn.Module):
     def __init__(self, in_channels: int = 9, width: int = 24, cell_px: int = 4) -> None:
         super().__init__()
         n_down = round(math.log2(cell_px))
-        layers: list[nn.Module] = [_block(in_channels, width)]
+        # The first layer already strides when the cell allows it: at full resolution it
+        # would cost as much as the rest of the network together.
+        layers: list[nn.Module] = [_block(in_channels, width, stride=2 if n_down else 1)]
         c = width
-        for _ in range(n_down):
-            layers.append(_block(c, c * 2 if c < 2 * width else c, stride=2))
-            c = c * 2 if c < 2 * width else c
+        for _ in range(max(n_down - 1, 0)):
+            layers.append(_block(c, 2 * width, stride=2))
+            c = 2 * width
         layers += [_block(c, c, dilation=2), _block(c, c, dilation=3)]
         self.features = nn.Sequential(*layers)
         self.head = nn.Conv2d(c, 1, 1)
