@@ -260,11 +260,15 @@ def run_store(
     params: RunParams,
     groundtruth: GroundTruthParams,
     progress: Progress | None = None,
+    *,
+    only: Collection[str] | None = None,
 ) -> tuple[dict[str, Frame], int, int]:
     """``skyquery run --store``: the stored flights not processed before, one batch each.
 
     The outputs go to ``out`` and the operator state to the store together: a failure
     at any point leaves both as they were, so a rerun processes the same flights.
+    ``only`` restricts the new batches to these flights (``skyquery process``: the
+    flights whose every stage is done), in the store's order.
 
     Returns
     -------
@@ -301,7 +305,7 @@ def run_store(
         check_out_dir(out, output_files(kinds(plan), params.formats))
         check_grid_sizes(plan, ctx.bounds_m, params.max_cells)
         ex = Executor(plan, ctx, persist=True)
-        todo = [f for f in flights if f not in ex.flights]
+        todo = [f for f in flights if f not in ex.flights and (only is None or f in only)]
         frames = run_batches(ex, todo, progress)
         staged = ctx.state
         commit = staged.commit if isinstance(staged, StagedState) else None

@@ -231,8 +231,18 @@ class Catalog:
         return self._con.cursor()
 
     @contextmanager
-    def transaction(self) -> Iterator[duckdb.DuckDBPyConnection]:
-        """A cursor inside ``BEGIN ... COMMIT``; any exception rolls everything back."""
+    def transaction(
+        self, outer: duckdb.DuckDBPyConnection | None = None
+    ) -> Iterator[duckdb.DuckDBPyConnection]:
+        """A cursor inside ``BEGIN ... COMMIT``; any exception rolls everything back.
+
+        With ``outer`` (a cursor of an open transaction) it is that cursor, and the writes
+        commit with the caller's: a writer that takes a ``cur`` argument uses this, so that
+        several writes (frames, groups, a stage mark) commit as one.
+        """
+        if outer is not None:
+            yield outer
+            return
         cur = self._con.cursor()
         cur.execute("BEGIN TRANSACTION")
         try:
@@ -360,7 +370,14 @@ class Catalog:
         return self.query(f"SELECT * FROM {name} WHERE {key} = ? ORDER BY {order}", [flight_id])
 
     # ----- frames and detections ------------------------------------------------------------
-    def put_frames(self, flight_id: str, frames: FramesTable, *, replace: bool = True) -> int:
+    def put_frames(
+        self,
+        flight_id: str,
+        frames: FramesTable,
+        *,
+        replace: bool = True,
+        cur: duckdb.DuckDBPyConnection | None = None,
+    ) -> int:
         """Store per-frame poses and footprints for a flight; returns the rows written.
 
         Parameters
@@ -372,12 +389,15 @@ class Catalog:
         replace : bool
             Drop the flight's other frames first. Otherwise rows with the same
             ``frame_idx`` are replaced and the rest kept (segments processed apart).
+        cur : cursor, optional
+            Write inside the caller's transaction (:meth:`transaction`), so that the
+            frames commit together with other writes; by default, in one of their own.
         """
         tbl = _to_arrow(
             frames.columns(), _FRAME_COLUMNS, "frames", geometry=("footprint", "footprint_wkb")
         )
         names = ", ".join(c for c, _, _ in _FRAME_COLUMNS)
-        with self.transaction() as cur:
+        with self.transaction(cur) as cur:
             self._require_flight(flight_id, cur)
             cur.register("_frames_in", tbl)
             if replace:
@@ -430,6 +450,7 @@ class Catalog:
         *,
         replace: bool = True,
         model: str | None = None,
+        cur: duckdb.DuckDBPyConnection | None = None,
     ) -> npt.NDArray[np.int64]:
         """Store detections for a flight; returns the ids the store gave them.
 
@@ -446,12 +467,15 @@ class Catalog:
         model : str, optional
             With ``replace``, drop only the earlier detections of this model (a detector
             rerun on a flight keeps the other models' rows).
+        cur : cursor, optional
+            Write inside the caller's transaction (:meth:`transaction`); by default, in
+            one of their own.
         """
         tbl = _to_arrow(
             detections, _DETECTION_COLUMNS, "detections", geometry=("polygon", "polygon_wkb")
         )
         names = ", ".join(c for c, _, _ in _DETECTION_COLUMNS)
-        with self.transaction() as cur:
+        with self.transaction(cur) as cur:
             self._require_flight(flight_id, cur)
             if replace and model is not None:
                 cur.execute(

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import duckdb
 import numpy as np
 import pyarrow as pa
 
@@ -21,8 +22,11 @@ CREATE TABLE IF NOT EXISTS global_groups (
 """
 
 
-def save_groups(cat: Catalog, region: str, cols: dict[str, Any]) -> int:
-    """Replace ``region``'s global groups with ``cols`` (``GlobalGroups.to_columns()``)."""
+def save_groups(
+    cat: Catalog, region: str, cols: dict[str, Any], *, cur: duckdb.DuckDBPyConnection | None = None
+) -> int:
+    """Replace ``region``'s global groups with ``cols`` (``GlobalGroups.to_columns()``);
+    inside the caller's transaction ``cur`` when given."""
     desc = np.ascontiguousarray(cols["desc"], dtype=np.float32)
     n = len(cols["gid"])
     tbl = pa.table(
@@ -35,7 +39,7 @@ def save_groups(cat: Catalog, region: str, cols: dict[str, Any]) -> int:
             "descriptor": pa.array([desc[i].tobytes() for i in range(n)], type=pa.binary()),
         }
     )
-    with cat.transaction() as cur:
+    with cat.transaction(cur) as cur:
         cur.execute(_SCHEMA)
         cur.execute("DELETE FROM global_groups WHERE region = ?", [region])
         cur.register("_groups_in", tbl)
