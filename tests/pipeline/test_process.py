@@ -316,3 +316,20 @@ def test_bad_executors_are_one_line_errors() -> None:
         make_executor("threads")
     with pytest.raises(ParamError, match="expected workers >= 0"):
         make_executor("processes", workers=-2)
+
+
+def test_a_registered_model_that_found_nothing_is_still_a_model(
+    flights: list[Path], model_dir: Path, tmp_path: Path
+) -> None:
+    """The engine accepts a registered model with no rows yet (it serves zero detections),
+    so a detector that finds nothing on the first flights does not stop the programs."""
+    from skyquery.pipeline.context import StoreDetections
+    from skyquery.store import Catalog, ingest_flight_dir
+
+    store = tmp_path / "s.duckdb"
+    _register(store, model_dir)
+    with Catalog.open(store) as cat:
+        ingest_flight_dir(cat, flights[0])
+        src = StoreDetections(cat)
+        assert list(src.models()) == ["groundtruth", "car_model"]
+        assert len(src.detections("car_model", ["f0"])) == 0

@@ -114,9 +114,12 @@ class StoreDetections:
     groundtruth: GroundTruthParams = field(default_factory=GroundTruthParams)
 
     def models(self) -> Collection[str]:
-        """``'groundtruth'`` and every model with detections in the store."""
-        stored = detection_models(self.catalog)
-        return [GROUNDTRUTH, *(m for m in stored if m != GROUNDTRUTH)]
+        """``'groundtruth'``, every model with detections in the store, and every
+        registered model (one that found nothing yet has no rows, but is a model)."""
+        from skyquery.store.models import registered_models
+
+        stored = [*detection_models(self.catalog), *registered_models(self.catalog)]
+        return [GROUNDTRUTH, *dict.fromkeys(m for m in stored if m != GROUNDTRUTH)]
 
     def detections(self, model: str, flight_ids: Sequence[str]) -> Detections:
         """The detections of ``model`` in ``flight_ids``, flight by flight, by frame."""
