@@ -156,7 +156,23 @@ class SpriteDrawer:
         m_per_px: float,
         shadows: bool = True,
     ) -> SpriteLayers:
-        """One object's sprite (from the cache, or built and cached)."""
+        """One object's sprite (from the cache, or built and cached).
+
+        Parameters
+        ----------
+        cls, object_id : int
+            The object's class code (:data:`skyquery.sim.objects.CLASSES`) and its id.
+        x_m, y_m, heading_rad : float
+            Its pose; for people the position along the heading picks the motion phase.
+        size_m : (float, float, float)
+            Length, width and height.
+        rgb : (int, int, int)
+            Its colour: a car's paint, a person's top.
+        m_per_px : float
+            The canvas resolution (:func:`sprite_m_per_px`).
+        shadows : bool
+            Draw the cast and contact shadows.
+        """
         L, W, H = size_m
         phase = -1
         if cls == CLASS_ID["pedestrian"]:
