@@ -37,6 +37,8 @@ from __future__ import annotations
 
 import contextlib
 import math
+import select
+import socket
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -86,7 +88,7 @@ class LinkParams:
         Our heartbeat period.
     """
 
-    connect_timeout_s: float = 10.0
+    connect_timeout_s: float = 30.0
     command_timeout_s: float = 1.5
     command_retries: int = 3
     item_timeout_s: float = 2.0
@@ -271,6 +273,9 @@ class MavLink:
         Blocks up to ``wait_real_s`` wall seconds for the first message. Returns how many
         were read.
         """
+        port = getattr(self._conn, "port", None)
+        if isinstance(port, socket.socket):
+            return self._pump_socket(port, wait_real_s)
         n = 0
         block = wait_real_s > 0
         while True:
@@ -283,6 +288,36 @@ class MavLink:
             block = False
             self._absorb(m)
             n += 1
+
+    def _pump_socket(self, port: socket.socket, wait_real_s: float) -> int:
+        """Read a TCP or UDP socket in whole chunks and parse them at once: mavutil's own
+        reader asks the socket for a few bytes at a time, which cannot keep up with
+        several vehicles streaming at 10 Hz on an accelerated clock."""
+        if wait_real_s > 0:
+            select.select([port], [], [], wait_real_s)
+        n = 0
+        while True:
+            try:
+                data, addr = port.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return n
+            except OSError as e:
+                if isinstance(e, ConnectionRefusedError):
+                    return n  # UDP: an ICMP error from an earlier send
+                raise LinkError(f"the link {self.url} failed: {e.strerror or e}") from e
+            if not data:
+                raise LinkError(f"the vehicle closed the link {self.url}")
+            if getattr(self._conn, "udp_server", False) and addr is not None:
+                # Where replies go: mavutil's udpin sends to every client it has heard.
+                self._conn.clients.add(addr)
+                self._conn.clients_last_alive[addr] = time.time()
+            try:
+                msgs = self._conn.mav.parse_buffer(data) or []
+            except mav.MAVError:
+                continue
+            for m in msgs:
+                self._absorb(m)
+                n += 1
 
     def _absorb(self, m: Any) -> None:
         t = m.get_type()
