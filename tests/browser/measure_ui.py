@@ -6,7 +6,8 @@ port of 127.0.0.1) and prints, for ``--loads`` cold loads (a new browser context
 nothing is cached) and ``--checks`` checks of ``examples/programs/parking.sky``:
 
 * the first load: from navigation start until the page says it is ready (every initial
-  REST read answered and drawn), and the browser's own load event;
+  REST read answered and shown, the map placed over the region), until the flights' tracks
+  and footprints are drawn too, and the browser's own load event;
 * the check round trip: ``POST /api/check`` sent from the page until its JSON is parsed, and
   from the last keystroke until the error is shown (this adds the editor's 250 ms typing
   pause, which is by design).
@@ -29,14 +30,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _ui import CHROMIUM, CHROMIUM_ARGS, ROOT, capture_flight, serve
 
-#: Records when the page marks itself ready, on the page's own clock.
+#: Records when the page marks itself ready (its lists in) and drawn (the flights' tracks and
+#: footprints on the map too), on the page's own clock.
 READY_PROBE = """
 new MutationObserver((_, obs) => {
-  if (document.body && document.body.dataset.ready === 'true') {
-    window.__readyMs = performance.now();
+  const d = document.body ? document.body.dataset : {};
+  if (d.ready === 'true' && window.__readyMs === undefined) window.__readyMs = performance.now();
+  if (d.drawn === 'true' && window.__drawnMs === undefined) {
+    window.__drawnMs = performance.now();
     obs.disconnect();
   }
-}).observe(document, { attributes: true, subtree: true, attributeFilter: ['data-ready'] });
+}).observe(document, { attributes: true, subtree: true,
+                       attributeFilter: ['data-ready', 'data-drawn'] });
 """
 
 CHECK_JS = """async ([source, n]) => {
@@ -80,7 +85,7 @@ def main() -> None:
         store, flight_dir = capture_flight(Path(tmp))
         with serve(store, flight_dir) as live, sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-            ready_ms, load_ms, wall_ms = [], [], []
+            ready_ms, drawn_ms, load_ms, wall_ms = [], [], [], []
             for _ in range(args.loads):
                 ctx = browser.new_context(viewport={"width": 1440, "height": 900})
                 page = ctx.new_page()
@@ -90,6 +95,8 @@ def main() -> None:
                 page.wait_for_function("window.__readyMs !== undefined")
                 wall_ms.append(1000 * (time.perf_counter() - t0))
                 ready_ms.append(page.evaluate("window.__readyMs"))
+                page.wait_for_function("window.__drawnMs !== undefined")
+                drawn_ms.append(page.evaluate("window.__drawnMs"))
                 load_ms.append(
                     page.evaluate("performance.getEntriesByType('navigation')[0].loadEventEnd")
                 )
@@ -116,7 +123,8 @@ def main() -> None:
             ctx.close()
             browser.close()
     print(f"web UI timings, headless Chromium against 127.0.0.1 ({flight_dir.name})")
-    print(_summary("first load: ready (all data drawn)", ready_ms))
+    print(_summary("first load: ready (lists in, map placed)", ready_ms))
+    print(_summary("first load: flights drawn on the map", drawn_ms))
     print(_summary("first load: browser load event", load_ms))
     print(_summary("first load: goto to ready (wall)", wall_ms))
     print(_summary("check round trip (POST /api/check)", check_ms))

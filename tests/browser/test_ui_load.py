@@ -25,6 +25,11 @@ def test_ui_loads_offline_with_flight_and_tiles(ui: Ui) -> None:
     assert view["y"] <= box["y"] and box["y"] + box["height"] <= view["y"] + view["height"]
     assert page.locator("#notice").is_hidden()
     ui.snap("load")
+    # Each first-screen read is asked for once (index.html's preloads are the page's fetches).
+    for path in ("regions", "flights", "programs", "dataframes", "jobs", "drones"):
+        assert [u for u in ui.requests if u.endswith(f"/api/{path}")] == [
+            f"{ui.server.url}/api/{path}"
+        ], path
     assert ui.offsite() == []
     assert ui.unexpected_console_errors() == []
     assert page.locator("#live").get_attribute("data-state") == (
