@@ -228,7 +228,7 @@ def main() -> None:
     # Flights of 30 s (150 frames each at 5 frames/s) in both modes: on the shared
     # 2-core machine rendering and aligning longer ones would not fit the bench's time.
     minutes = 0.5
-    budget_s = 45.0 if quick else 150.0
+    budget_s = 45.0 if quick else 90.0
     epochs = 5 if quick else 40
     resolutions = {c: r[:1] if quick else r for c, r in RESOLUTIONS.items()}
     work = args.work or Path(tempfile.mkdtemp(prefix="bench-detect-"))
@@ -253,7 +253,7 @@ def main() -> None:
     truth = {k: truth_table(flights[k]) for k in ("test", "test_later")}
     rows: list[dict[str, Any]] = []
     best_models: dict[str, Path] = {}
-    timing_frames = hd_frames(flights["test"], H["test"], 12 if quick else 40)
+    timing_frames = hd_frames(flights["test"], H["test"], 12 if quick else 16)
     for cls, res_list in resolutions.items():
         for res in res_list:
             p = TrainParams(cls=cls, m_per_px=res, epochs=epochs, time_limit_s=budget_s,

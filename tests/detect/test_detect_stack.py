@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
-from skyquery.detect.stack import FrameStacker, LongTermMemory, StackParams
+from skyquery.detect.stack import FrameStacker, LongTermMemory, StackParams, residual_shift
 
 
 def _frames(n: int, shift_px: int, m_per_px: float = 0.1):  # type: ignore[no-untyped-def]
@@ -68,3 +69,18 @@ def test_long_term_memory_keeps_the_earliest_frame_per_cell() -> None:
     for k in (1, 2):
         mem.add(50.0 + k, img, np.array([[0.1, 0, 15.0 * k], [0, 0.1, 0], [0, 0, 1]]))
     assert len(mem) == 2  # bounded: the least recently used cell went
+
+
+def test_residual_shift_recovers_a_known_translation() -> None:
+    """A texture shifted by (3.5, -2.25) px is found back to within 0.2 px."""
+    rng = np.random.default_rng(1)
+    tex = cv2.GaussianBlur(rng.integers(0, 255, (160, 240, 3)).astype(np.uint8), (0, 0), 1.5)
+    # With WARP_INVERSE_MAP, warped(x) = cur(x + (-3.5, 2.25)), so warped(x + d) = cur(x)
+    # for d = (3.5, -2.25).
+    M = np.array([[1.0, 0.0, -3.5], [0.0, 1.0, 2.25]])
+    cur = tex
+    warped = cv2.warpAffine(tex, M, (240, 160), flags=cv2.WARP_INVERSE_MAP | cv2.INTER_LINEAR)
+    mask = np.full((160, 240), 255, np.uint8)
+    mask[:8], mask[-8:], mask[:, :8], mask[:, -8:] = 0, 0, 0, 0
+    d = residual_shift(cur, warped, mask)
+    np.testing.assert_allclose(d, [3.5, -2.25], atol=0.2)

@@ -8,7 +8,9 @@ For frame j, :class:`FrameStacker` rescales the frame to the model's processing 
 
 both warped into frame j's pixels through the frames' poses (``H_img_to_world``: pixels to
 ground metres, the alignment's estimate at inference), so that they align with I_j at
-ground height. Where a warped frame does not cover I_j, I_j itself shows through, which
+ground height, then shifted by the residual translation ECC image registration finds (the
+poses' relative error between frames 0.4 s apart is a few pixels, as large as a
+pedestrian). Where a warped frame does not cover I_j, I_j itself shows through, which
 reads as "no change" there: the stack degrades to the single-frame input, never to black.
 
 Where I_k comes from: :class:`LongTermMemory` keeps, per ground cell of ``cell_m`` metres
@@ -53,6 +55,9 @@ class StackParams:
         Most frames the long-term memory holds.
     in_channels : int
         9 (the stack) or 3 (I_j alone; nothing is warped).
+    refine : bool
+        Refine each warp by the residual shift image registration finds (ECC), after the
+        poses: the poses alone leave frames a few pixels apart.
     """
 
     m_per_px: float
@@ -62,6 +67,7 @@ class StackParams:
     memory_cell_m: float = 15.0
     max_frames: int = 400
     in_channels: int = 9
+    refine: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.m_per_px) and self.m_per_px > 0):
@@ -225,7 +231,7 @@ class FrameStacker:
         Hwp = np.linalg.inv(Hpw)
         parts = [cur]
         for kept in (recent, lt):
-            parts.append(cur if kept is None else _warp_into(kept, Hwp, cur))
+            parts.append(cur if kept is None else _warp_into(kept, Hwp, cur, p.refine))
         self._recent.append(_Kept(t, cur, Hpw))
         self.memory.add(t, cur, Hpw)
         return Stack(frame_idx, t, np.concatenate(parts, axis=2), Hpw, (sx, sy))
@@ -240,10 +246,50 @@ class FrameStacker:
         return None
 
 
-def _warp_into(kept: _Kept, H_world_to_proc: FloatArray, cur: Image) -> Image:
+#: Pyramid levels (downscale factors) of the residual-shift refinement, coarse to fine.
+_REFINE_LEVELS = (4, 2)
+#: Largest residual shift the refinement may apply, processing pixels.
+_REFINE_MAX_PX = 40.0
+
+
+def residual_shift(cur: Image, warped: Image, mask: Image) -> FloatArray:
+    """The shift ``d`` (pixels) with ``warped(x + d) ≈ cur(x)``, by ECC over the valid mask.
+
+    The poses leave a residual misalignment of a few pixels between frames 0.4 s apart
+    (the aligner's relative error); a translation removes most of it. Zero when ECC does
+    not converge or the shift is implausibly large.
+    """
+    d = np.zeros(2)
+    g_cur = cv2.cvtColor(cur, cv2.COLOR_BGR2GRAY)
+    g_w = cv2.cvtColor(warped, cv2.COLOR_BGR2GRAY)
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 1e-3)
+    for lvl in _REFINE_LEVELS:
+        size = (max(8, cur.shape[1] // lvl), max(8, cur.shape[0] // lvl))
+        c = cv2.resize(g_cur, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+        w = cv2.resize(g_w, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+        m = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
+        W = np.array([[1, 0, d[0] / lvl], [0, 1, d[1] / lvl]], np.float32)
+        try:
+            _, W = cv2.findTransformECC(c, w, W, cv2.MOTION_TRANSLATION, crit, m, 5)
+        except cv2.error:  # no convergence (too little overlap or texture): keep the poses
+            return np.zeros(2)
+        d = np.asarray(W[:, 2], dtype=np.float64) * lvl
+    return d if float(np.hypot(*d)) <= _REFINE_MAX_PX else np.zeros(2)
+
+
+def _warp_into(kept: _Kept, H_world_to_proc: FloatArray, cur: Image, refine: bool) -> Image:
     """``kept`` warped into the current frame's pixels, the current frame where it has none."""
     M = H_world_to_proc @ kept.H_proc_to_world
     h, w = cur.shape[:2]
+    if refine:
+        first = cv2.warpPerspective(kept.image, M, (w, h), flags=cv2.INTER_LINEAR)
+        valid = cv2.warpPerspective(
+            np.full(kept.image.shape[:2], 255, np.uint8), M, (w, h), flags=cv2.INTER_NEAREST
+        )
+        valid = cv2.erode(valid, np.ones((5, 5), np.uint8))
+        if np.count_nonzero(valid) > valid.size // 10:
+            d = residual_shift(cur, np.asarray(first, np.uint8), np.asarray(valid, np.uint8))
+            M = np.array([[1.0, 0.0, -d[0]], [0.0, 1.0, -d[1]], [0.0, 0.0, 1.0]]) @ M
     dst = cur.copy()
     cv2.warpPerspective(
         kept.image, M, (w, h), dst=dst, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT
