@@ -268,12 +268,12 @@ def residual_shift(cur: Image, warped: Image, mask: Image) -> FloatArray:
         c = cv2.resize(g_cur, size, interpolation=cv2.INTER_AREA).astype(np.float32)
         w = cv2.resize(g_w, size, interpolation=cv2.INTER_AREA).astype(np.float32)
         m = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
-        W = np.array([[1, 0, d[0] / lvl], [0, 1, d[1] / lvl]], np.float32)
+        W0 = np.array([[1, 0, d[0] / lvl], [0, 1, d[1] / lvl]], np.float32)
         try:
-            _, W = cv2.findTransformECC(c, w, W, cv2.MOTION_TRANSLATION, crit, m, 5)
+            _, W = cv2.findTransformECC(c, w, W0, cv2.MOTION_TRANSLATION, crit, m, 5)
         except cv2.error:  # no convergence (too little overlap or texture): keep the poses
             return np.zeros(2)
-        d = np.asarray(W[:, 2], dtype=np.float64) * lvl
+        d = np.asarray(W, dtype=np.float64)[:, 2] * lvl
     return d if float(np.hypot(*d)) <= _REFINE_MAX_PX else np.zeros(2)
 
 
