@@ -94,8 +94,14 @@ def tables(store: Path, out: Path) -> dict[str, Any]:
     finally:
         con.close()
     for f in sorted(out.glob("*.parquet")):
-        got[f.name] = pq.read_table(f).to_pylist()
+        got[f.name] = _nan_equal(pq.read_table(f).to_pylist())
     return got
+
+
+def _nan_equal(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows with every NaN as the string "nan", so that equal tables compare equal."""
+    return [{k: "nan" if isinstance(v, float) and v != v else v for k, v in r.items()}
+            for r in rows]  # fmt: skip
 
 
 def run_once(kind: str, flights: list[Path], model: Path, work: Path) -> dict[str, Any]:

@@ -100,7 +100,10 @@ def _tables(store: Path, out: Path | None) -> dict[str, Any]:
         con.close()
     if out is not None:
         for n in NAMES:
-            got[n] = pq.read_table(out / f"{n}.parquet").to_pylist()
+            rows = pq.read_table(out / f"{n}.parquet").to_pylist()
+            # NaN != NaN: written as a string, so that equal tables compare equal.
+            got[n] = [{k: "nan" if isinstance(v, float) and v != v else v for k, v in r.items()}
+                      for r in rows]  # fmt: skip
     return got
 
 
