@@ -150,3 +150,19 @@ def test_run_without_token_asks_for_it(ui: Ui, outputs: dict[str, Any]) -> None:
     assert len(httpx.get(f"{ui.server.url}/api/jobs").json()["jobs"]) == jobs_before
     # The refused request is a console error of the browser's own; nothing else is.
     assert [e for e in ui.unexpected_console_errors() if "401" not in e] == []
+
+
+def test_token_from_the_address_signs_in(ui: Ui, outputs: dict[str, Any]) -> None:
+    """Opening the address 'skyquery serve' prints (…/#token=TOKEN) fills the token, takes it
+    out of the address bar, and lets Save store the program."""
+    page = ui.page
+    ui.open(f"#token={ui.server.token}")
+    assert page.input_value("#token") == ui.server.token
+    assert page.evaluate("location.hash") == ""
+    page.fill("#program-name", "signed-in")
+    ui.set_program("c = ConstRates(cell=20)")
+    page.click("#save")
+    page.wait_for_function("document.querySelector('#notice').textContent === 'saved signed-in'")
+    got = httpx.get(f"{ui.server.url}/api/programs/signed-in").json()["program"]
+    assert got["source"] == "c = ConstRates(cell=20)"
+    assert ui.unexpected_console_errors() == []
