@@ -85,6 +85,16 @@ CASES: list[tuple[str, str]] = [
     ("align --photos {empty}", "photo"),
     ("align {flight} --scale 0 --out {new}", "scale"),
     ("align {flight} --sample-fps 0 --out {new}", "fps"),
+    # process
+    ("process {flight} --store {store} --align sift", "align"),
+    ("process {flight} --store {store} --scale 0", "scale"),
+    ("process {flight} --store {store} --align-sample-fps -2", "sample-fps"),
+    ("process {flight} --store {store} --program {program}", "--out"),
+    ("process {flight} --store {store} --out {new}", "--program"),
+    ("process {flight} --store {store} --processes --ray auto", "both"),
+    ("process {flight} --store {store} --workers -1", "workers"),
+    ("process {flight} --store {userdir}", FOLDER),
+    ("process {flight} --store {store} --program {missing} --out {new}", MISSING),
     # schedule-sim
     ("schedule-sim --weeks 0 --city synthetic --out {new}", "weeks"),
     ("schedule-sim --weeks 100 --city synthetic --out {new}", "weeks"),
