@@ -18,7 +18,8 @@ def marker_centre(ui: Ui, drone_id: str) -> tuple[float, float]:
 
 def test_drone_moves_east_and_changes_state(ui: Ui) -> None:
     """Two reports of drone d7, the second 40 m east and returning: the arrow moves right
-    (not up or down), points east, and the status panel says 'return' with its battery."""
+    (not up or down), points east, the status panel says 'return' with its battery, and a
+    click on it shows its mission log."""
     from skyquery.server.events import DroneState
 
     page = ui.page
@@ -66,6 +67,18 @@ def test_drone_moves_east_and_changes_state(ui: Ui) -> None:
     assert "return" in status and "42 %" in status
     arrow = page.locator(".leaflet-marker-icon[data-drone='d7'] .drone-arrow")
     assert "rotate(90deg)" in (arrow.get_attribute("style") or "")
+    # A click on the drone's row shows its mission log, newest first.
+    t0 = time.time()
+    hub.log_drone("d7", t0, "takeoff", "armed, climbing to 50 m")
+    hub.log_drone("d7", t0 + 1, "waypoints", "waypoint 1 of 3 reached")
+    page.click("#drones li[data-drone='d7'] .now")
+    entries = page.locator("#drones li[data-drone='d7'] .mission-log li")
+    entries.first.wait_for()
+    texts = entries.all_inner_texts()
+    # Our two lines on top of the hub's own lines for the two state changes reported above.
+    assert len(texts) == 4, texts
+    assert "waypoint 1 of 3 reached" in texts[0] and "armed, climbing to 50 m" in texts[1]
+    assert [t.split()[1] for t in texts] == ["waypoints", "takeoff", "return", "waypoints"]
     ui.snap("drone-moved")
     assert page.locator("#live").get_attribute("data-state") == (
         "live" if ws_library() else "polling"

@@ -111,4 +111,5 @@ export const api = {
       (d) => d.times,
     ),
   drones: () => request("GET", "/api/drones").then((d) => d.drones),
+  droneLog: (id) => request("GET", `/api/drones/${enc(id)}/log`).then((d) => d.log),
 };

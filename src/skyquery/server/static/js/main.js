@@ -46,6 +46,7 @@ class App {
         zoomToFlight: (id) => this.skymap.zoomToFlight(id),
         followDrone: (id) => this.drones.follow(id),
         cancelJob: (id) => this.cancelJob(id),
+        droneLog: (id) => api.droneLog(id),
       },
     );
     this.outputs = new OutputsPanel(

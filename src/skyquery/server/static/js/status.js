@@ -5,6 +5,8 @@ import { escapeHtml } from "./dsl.js";
 import { utcTime } from "./format.js";
 
 const FINISHED = new Set(["done", "failed", "cancelled"]);
+/** Mission-log entries a drone's row shows. */
+const LOG_SHOWN = 8;
 
 function el(html) {
   const t = document.createElement("template");
@@ -21,7 +23,8 @@ function duration(s) {
 export class StatusPanel {
   /**
    * @param {{flights: HTMLElement, jobs: HTMLElement, drones: HTMLElement}} lists the <ul>s
-   * @param {{zoomToFlight, followDrone, cancelJob}} actions what the buttons do
+   * @param {{zoomToFlight, followDrone, cancelJob, droneLog}} actions what the buttons do
+   *   (droneLog(id) resolves to the drone's mission log, oldest first)
    */
   constructor(lists, actions) {
     this.lists = lists;
@@ -86,17 +89,52 @@ export class StatusPanel {
     ul.querySelector(".empty")?.remove();
     let li = ul.querySelector(`li[data-drone="${CSS.escape(drone.id)}"]`);
     if (!li) {
-      li = el(`<li class="drone" data-drone="${escapeHtml(drone.id)}"></li>`);
-      li.addEventListener("click", () => this.actions.followDrone(drone.id));
+      li = el(
+        `<li class="drone" data-drone="${escapeHtml(drone.id)}"><div class="now"></div>` +
+          `<ol class="mission-log" hidden></ol></li>`,
+      );
+      li.querySelector(".now").addEventListener("click", () => this.toggleLog(drone.id, li));
       ul.append(li);
     }
     const battery = Number.isFinite(drone.battery_frac) ? Math.round(100 * drone.battery_frac) : 0;
     li.dataset.state = drone.state;
-    li.innerHTML =
+    li.querySelector(".now").innerHTML =
       `<div><b>${escapeHtml(drone.id)}</b> <span class="badge state-${escapeHtml(drone.state)}">` +
       `${escapeHtml(drone.state)}</span></div>` +
       `<meter min="0" max="100" low="25" high="60" optimum="100" value="${battery}"></meter> ` +
       `<span class="muted">${battery} % · ${Number.isFinite(drone.alt_m) ? drone.alt_m.toFixed(0) : "?"} m</span>`;
+    if (!li.querySelector(".mission-log").hidden) this.showLog(drone.id, li);
+  }
+
+  /** A click on a drone: centre the map on it and show (or hide) its mission log. */
+  toggleLog(id, li) {
+    this.actions.followDrone(id);
+    const ol = li.querySelector(".mission-log");
+    ol.hidden = !ol.hidden;
+    if (!ol.hidden) this.showLog(id, li);
+  }
+
+  async showLog(id, li) {
+    const ol = li.querySelector(".mission-log");
+    let log;
+    try {
+      log = await this.actions.droneLog(id);
+    } catch (err) {
+      ol.replaceChildren(el(`<li class="error-text">${escapeHtml(err.message)}</li>`));
+      return;
+    }
+    ol.replaceChildren();
+    if (!log.length) ol.append(el('<li class="muted">no mission log yet</li>'));
+    // The latest entries, newest first: what an operator looks for.
+    for (const e of log.slice(-LOG_SHOWN).reverse()) {
+      ol.append(
+        el(
+          `<li><span class="muted">${escapeHtml(utcTime(e.t).slice(11, 19))}</span> ` +
+            `<span class="badge state-${escapeHtml(e.state)}">${escapeHtml(e.state)}</span> ` +
+            `${escapeHtml(e.message)}</li>`,
+        ),
+      );
+    }
   }
 
   noDrones() {
