@@ -51,49 +51,44 @@ def test_serve_prints_a_token_that_the_api_accepts(tmp_path: Path) -> None:
     """Without $SKYQUERY_TOKEN a token is printed; reads need none, a write needs it."""
     port = _free_port()
     env = {k: v for k, v in os.environ.items() if k != "SKYQUERY_TOKEN"}
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "skyquery.cli.app",
-            "serve",
-            "--store",
-            str(tmp_path / "s.duckdb"),
-            "--port",
-            str(port),
-        ],
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-    )
+    err_path = tmp_path / "stderr.txt"
+    with err_path.open("w") as err:
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "skyquery.cli.app",
+                "serve",
+                "--store",
+                str(tmp_path / "s.duckdb"),
+                "--port",
+                str(port),
+            ],
+            stderr=err,
+            env=env,
+        )
     try:
-        assert proc.stderr is not None
-        lines = [proc.stderr.readline().strip() for _ in range(3)]
-        assert lines[0] == f"serving {tmp_path / 's.duckdb'} on http://127.0.0.1:{port}/"
-        token = lines[1].removeprefix("token: ")
-        assert lines[2] == f"open http://127.0.0.1:{port}/#token={token}"
         base = f"http://127.0.0.1:{port}"
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 30
         while True:
             try:
                 health = httpx.get(f"{base}/api/health", timeout=2)
                 break
             except httpx.TransportError:
-                if time.monotonic() > deadline:
+                if time.monotonic() > deadline or proc.poll() is not None:
                     raise
                 time.sleep(0.1)
         assert health.json()["flights"] == 0
+        # The lines are printed before the server starts listening.
+        lines = err_path.read_text().splitlines()[:3]
+        assert lines[0] == f"serving {tmp_path / 's.duckdb'} on http://127.0.0.1:{port}/"
+        token = lines[1].removeprefix("token: ")
+        assert lines[2] == f"open http://127.0.0.1:{port}/#token={token}"
         prog = {"name": "p", "source": "a = ConstRates()\n"}
         assert httpx.post(f"{base}/api/programs", json=prog, timeout=5).status_code == 401
-        r = httpx.post(
-            f"{base}/api/programs",
-            json=prog,
-            headers={"Authorization": f"Bearer {token}"},
-            timeout=5,
-        )
+        auth = {"Authorization": f"Bearer {token}"}
+        r = httpx.post(f"{base}/api/programs", json=prog, headers=auth, timeout=5)
         assert r.status_code == 201 and r.json()["program"]["check"]["valid"] is True
     finally:
         proc.terminate()
         proc.wait(timeout=20)
-        if proc.stderr is not None:
-            proc.stderr.close()

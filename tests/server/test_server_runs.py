@@ -58,11 +58,14 @@ def test_dataframes_equal_what_skyquery_run_writes(ran, cli, tmp_path: Path, vid
         ("parking", n) for n in ("cars", "tracks", "parked", "raw", "rates", "priorities")
     }
     for name in ("cars", "tracks", "raw", "priorities"):
-        want = _nan_to_none(pq.read_table(out / f"{name}.parquet").to_pylist())
+        table = pq.read_table(out / f"{name}.parquet")
+        want = _nan_to_none(table.to_pylist())
+        cols = ",".join(table.column_names)
         got: list[dict] = []  # type: ignore[type-arg]
         offset = 0
         while True:
-            page = client.get(f"/api/dataframes/parking/{name}/rows?offset={offset}&limit=7").json()
+            url = f"/api/dataframes/parking/{name}/rows?offset={offset}&limit=7&columns={cols}"
+            page = client.get(url).json()
             got += page["rows"]
             offset += 7
             if offset >= page["total"]:
@@ -180,3 +183,24 @@ def test_a_cancelled_run_writes_nothing(client) -> None:  # type: ignore[no-unty
     assert wait_job(client, blocker.id)["state"] == "done"
     assert wait_job(client, jid)["state"] == "cancelled"
     assert client.get("/api/dataframes").json()["dataframes"] == []
+
+
+def test_pages_leave_list_columns_out_unless_asked(ran) -> None:  # type: ignore[no-untyped-def]
+    """A Sequences page has its scalar columns by default; columns= picks, an unknown is 422."""
+    client, _ = ran
+    page = client.get("/api/dataframes/parking/tracks/rows").json()
+    assert page["columns"] == [
+        "id",
+        "flight_id",
+        "cls",
+        "start_t",
+        "end_t",
+        "duration_s",
+        "length",
+        "displacement_m",
+    ]
+    assert set(page["rows"][0]) == set(page["columns"]) and page["total"] == 4
+    two = client.get("/api/dataframes/parking/tracks/rows?columns=id,path_m").json()
+    assert two["columns"] == ["id", "path_m"] and len(two["rows"][0]["path_m"]) % 2 == 0
+    r = client.get("/api/dataframes/parking/tracks/rows?columns=id,colour")
+    assert r.status_code == 422 and r.json()["error"].endswith("got 'colour'")

@@ -61,8 +61,14 @@ def register(app: typer.Typer) -> None:
         app = create_app(
             store, token=token, data_dir=data, max_upload_bytes=int(max_upload_mb * 1024**2)
         )
-        typer.echo(f"serving {store} on http://{host}:{port}/", err=True)
-        typer.echo(f"token: {token}" if generated else "token: from $SKYQUERY_TOKEN", err=True)
+        url = f"http://{host}:{port}/"
+        typer.echo(f"serving {store} on {url}", err=True)
+        if generated:
+            typer.echo(f"token: {token}", err=True)
+            # The UI reads #token= from the fragment, which the browser never sends.
+            typer.echo(f"open {url}#token={token}", err=True)
+        else:
+            typer.echo("token: from $SKYQUERY_TOKEN", err=True)
         try:
             uvicorn.run(app, host=host, port=port, log_level="warning")
         finally:

@@ -181,7 +181,7 @@ class Dataframes:
             "updated_t": self.index(program)["updated_t"],
         }
 
-    def list(self) -> list[dict[str, Any]]:
+    def list_all(self) -> list[dict[str, Any]]:
         """Every dataframe of every program's latest run."""
         out = []
         for prog in self.programs():
@@ -197,19 +197,21 @@ class Dataframes:
         limit: int = 100,
         t0: float | None = None,
         t1: float | None = None,
+        columns: list[str] | None = None,
     ) -> dict[str, Any]:
-        """One page of rows (binary columns left out), optionally within ``[t0, t1]``."""
+        """One page of rows, optionally within ``[t0, t1]``: the named ``columns``, or by
+        default every column but the binary and list ones (:func:`page_columns`)."""
         if offset < 0 or not 1 <= limit <= MAX_PAGE_ROWS:
             raise ParamError(
                 f"expected offset >= 0 and limit in 1..{MAX_PAGE_ROWS}, got {offset} and {limit}"
             )
         tbl = self.table(program, name)
+        keep = page_columns(tbl, columns)
         mask = time_mask(tbl, t0, t1)
         if mask is not None:
             tbl = tbl.filter(mask)
-        keep = [f.name for f in tbl.schema if not pa.types.is_binary(f.type)]
-        page = tbl.select(keep).slice(offset, limit).to_pylist()
-        rows = [{k: _json_value(v) for k, v in r.items()} for r in page]
+        page = tbl.select(keep).slice(offset, limit)
+        rows = _json_rows(page)
         return {"ok": True, "offset": offset, "limit": limit, "total": tbl.num_rows,
                 "columns": keep, "rows": rows}  # fmt: skip
 
@@ -242,6 +244,43 @@ class Dataframes:
                 u = u[np.linspace(0, len(u) - 1, MAX_TIMES).round().astype(int)]
             ts = u.tolist()
         return {"ok": True, "t_range": t_range(tbl), "times": ts}
+
+
+def page_columns(tbl: pa.Table, columns: list[str] | None) -> list[str]:
+    """The columns of a page: those named (binary ones refused), or by default the scalar
+    ones. A Sequences' ``detection_ids`` and ``path_m`` lists are left out by default: a
+    page of long tracks would be megabytes, and the GeoJSON has the paths."""
+    names = tbl.column_names
+    if not columns:
+        return [f.name for f in tbl.schema if not _nested_or_binary(f.type)]
+    bad = [c for c in columns if c not in names or pa.types.is_binary(tbl.schema.field(c).type)]
+    if bad:
+        usable = [f.name for f in tbl.schema if not pa.types.is_binary(f.type)]
+        raise ParamError(f"expected columns among {', '.join(usable)}, got {bad[0]!r}")
+    return list(dict.fromkeys(columns))
+
+
+def _nested_or_binary(t: pa.DataType) -> bool:
+    return bool(pa.types.is_binary(t) or pa.types.is_list(t) or pa.types.is_large_list(t)
+                or pa.types.is_fixed_size_list(t) or pa.types.is_struct(t))  # fmt: skip
+
+
+def _json_rows(page: pa.Table) -> list[dict[str, Any]]:
+    """Rows as JSON-ready dicts: NaN and infinities become None (JSON has neither)."""
+    cols: dict[str, list[Any]] = {}
+    for name in page.column_names:
+        col = page[name]
+        if pa.types.is_floating(col.type):
+            arr = col.to_numpy(zero_copy_only=False).astype(np.float64)
+            vals: list[Any] = arr.tolist()
+            if not np.isfinite(arr).all():
+                vals = [v if math.isfinite(v) else None for v in vals]
+        elif pa.types.is_list(col.type) or pa.types.is_large_list(col.type):
+            vals = [_json_value(v) for v in col.to_pylist()]
+        else:
+            vals = col.to_pylist()
+        cols[name] = vals
+    return [dict(zip(cols, row, strict=True)) for row in zip(*cols.values(), strict=True)]
 
 
 def t_range(tbl: pa.Table) -> list[float] | None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from fastapi import APIRouter, Query, Request
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, JSONResponse
 
 from skyquery.server.api._deps import server
 from skyquery.server.dataframes import MAX_PAGE_ROWS
@@ -20,7 +20,7 @@ _T1 = Query(None, description="Only rows at or before this Unix time.", allow_in
 @router.get("/api/dataframes")
 def list_dataframes(request: Request) -> dict[str, Any]:
     """Every dataframe of every program's latest run."""
-    return {"ok": True, "dataframes": server(request).dataframes.list()}
+    return {"ok": True, "dataframes": server(request).dataframes.list_all()}
 
 
 @router.get("/api/dataframes/{program}/{name}")
@@ -38,17 +38,22 @@ def rows(
     limit: int = Query(100, ge=1, le=MAX_PAGE_ROWS),
     t0: float | None = _T0,
     t1: float | None = _T1,
-) -> dict[str, Any]:
+    columns: str | None = Query(
+        None, description="Comma-separated columns (default: all but binary and list ones)."
+    ),
+) -> JSONResponse:
     """One page of rows, as the run's Parquet file holds them."""
-    return server(request).dataframes.rows(program, name, offset, limit, t0, t1)
+    cols = None if columns is None else [c.strip() for c in columns.split(",") if c.strip()]
+    # Already JSON-ready: skip FastAPI's per-value encoder (a page is the hot read).
+    return JSONResponse(server(request).dataframes.rows(program, name, offset, limit, t0, t1, cols))
 
 
 @router.get("/api/dataframes/{program}/{name}/geojson")
 def geojson(
     program: str, name: str, request: Request, t0: float | None = _T0, t1: float | None = _T1
-) -> dict[str, Any]:
+) -> JSONResponse:
     """The run's GeoJSON (WGS84) of the dataframe."""
-    return server(request).dataframes.geojson(program, name, t0, t1)
+    return JSONResponse(server(request).dataframes.geojson(program, name, t0, t1))
 
 
 @router.get("/api/dataframes/{program}/{name}/csv", response_class=FileResponse)
