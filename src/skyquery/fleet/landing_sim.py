@@ -21,7 +21,10 @@ touchdown point to the pad's true centre (:attr:`skyquery.sim.world.World.pad_ce
 the simulator's ground truth, which no part of the loop reads.
 
 The vehicle's velocity over ground reaches the controller with white noise
-(``vel_noise_mps``), as an autopilot's velocity estimate would.
+(``vel_noise_mps``), as an autopilot's velocity estimate would. The controller is given the
+vehicle's height (0 on its legs); the camera looks from
+:data:`~skyquery.fleet.downcam.LENS_HEIGHT_ON_GROUND_M` higher, and the detector is given
+that height.
 """
 
 from __future__ import annotations
