@@ -157,7 +157,7 @@ def car_sprite(
     ramp_r = (model.cabin_rear_f - f) / (model.cabin_rear_f - model.roof_rear_f)
     ramp_s = (cw - np.abs(b)) / (cw - rw)
     # A soft minimum rounds the greenhouse's corners where the panes meet.
-    k = 0.07
+    k = 0.2
     lo = np.minimum(np.minimum(ramp_f, ramp_r), ramp_s)
     soft = np.exp((lo - ramp_f) / k) + np.exp((lo - ramp_r) / k) + np.exp((lo - ramp_s) / k)
     ramp = lo - k * np.log(soft)
