@@ -125,6 +125,7 @@ def run(
         "telemetry_rows": rows,
         "video_frames": frames,
         "states": [r.state.value for r in res],
+        "reasons": [r.reason for r in res],
     }
 
 
@@ -135,10 +136,12 @@ def main() -> None:
     world = World(WorldParams(seed=1))
     block = (60.0, 20.0) if args.quick else (100.0, 40.0)
     ps = plans(world, N_DRONES, block)
-    speedups = [20.0] if args.quick else [10.0, 20.0, 40.0]
-    fps = 1.0 if args.quick else 5.0
+    speedups = [10.0] if args.quick else [5.0, 10.0, 12.0, 15.0, 20.0]
+    fps = 1.0 if args.quick else 2.0
+    load0 = os.getloadavg()[0]
     rows = [run(world, ps, s, False, fps) for s in speedups]
-    rows.append(run(world, ps, 10.0, True, fps))
+    rows.append(run(world, ps, 5.0, True, fps))
+    load1 = os.getloadavg()[0]
     con = Console()
     tab = Table(title=f"{N_DRONES} drones, whole missions over MAVLink ({os.cpu_count()} cores)")
     for c in ("asked", "video", "sim s", "wall s", "speed", "cores busy", "idle", "10 Hz"):
@@ -190,12 +193,14 @@ def main() -> None:
         video_frames=vid["video_frames"],
         median_speed_x=statistics.median(r["speed_x"] for r in rows),
         baseline="real time (1x): the speed-ups are ratios to it",
+        load_average_1min=[load0, load1],
         survey_block_m=list(block),
     )
     for t in targets:
         con.print(f"{t['name']}: {t['value']:.2f} (goal {t['compare']} {t['goal']:g}) "
                   f"{'met' if t['met'] else 'NOT met'}")  # fmt: skip
     con.print(f"with video (960x540 at {fps:g} fps): {vid['speed_x']:.1f}x")
+    con.print(f"load average (1 min) before/after: {load0:.1f} / {load1:.1f}")
 
 
 if __name__ == "__main__":

@@ -146,7 +146,7 @@ def test_link_lost_makes_the_vehicle_return(tmp_path: Path) -> None:
             while r.vehicle.mission_current < 4:  # past the first waypoint (item 3)
                 time.sleep(0.005)
             rl.cut = True
-            r.clock.sleep(40.0)
+            r.clock.sleep(120.0)  # beyond the failsafe's 2 s wall-time floor at 25x
             rl.cut = False
 
         threading.Thread(target=cut, daemon=True).start()

@@ -25,10 +25,11 @@ from skyquery.errors import ParamError
 
 #: The simulated start time when none is given: 2026-01-01 12:00 UTC.
 DEFAULT_START_S = 1767268800.0
-#: The shortest wall time any timeout lasts. Sockets, schedulers and other processes are
+#: The shortest wall time any timeout lasts. Sockets, schedulers and other threads are
 #: slow in real time, whatever the speed-up: at 50x a 5 s timeout would be 0.1 s of wall
-#: time, less than a loaded machine may take to answer.
-MIN_TIMEOUT_WALL_S = 0.5
+#: time, less than a loaded machine may take to answer. Six vehicles and six controllers in
+#: one Python process on 2 cores were measured to stall for up to 2 s now and then.
+MIN_TIMEOUT_WALL_S = 2.0
 
 
 class SimClock:

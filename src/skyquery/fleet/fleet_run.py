@@ -76,7 +76,9 @@ class FleetParams:
     fps: float = 10.0
     pad_spacing_m: float = 10.0
     charger_radius_m: float = 1.5
-    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    # DISARM_DELAY off: under acceleration a stalled controller would be disarmed between
+    # its arm and takeoff commands (touchdown still disarms).
+    vehicle: VehicleParams = field(default_factory=lambda: VehicleParams(disarm_delay_s=0.0))
     wind: WindParams = field(default_factory=WindParams)
     mission: MissionParams = field(default_factory=MissionParams)
     link: LinkParams = field(default_factory=LinkParams)

@@ -275,6 +275,7 @@ class DroneMission:
         self._start_pct = math.nan
         self._start_t_s = math.nan
         self.summary: dict[str, Any] = {}
+        self._battery_check_s = -math.inf
         link.listeners.append(self._on_message)
 
     @property
@@ -471,7 +472,12 @@ class DroneMission:
         return f"link lost for {self.clock.now_s() - lost_at:.1f} s"
 
     def _battery_low(self) -> bool:
-        """Whether the charge left, less the flight home, is down to the reserve."""
+        """Whether the charge left, less the flight home, is down to the reserve (checked
+        once a simulated second: BATTERY_STATUS comes at 1 Hz)."""
+        now = self.clock.now_s()
+        if now < self._battery_check_s:
+            return False
+        self._battery_check_s = now + 1.0
         s, p = self.link.status, self.params
         if math.isnan(s.battery_pct) or math.isnan(s.lon):
             return False
