@@ -294,3 +294,22 @@ def test_survey_then_priorities() -> None:
     _grid, ids, prizes = cell_prizes(m, g)
     got = dict(zip(ids.tolist(), prizes.tolist(), strict=True))
     assert got == {0: 3.0, 1: 1.0, 2: 2.0, 3: 2.0}  # cell 0's latest is 3; median 2
+
+
+def test_cli_refuses_a_folder_that_is_not_a_loops(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``skyquery loop --out`` on a folder of other files: one error line, exit 2."""
+    from skyquery.cli.app import main
+
+    (tmp_path / "notes.txt").write_text("mine")
+    capsys.readouterr()
+    assert main(["loop", "--out", str(tmp_path), "--rounds", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == [
+        f"error: expected --out to be new, empty or a loop's folder (with loop.json), got "
+        f"{tmp_path}, which holds other files"
+    ]
+    assert (tmp_path / "notes.txt").read_text() == "mine"
+    assert main(["loop", "--out", str(tmp_path / "new")]) == 2
+    assert "expected --rounds N or --sim-hours H" in capsys.readouterr().err

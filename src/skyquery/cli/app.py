@@ -51,6 +51,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "fly",
     "fleet",
     "vehicle_sim",
+    "loop",
 )
 
 _state = {"debug": False}

@@ -152,6 +152,8 @@ class LoopParams:
             math.isfinite(self.sim_hours) and self.sim_hours > 0
         ):
             raise ParamError(f"expected --sim-hours > 0, got {self.sim_hours!r}")
+        if not (math.isfinite(self.speedup) and 0.0 < self.speedup <= 1000.0):
+            raise ParamError(f"expected --speedup in (0, 1000], got {self.speedup!r}")
         if not (math.isfinite(self.max_route_s) and self.max_route_s >= 30.0):
             raise ParamError(f"expected a longest route >= 30 s, got {self.max_route_s!r}")
         if not (5.0 <= self.alt_m <= 120.0):
@@ -604,6 +606,21 @@ def _last_t_s(flight_dir: Path) -> float:
 
     t = read_poses(groundtruth_dir(flight_dir)).t
     return float(t[-1]) if len(t) else -math.inf
+
+
+def check_loop_out(out: Path) -> None:
+    """Refuse a ``--out`` the loop may not write: a file, or a non-empty folder that is not
+    a loop's (no ``loop.json``)."""
+    from skyquery.pipeline.loop_state import STATE_JSON
+
+    p = Path(out)
+    if p.exists() and not p.is_dir():
+        raise ParamError(f"expected a folder for --out, got the file {p}")
+    if p.is_dir() and any(p.iterdir()) and not (p / STATE_JSON).is_file():
+        raise ParamError(
+            f"expected --out to be new, empty or a loop's folder (with {STATE_JSON}), got {p}, "
+            "which holds other files"
+        )
 
 
 def run_loop(
