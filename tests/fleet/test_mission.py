@@ -165,7 +165,7 @@ def test_link_lost_makes_the_vehicle_return(tmp_path: Path) -> None:
 
 def test_battery_too_low_to_start_fails_preflight(tmp_path: Path) -> None:
     """At 30% (below the 50% start floor) preflight refuses with the numbers."""
-    with rig(battery_pct=30.0) as r:
+    with rig(battery_pct=30.0, charger=False) as r:
         res = mission(r, plan(), tmp_path).run()
         assert res.state is State.FAILED
         assert "battery at 30%, expected at least 50%" in res.reason

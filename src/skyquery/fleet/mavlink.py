@@ -47,7 +47,7 @@ from functools import partial
 from typing import Any
 
 from skyquery.errors import ParamError, SkyQueryError
-from skyquery.fleet.clock import SimClock
+from skyquery.fleet.clock import MIN_TIMEOUT_WALL_S, SimClock
 from skyquery.fleet.mavlink_env import mav, mavutil
 from skyquery.fleet.modes import mode_by_name, mode_by_number
 from skyquery.fleet.physics import CMD_DO_CHANGE_SPEED, NavItem
@@ -202,6 +202,7 @@ class MavLink:
         self.target_system = 0
         self.target_component = 0
         self._heard_s = -math.inf
+        self._heard_wall = -math.inf
         self._acks: dict[int, Any] = {}
         self._mission_msgs: list[Any] = []
         self.listeners: list[Callable[[Any], None]] = []
@@ -266,6 +267,13 @@ class MavLink:
     def link_age_s(self) -> float:
         """Simulated seconds since anything was heard from the vehicle."""
         return self.clock.now_s() - self._heard_s
+
+    def silent_for(self, timeout_s: float) -> bool:
+        """Whether nothing was heard for ``timeout_s`` simulated seconds and for at least
+        :data:`~skyquery.fleet.clock.MIN_TIMEOUT_WALL_S` of wall time (a busy machine
+        delays messages; that is not a lost link)."""
+        floor = 0.0 if self.clock.manual else MIN_TIMEOUT_WALL_S
+        return self.link_age_s > timeout_s and time.monotonic() - self._heard_wall > floor
 
     def pump(self, wait_real_s: float = 0.0) -> int:
         """Read every message that has arrived (our heartbeats have their own thread).
@@ -333,6 +341,7 @@ class MavLink:
             return
         now = self.clock.now_s()
         self._heard_s = now
+        self._heard_wall = time.monotonic()
         s = self.status
         if t == "HEARTBEAT":
             mode = mode_by_number(m.custom_mode)

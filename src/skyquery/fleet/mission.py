@@ -355,7 +355,7 @@ class DroneMission:
     def _fail(self, reason: str) -> None:
         """Fail; a vehicle still in the air is sent home first (best effort)."""
         s = self.link.status
-        if s.armed and not s.on_ground and self.link.link_age_s < self.params.link_lost_s:
+        if s.armed and not s.on_ground and not self.link.silent_for(self.params.link_lost_s):
             try:
                 self.link.rtl()
             except (LinkError, CommandRejectedError) as e:
@@ -437,7 +437,7 @@ class DroneMission:
                 return "route complete"
             if self._abort.is_set():
                 return self._abort_reason
-            if link.link_age_s > p.link_lost_s:
+            if link.silent_for(p.link_lost_s):
                 return self._link_lost()
             if s.mode in ("RTL", "LAND"):
                 self._vehicle_returning = True
@@ -529,7 +529,7 @@ class DroneMission:
         deadline = self.clock.deadline(timeout_s)
         while not done():
             self._pump()
-            if self.link.link_age_s > self.params.link_lost_s:
+            if self.link.silent_for(self.params.link_lost_s):
                 self._link_lost()
                 return
             if self.link.status.mode in ("RTL", "LAND"):
@@ -540,7 +540,11 @@ class DroneMission:
 
     def _land(self) -> None:
         link, p = self.link, self.params
-        if self._vehicle_returning:
+        if self._vehicle_returning and link.status.mode not in ("RTL", "LAND"):
+            # Back from a lost link and the vehicle did not return by itself: land it here.
+            self._to(State.PRECISION_LANDING, f"the vehicle is in {link.status.mode}: landing")
+            link.set_mode("LAND")
+        elif self._vehicle_returning:
             self._to(State.PRECISION_LANDING, f"the vehicle lands by its own {link.status.mode}")
         elif self.pad_camera is None:
             self._to(State.PRECISION_LANDING, "no pad camera: landing on GPS")
