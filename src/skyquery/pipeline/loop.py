@@ -409,13 +409,14 @@ class ClosedLoop:
             st.save(self.out)  # landed: a kill from here on processes them on restart
         else:
             fleet.clock.sleep(60.0)  # nothing worth flying: wait a minute of simulated time
+        fly_wall_s = time.monotonic() - wall0
         rows = self._process(st, dirs)
         st.rounds_done = k
         st.sim_t_s = fleet.clock.now_s()
         st.rounds.append({"round": k, "t0_s": t0, "t1_s": st.sim_t_s, "flights": len(dirs),
                           "cells": {n: [w.cell for w in pl.waypoints] for n, pl in
                                     ((pl.drone, pl) for pl in plans)},
-                          "failed": failed, "rows": rows,
+                          "failed": failed, "rows": rows, "fly_wall_s": fly_wall_s,
                           "wall_s": time.monotonic() - wall0})  # fmt: skip
         st.save(self.out)
         self.emit({"type": "loop", "event": "round_end", "round": k, "t": st.sim_t_s,
