@@ -51,7 +51,12 @@ def model_dir(cat: Catalog, name: str) -> Path:
 
 
 def registered_models(cat: Catalog) -> dict[str, Path]:
-    """Every registered name and its model directory."""
-    _ensure(cat)
+    """Every registered name and its model directory (none in a store without the table;
+    this reads only, so that it works on a read-only catalog)."""
+    present = cat.query(
+        "SELECT count(*) AS n FROM information_schema.tables WHERE table_name = 'detect_models'"
+    )
+    if present["n"][0].as_py() == 0:
+        return {}
     rows = cat.query("SELECT name, model_dir FROM detect_models ORDER BY name")
     return {r["name"]: Path(r["model_dir"]) for r in rows.to_pylist()}
