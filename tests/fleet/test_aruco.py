@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import sys
 from pathlib import Path
 
 import cv2
@@ -119,9 +121,15 @@ def test_bad_marker_spec(args: tuple[int, int, float], match: str) -> None:
 def test_real_imagery_detection_at_10_m(shared_data: Path) -> None:
     """Real markers warped into real photos from 10 m (tilt, blur, low light, noise, JPEG,
     the DJI Mini SE's lens): at least 9 of 10 found, each within 5 cm of the true offset."""
-    from fleet._aruco_rig import Rig
-
-    rig = Rig(shared_data)
+    # By path: ``fleet`` may name bench/fleet.py when a bench test put bench/ on sys.path.
+    spec = importlib.util.spec_from_file_location(
+        "_aruco_rig", Path(__file__).with_name("_aruco_rig.py")
+    )
+    assert spec is not None and spec.loader is not None
+    rig_mod = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("_aruco_rig", rig_mod)
+    spec.loader.exec_module(rig_mod)
+    rig = rig_mod.Rig(shared_data)
     rng = np.random.default_rng(2026)
     errors = []
     for _ in range(10):
