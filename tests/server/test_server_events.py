@@ -118,6 +118,7 @@ def test_drone_state_is_checked(kwargs: dict, message: str) -> None:  # type: ig
 def test_a_slow_subscriber_loses_the_oldest_events() -> None:
     """Past the queue size the oldest events are dropped, the newest kept."""
     import asyncio
+    import concurrent.futures
 
     from skyquery.server import events
 
@@ -130,4 +131,7 @@ def test_a_slow_subscriber_loses_the_oldest_events() -> None:
         first = (await sub.get())["k"]
         return first, sub.dropped
 
-    assert asyncio.run(main()) == (5, 5)
+    # In a thread of its own: a browser test in this worker may have left Playwright's
+    # event loop running in the main thread, where asyncio.run() refuses to start.
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        assert pool.submit(asyncio.run, main()).result() == (5, 5)
