@@ -84,3 +84,20 @@ def test_residual_shift_recovers_a_known_translation() -> None:
     mask[:8], mask[-8:], mask[:, :8], mask[:, -8:] = 0, 0, 0, 0
     d = residual_shift(cur, warped, mask)
     np.testing.assert_allclose(d, [3.5, -2.25], atol=0.2)
+
+
+def test_a_memory_handed_in_is_filled_and_used() -> None:
+    """An empty memory given to a stacker is the one it fills (an earlier flight's frames
+    then serve a later flight as I_k)."""
+    mem = LongTermMemory(cell_m=10.0, max_frames=50)
+    st = FrameStacker(StackParams(m_per_px=0.1, dt_s=0.2, long_gap_s=5.0), mem)
+    for f in _frames(5, 4):
+        st.push(*f)
+    assert st.memory is mem and len(mem) == 1
+    later = FrameStacker(StackParams(m_per_px=0.1, dt_s=0.2, long_gap_s=5.0), mem)
+    fi, _, img, H = next(iter(_frames(5, 4)))
+    s = later.push(fi, 3600.0, img, H)
+    assert s is not None
+    # I_k is the earlier flight's frame 0 over the same ground: equal to I_j here.
+    assert np.abs(s.image[..., 6:9].astype(int) - s.image[..., :3].astype(int)).max() <= 1
+    assert mem.pick(3600.0, np.array([3.2, -3.2]), 0.2, 5.0) is not None

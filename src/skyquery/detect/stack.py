@@ -195,7 +195,12 @@ class FrameStacker:
 
     def __init__(self, params: StackParams, memory: LongTermMemory | None = None) -> None:
         self.params = params
-        self.memory = memory or LongTermMemory(params.memory_cell_m, params.max_frames)
+        # "is None", not "or": an empty memory (len 0) handed in to be filled must be kept.
+        self.memory = (
+            memory
+            if memory is not None
+            else LongTermMemory(params.memory_cell_m, params.max_frames)
+        )
         self._recent: deque[_Kept] = deque()
         self._scale: float | None = None
 
