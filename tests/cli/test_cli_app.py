@@ -37,24 +37,14 @@ def test_unknown_command_is_a_user_error(cli) -> None:  # type: ignore[no-untype
 
 
 def test_demo_command_runs(cli, tmp_path) -> None:  # type: ignore[no-untyped-def]
-    """skyquery demo runs the sensing half and says plainly what is not in it yet."""
+    """skyquery demo runs the closed loop headless: a summary, the maps, exit 0."""
     code, out, _ = cli(
-        "demo",
-        "--out",
-        tmp_path / "d",
-        "--minutes",
-        "0.05",
-        "--fps",
-        "5",
-        "--scale",
-        "0.1",
-        "--altitude",
-        "15",
-    )
+        "demo", "--out", tmp_path / "d", "--rounds", "1", "--drones", "1",
+        "--minutes", "0.5", "--speedup", "12", "--dwell-s", "0",
+    )  # fmt: skip
     assert code == 0
-    assert "frames (video)" in out and "15" in out
-    assert "Not yet in the demo" in out
-    assert (tmp_path / "d" / "world_map.png").is_file()
+    assert "SkyQuery demo: 1 rounds" in out and "flights processed" in out
+    assert (tmp_path / "d" / "map_priorities.png").is_file()
 
 
 def test_console_script_exit_code() -> None:

@@ -1,4 +1,4 @@
-"""Tests for the demo pipeline: simulate, ingest, summarise, draw."""
+"""Tests for the demo: the closed loop headless, its summary and maps, its folder rules."""
 
 from __future__ import annotations
 
@@ -13,43 +13,45 @@ import skyquery.pipeline.preview as preview
 from skyquery.errors import ParamError
 from skyquery.pipeline.demo import MARKER, DemoParams, run_demo
 
+#: The smallest loop: one drone, one 30 s route, no hover.
+TINY = DemoParams(rounds=1, drones=1, minutes=0.5, speedup=12.0, dwell_s=0.0)
+
 
 def test_demo_end_to_end(tmp_path: Path) -> None:
-    """A 6 s demo flight: frame, telemetry and aligned-frame counts, errors of metres, two PNGs."""
-    s = run_demo(
-        tmp_path / "demo", DemoParams(minutes=0.1, fps=5.0, camera_scale=0.1, altitude_m=15.0)
-    )
-    assert s.n_frames == 30  # 6 s at 5 fps
-    assert s.n_telemetry == 61  # 6 s at 10 Hz, both ends included
-    assert s.store_rows == {"regions": 1, "flights": 1, "telemetry": 61, "frames": 30}
-    # The simulator's GPS bias is 1.5 m per axis with 0.3 m white noise: errors of metres.
-    assert 0.1 < s.gps_error_median_m < 6.0
-    # Direct georeferencing inherits the GPS bias; every frame gets an error either way.
-    assert 0.1 < s.align_direct_median_m < 6.0
-    assert 0.0 < s.align_fast_median_m < 6.0
-    with Image.open(s.frame_png) as im:
-        assert im.size[0] >= 150
-    with Image.open(s.map_png) as im:
-        assert im.size == (990, 990)
-    assert (tmp_path / "demo" / "flight" / "video.mp4").stat().st_size > 0
+    """One round of the loop: one flight flown and processed, the three maps drawn."""
+    import json
+
+    s = run_demo(tmp_path / "demo", TINY)
+    assert s.loop.rounds == 1 and s.loop.flights == 1 and s.loop.failed_missions == []
+    assert s.loop.frames > 0 and s.loop.detections > 0
+    st = json.loads((tmp_path / "demo" / "loop" / "loop.json").read_text())
+    assert st["rounds_done"] == 1 and len(st["processed"]) == 1
+    assert set(s.maps) == {"raw", "spots", "priorities"}
+    for path in s.maps.values():
+        with Image.open(path) as im:
+            assert im.size == (800, 800)
+    assert (tmp_path / "demo" / "skyquery.duckdb").is_file()
+    assert (tmp_path / "demo" / MARKER).is_file()
 
 
 def test_demo_replaces_its_folder(tmp_path: Path) -> None:
-    """A rerun into a demo output replaces the demo's entries and keeps a user's file."""
-    p = DemoParams(minutes=0.05, fps=2.0, camera_scale=0.1, altitude_m=15.0)
-    run_demo(tmp_path / "d", p)
-    assert (tmp_path / "d" / MARKER).is_file()
+    """A rerun into a demo output replaces the demo's entries and keeps a user's file: the
+    old loop is gone, not resumed (one round, not two)."""
+    import json
+
+    run_demo(tmp_path / "d", TINY)
     (tmp_path / "d" / "notes.txt").write_text("mine")
-    s = run_demo(tmp_path / "d", p)
+    s = run_demo(tmp_path / "d", TINY)
     assert (tmp_path / "d" / "notes.txt").read_text() == "mine"
-    assert s.store_rows["flights"] == 1  # the old store went: no conflicting second flight
+    assert json.loads((tmp_path / "d" / "loop" / "loop.json").read_text())["rounds_done"] == 1
+    assert s.loop.flights == 1
 
 
-def _fake_run(out: Path, p: DemoParams, on_frame: object) -> str:
+def _fake_run(out: Path, p: DemoParams, on_progress: object) -> str:
     """Stand-in for the demo's slow body: writes two of its entries."""
-    (out / "flight").mkdir()
-    (out / "flight" / "video.mp4").write_bytes(b"new")
-    (out / "world_map.png").write_bytes(b"new")
+    (out / "loop").mkdir()
+    (out / "loop" / "loop.json").write_bytes(b"new")
+    (out / "map_raw.png").write_bytes(b"new")
     return "ran"
 
 
@@ -122,22 +124,24 @@ def test_demo_bad_numbers_write_nothing(
 
 
 def test_demo_replaces_only_its_entries(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """In a marked folder the old flight and map go, a user's file stays, the marker stays."""
+    """In a marked folder the old loop, store and maps go, a user's file stays, the marker
+    stays."""
     monkeypatch.setattr(demo_mod, "_run", _fake_run)
     out = tmp_path / "d"
     out.mkdir()
     (out / MARKER).write_text("")
-    (out / "flight").mkdir()
-    (out / "flight" / "old.mp4").write_bytes(b"old")
+    (out / "loop").mkdir()
+    (out / "loop" / "old.json").write_bytes(b"old")
     (out / "skyquery.duckdb").write_bytes(b"old store")
+    (out / "map_priorities.png").write_bytes(b"old map")
     (out / "mine.txt").write_bytes(b"user")
     assert run_demo(out) == "ran"  # type: ignore[comparison-overlap]
     assert _snapshot(out) == {
         MARKER: (out / MARKER).read_bytes(),
-        "flight": None,
-        "flight/video.mp4": b"new",
+        "loop": None,
+        "loop/loop.json": b"new",
         "mine.txt": b"user",
-        "world_map.png": b"new",
+        "map_raw.png": b"new",
     }
 
 
@@ -147,8 +151,8 @@ def test_demo_failure_leaves_nothing_behind(
 ) -> None:
     """A run that fails half way (Ctrl-C here) removes what it wrote, and a folder it made."""
 
-    def interrupted(out: Path, p: DemoParams, on_frame: object) -> None:
-        _fake_run(out, p, on_frame)
+    def interrupted(out: Path, p: DemoParams, on_progress: object) -> None:
+        _fake_run(out, p, on_progress)
         raise KeyboardInterrupt
 
     monkeypatch.setattr(demo_mod, "_run", interrupted)

@@ -1,7 +1,7 @@
-"""``skyquery demo``: simulate a flight over the procedural city, ingest it, and draw it.
+"""``skyquery demo``: the closed loop over the procedural city, headless; a summary and PNGs.
 
-The demo grows with each issue into the closed sensing loop with the web UI; today it runs the
-sensing half (simulate, ingest, align, summarise) and says so.
+Three simulated drones fly the parking program's priorities for a few rounds (the web UI
+joins with ``skyquery serve``; ``DEMO_HEADLESS=1`` keeps the demo headless).
 """
 
 from __future__ import annotations
@@ -10,7 +10,6 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.table import Table
 
 
 def register(app: typer.Typer) -> None:
@@ -24,65 +23,64 @@ def register(app: typer.Typer) -> None:
             help="Folder to write: new, empty, or a previous demo output (its entries are "
             "replaced; other files stay).",
         ),
-        minutes: float = typer.Option(2.0, "--minutes", help="Flight length in minutes."),
-        fps: float = typer.Option(10.0, "--fps", help="Video frame rate."),
+        rounds: int = typer.Option(3, "--rounds", help="Rounds of the loop (1-100)."),
+        drones: int = typer.Option(3, "--drones", help="Simulated drones."),
+        minutes: float = typer.Option(
+            8.0, "--minutes", help="Longest route per drone per round, in minutes."
+        ),
+        dwell: float = typer.Option(
+            125.0, "--dwell-s", help="Hover over each cell, seconds (parked: > 120 s)."
+        ),
+        speedup: float = typer.Option(20.0, "--speedup", help="Simulated s per wall s."),
+        video: bool = typer.Option(
+            False,
+            "--video/--no-video",
+            help="Render video and detect on it (slow on 2 cores; default: noisy truth).",
+        ),
+        fps: float = typer.Option(5.0, "--fps", help="Video frame rate (with --video)."),
         scale: float = typer.Option(
             0.5, "--scale", help="Camera scale of the paper's 1920x1080 (0.5 = 960x540)."
         ),
-        seed: int = typer.Option(0, "--seed", help="Seed of sensors, agents and camera."),
-        altitude: float = typer.Option(60.0, "--altitude", help="Flight height in metres."),
+        seed: int = typer.Option(0, "--seed", help="Seed of the city's agents and sensors."),
+        altitude: float = typer.Option(40.0, "--altitude", help="Flight height in metres."),
     ) -> None:
-        """Simulate a flight over the procedural city, ingest it, print a summary, draw PNGs.
+        """Run the closed loop headless: survey, priorities, routes, flights, repeat.
 
-        The closed loop (detection, the program's priorities routed into flights by the
-        fleet controller, the web UI) joins this demo with later issues; routing runs
-        today as `skyquery route` and `skyquery schedule-sim`.
+        Three simulated drones over MAVLink fly the parking program
+        (examples/programs/parking.sky) over the procedural city on an accelerated
+        clock: the first round surveys the city, each later round flies where the
+        priorities are, and every landed flight updates the store and the program's
+        dataframes. Then a summary (flights, frames, detections, spots F1 against the
+        simulator's truth, the top priorities, wall time) and PNGs of the matrices on
+        the map. Detections are the simulator's true objects with noise unless --video.
 
         Example:
 
-          skyquery demo --out demo-out --minutes 2
+          skyquery demo --out demo-out --rounds 3
         """
+        from rich.progress import TaskID
+
+        from skyquery.cli.loop import summary_table
         from skyquery.cli.progress import progress_bar
         from skyquery.pipeline.demo import DemoParams, check_out_dir, run_demo
 
-        params = DemoParams(
-            minutes=minutes, fps=fps, camera_scale=scale, seed=seed, altitude_m=altitude
-        )
+        params = DemoParams(minutes=minutes, fps=fps, camera_scale=scale, seed=seed,
+                            altitude_m=altitude, rounds=rounds, drones=drones,
+                            speedup=speedup, video=video, dwell_s=dwell)  # fmt: skip
+        params.loop()  # the loop's own checks, before anything is written
         check_out_dir(out)  # before the bar: a refused --out is one error line
-        with progress_bar() as bar:
-            task = bar.add_task("simulating", total=None)
+        bar = progress_bar()
+        tasks: dict[str, TaskID] = {}
 
-            def tick(done: int, total: int) -> None:
-                bar.update(task, completed=done, total=total)
+        def tick(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(stage, total=None)
+            bar.update(tasks[stage], completed=done, total=total or None)
 
-            s = run_demo(out, params, on_frame=tick)
-
+        with bar:
+            s = run_demo(out, params, on_progress=tick)
         console = Console()
-        table = Table(title=f"SkyQuery demo: {s.flight_id}", show_header=False)
-        table.add_row("frames (video)", f"{s.n_frames}")
-        table.add_row("telemetry rows (10 Hz)", f"{s.n_telemetry}")
-        for cls, n in s.objects_per_class.items():
-            table.add_row(f"ground-truth {cls} rows", f"{n}")
-        table.add_row("parked-car intervals", f"{s.n_parked_intervals}")
-        table.add_row("jaywalking events", f"{s.n_jaywalks}")
-        table.add_row(
-            "GPS error vs true track",
-            f"median {s.gps_error_median_m:.2f} m, p90 {s.gps_error_p90_m:.2f} m",
-        )
-        table.add_row(
-            "frame alignment vs true pose",
-            f"fast median {s.align_fast_median_m:.2f} m, p90 {s.align_fast_p90_m:.2f} m "
-            f"({s.n_frames_ok} of {s.n_frames} frames ok); "
-            f"direct median {s.align_direct_median_m:.2f} m",
-        )
-        table.add_row("store rows", ", ".join(f"{k} {v}" for k, v in s.store_rows.items()))
-        table.add_row("flight directory", str(s.out_dir / "flight"))
-        table.add_row("store", str(s.out_dir / "skyquery.duckdb"))
-        table.add_row("map", str(s.map_png))
-        table.add_row(f"frame {s.frame_idx} with boxes", str(s.frame_png))
-        console.print(table)
-        console.print(
-            "Not yet in the demo: detection, the analytics program, the fleet controller and "
-            "the web UI (they arrive with their issues). Routing runs today: skyquery route, "
-            "skyquery schedule-sim."
-        )
+        console.print(summary_table(s.loop, title=f"SkyQuery demo: {s.loop.rounds} rounds"))
+        for name, path in s.maps.items():
+            console.print(f"map of {name}: {path}")
+        console.print(f"wall time {s.wall_s:.0f} s; store {s.out_dir / 'skyquery.duckdb'}")

@@ -1,15 +1,18 @@
-"""The demo: simulate a flight over the procedural city, ingest it, summarise it, draw it.
+"""The demo: the closed loop, headless, over the procedural city; a summary and PNGs.
 
-This is the first stage of the closed loop that ``make demo`` will grow into (sensing, then
-analytics, then routing). Today it runs the sensing half: the simulator flies one drone over a
-lawn-mower route and writes a flight directory; the store ingests it; every frame is aligned
-with the paper's fast method and with DirectGeoRef, and the fast frames go into the store;
-the summary compares the drone's noisy GPS and both alignments with the simulator's true
-poses; two PNGs show the flight on the city map and one frame with its ground-truth objects
-boxed.
+``make demo`` runs this. Three simulated drones over MAVLink fly the parking program's
+priorities for a fixed number of rounds (:mod:`skyquery.pipeline.loop`: the first round
+surveys the city; each later one routes the drones where the priorities are; every landed
+flight goes into the store and the program's dataframes), on an accelerated clock. Then
+the summary (flights, frames, detections, spots F1 against the simulator's truth, the
+priorities' top cells, wall time) and three PNGs of the program's matrices on the city map
+(the parked-car counts, the spots, the priorities, with the last round's routes). With
+``DEMO_HEADLESS=1`` (or until a web UI is asked for) that is all it does.
 
-The defaults are 960 x 540 at 10 fps; ``scale=1.0, fps=30`` gives the paper's 1080p30 video.
-Their run time is in docs/demo.md.
+By default the detections are the simulator's true objects with noise (video off), so
+the demo reaches its first results in about two minutes on two cores; ``video=True`` renders
+each flight and runs the full chain (the fast alignment and a registered detector), which
+on two cores runs at about 2x real time (bench/loop.py).
 
 The output folder. The demo writes a marker file (:data:`MARKER`) into every folder it
 writes, and writes only into a folder that is missing, empty, or marked. A rerun into a
@@ -21,68 +24,59 @@ folder too, when this run created it).
 
 from __future__ import annotations
 
+import math
 import shutil
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from shapely.geometry import Polygon
 
-from skyquery.align import (
-    AlignParams,
-    DirectGeoRef,
-    FastAligner,
-    FramesTable,
-    fixes_for_frames,
-)
-from skyquery.align.metrics import frame_errors_m
-from skyquery.align.types import FramePose
-from skyquery.arrays import FloatArray
 from skyquery.errors import ParamError
-from skyquery.flight.groundtruth import (
-    WORLD_DIR,
-    TruePoses,
-    groundtruth_dir,
-    read_footprints,
-    read_objects,
-    read_poses,
-    read_world_truth,
-)
-from skyquery.flight.io import FlightDir, read_flight_dir
-from skyquery.flight.video import VideoSource, open_frames
-from skyquery.geo.camera import Pose
-from skyquery.pipeline.preview import frame_boxes_png, world_map_png
-from skyquery.sim.drone import DroneParams, Route
-from skyquery.sim.scenario import ScenarioParams, run_flight
-from skyquery.sim.world import World, WorldParams
-from skyquery.store.catalog import Catalog
-from skyquery.store.ingest import ingest_flight_dir
-from skyquery.store.queries import count_rows
 
 #: The file that marks a folder as a demo output, which a later run may replace.
 MARKER = ".skyquery-demo"
 #: The entries the demo writes into its folder: a rerun replaces these and nothing else.
 DEMO_ENTRIES: tuple[str, ...] = (
-    "flight",
+    "loop",
     "skyquery.duckdb",
     "skyquery.duckdb.wal",
-    "world_map.png",
-    "frame_groundtruth.png",
+    "map_raw.png",
+    "map_spots.png",
+    "map_priorities.png",
+)
+#: The matrices drawn on the map: (dataframe, PNG, title).
+MAPS: tuple[tuple[str, str, str], ...] = (
+    ("raw", "map_raw.png", "parked cars per cell (latest observation)"),
+    ("spots", "map_spots.png", "parking spots found"),
+    ("priorities", "map_priorities.png", "priorities (where the next round flies)"),
 )
 
 
 @dataclass(frozen=True)
 class DemoParams:
-    """Settings of the demo run; validated on construction."""
+    """Settings of the demo run; validated on construction.
 
-    minutes: float = 2.0
-    fps: float = 10.0
+    ``minutes`` is the longest route a drone flies per round, ``dwell_s`` its hover over
+    each cell (the parking program counts a car as parked after 120 s stopped, and with
+    video off no crops let Merge join sightings of different passes); ``fps`` and
+    ``camera_scale`` set the video when ``video`` is on.
+    """
+
+    minutes: float = 8.0
+    fps: float = 5.0
     camera_scale: float = 0.5
-    world_seed: int = 7
+    world_seed: int = 0
     seed: int = 0
-    altitude_m: float = 60.0
+    altitude_m: float = 40.0
+    rounds: int = 3
+    drones: int = 3
+    speedup: float = 20.0
+    video: bool = False
+    dwell_s: float = 125.0
 
     def __post_init__(self) -> None:
         if not 0 < self.minutes <= 60:
@@ -97,37 +91,38 @@ class DemoParams:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 2**32:
                 raise ParamError(f"demo {name} must be an integer in [0, 2**32), got {v!r}")
+        if not (math.isfinite(self.dwell_s) and 0.0 <= self.dwell_s <= 600.0):
+            raise ParamError(f"demo dwell_s must be in [0, 600] s, got {self.dwell_s}")
+        if not (isinstance(self.rounds, int) and 1 <= self.rounds <= 100):
+            raise ParamError(f"demo rounds must be an integer in [1, 100], got {self.rounds!r}")
+
+    def loop(self) -> Any:
+        """The loop's settings (:class:`~skyquery.pipeline.loop.LoopParams`)."""
+        from skyquery.pipeline.loop import LoopParams
+
+        return LoopParams(drones=self.drones, rounds=self.rounds, speedup=self.speedup,
+                          video=self.video, world_seed=self.world_seed, agents_seed=self.seed,
+                          alt_m=self.altitude_m, max_route_s=max(self.minutes * 60.0, 30.0),
+                          fps=self.fps, video_scale=self.camera_scale,
+                          dwell_s=self.dwell_s)  # fmt: skip
 
 
 @dataclass(frozen=True)
 class DemoSummary:
-    """What the demo measured and wrote."""
+    """What the demo's loop did, and the PNGs it drew."""
 
     out_dir: Path
-    flight_id: str
-    n_frames: int
-    n_telemetry: int
-    objects_per_class: dict[str, int]
-    n_parked_intervals: int
-    n_jaywalks: int
-    gps_error_median_m: float
-    gps_error_p90_m: float
-    align_fast_median_m: float
-    align_fast_p90_m: float
-    align_direct_median_m: float
-    n_frames_ok: int
-    store_rows: dict[str, int]
-    map_png: Path
-    frame_png: Path
-    frame_idx: int
+    loop: Any  # skyquery.pipeline.loop.LoopSummary
+    maps: dict[str, Path]
+    wall_s: float
 
 
 def run_demo(
     out_dir: str | Path,
     params: DemoParams | None = None,
-    on_frame: Callable[[int, int], None] | None = None,
+    on_progress: Callable[[str, int, int], None] | None = None,
 ) -> DemoSummary:
-    """Simulate, ingest, summarise and draw into ``out_dir``.
+    """Run the closed loop headless into ``out_dir`` and draw its matrices.
 
     ``out_dir`` must be missing, empty, or a previous demo output (it holds :data:`MARKER`);
     anything else is refused with a :class:`~skyquery.errors.ParamError` before anything is
@@ -137,7 +132,7 @@ def run_demo(
     out = Path(out_dir)
     check_out_dir(out)
     with _claimed(out):
-        return _run(out, p, on_frame)
+        return _run(out, p, on_progress)
 
 
 def check_out_dir(out: Path) -> None:
@@ -200,125 +195,82 @@ def _claimed(out: Path) -> Iterator[None]:
         raise
 
 
-def _run(out: Path, p: DemoParams, on_frame: Callable[[int, int], None] | None) -> DemoSummary:
-    world = World(WorldParams(seed=p.world_seed))
-    route = Route.lawnmower((-140.0, -100.0, 140.0, 100.0), spacing_m=40.0)
-    scen = ScenarioParams(
-        seed=p.seed,
-        minutes=p.minutes,
-        fps=p.fps,
-        camera_scale=p.camera_scale,
-        flight_id="demo-0001",
-        drone=DroneParams(alt_m=p.altitude_m),
-    )
-    flight_dir = out / "flight"
-    run_flight(world, route, scen, flight_dir, on_frame=on_frame)
+def _run(
+    out: Path, p: DemoParams, on_progress: Callable[[str, int, int], None] | None
+) -> DemoSummary:
+    from skyquery.pipeline.loop import run_loop
 
-    fd = read_flight_dir(flight_dir)
-    gt = groundtruth_dir(flight_dir)
-    poses = read_poses(gt)
-    with Catalog.open(out / "skyquery.duckdb") as cat:
-        res = ingest_flight_dir(cat, flight_dir)
-        fast_m, direct_m, n_ok = _align(cat, flight_dir, fd, poses)
-        store_rows = {
-            name: count_rows(cat, name) for name in ("regions", "flights", "telemetry", "frames")
-        }
-
-    t_true, x_true, y_true = poses.t, poses.x_m, poses.y_m
-    tel = fd.telemetry
-    gx, gy = fd.flight.region.to_local(tel.lon, tel.lat)
-    inside = (tel.t >= t_true[0]) & (tel.t <= t_true[-1])
-    ex = gx[inside] - np.interp(tel.t[inside], t_true, x_true)
-    ey = gy[inside] - np.interp(tel.t[inside], t_true, y_true)
-    err = np.hypot(ex, ey)
-
-    objects = read_objects(gt)
-    obj_frame = objects.frame_idx
-    obj_cls = objects.cls
-    per_class = {str(c): int(np.sum(obj_cls == c)) for c in sorted(set(obj_cls.tolist()))}
-
-    footprints = [Polygon(q) for q in read_footprints(gt).corners_m[:: max(1, int(p.fps * 10))]]
-    map_png = world_map_png(
-        world.plan,
-        out / "world_map.png",
-        true_xy_m=np.column_stack([x_true, y_true]),
-        gps_xy_m=np.column_stack([gx, gy]),
-        footprints_m=footprints,
-        title=f"{fd.flight.id}: true track, GPS track and a footprint every 10 s",
-    )
-
-    # The frame with the most objects in view makes the best picture.
-    counts = np.bincount(obj_frame, minlength=res.media.frame_count)
-    k = int(np.argmax(counts))
-    with VideoSource(flight_dir / "video.mp4") as src:
-        frame = src.read(k)
-    sel = obj_frame == k
-    boxes = objects.box_px[sel]
-    frame_png = frame_boxes_png(
-        frame.image,
-        boxes,
-        [str(c) for c in obj_cls[sel]],
-        out / "frame_groundtruth.png",
-        title=f"frame {k} of {fd.flight.id}, ground truth:",
-    )
-
-    world_truth = read_world_truth(gt / WORLD_DIR)
-    return DemoSummary(
-        out_dir=out,
-        flight_id=fd.flight.id,
-        n_frames=res.media.frame_count,
-        n_telemetry=res.telemetry_rows,
-        objects_per_class=per_class,
-        n_parked_intervals=len(world_truth.parked.object_id),
-        n_jaywalks=len(world_truth.jaywalks.object_id),
-        gps_error_median_m=float(np.median(err)),
-        gps_error_p90_m=float(np.quantile(err, 0.9)),
-        align_fast_median_m=float(np.nanmedian(fast_m)),
-        align_fast_p90_m=float(np.nanquantile(fast_m, 0.9)),
-        align_direct_median_m=float(np.nanmedian(direct_m)),
-        n_frames_ok=n_ok,
-        store_rows=store_rows,
-        map_png=map_png,
-        frame_png=frame_png,
-        frame_idx=k,
-    )
+    t0 = time.monotonic()
+    loop_dir = out / "loop"
+    s = run_loop(out / "skyquery.duckdb", loop_dir, p.loop(), progress=on_progress)
+    maps = draw_maps(loop_dir, out, p.world_seed)
+    return DemoSummary(out, s, maps, time.monotonic() - t0)
 
 
-def _align(
-    cat: Catalog, flight_dir: Path, fd: FlightDir, poses: TruePoses
-) -> tuple[FloatArray, FloatArray, int]:
-    """Align every frame (fast and direct); store the fast frames; per-frame errors (m).
+def draw_maps(loop_dir: Path, out: Path, world_seed: int) -> dict[str, Path]:
+    """A PNG per matrix of :data:`MAPS` (those the program wrote): the matrix's latest
+    value per cell over the city's layers, with the last round's routes."""
+    import json
 
-    The processing scale brings the frames to 480 pixels wide (1080p at 0.25, the
-    paper's setting). Returns the fast and direct per-frame mean ground errors against
-    the simulator's true poses, and the number of frames the fast method aligned "ok".
-    """
-    flight = fd.flight
-    intr = flight.camera
-    params = AlignParams(scale=min(1.0, 480.0 / intr.width_px))
-    fast = FastAligner(intr, params)
-    direct = DirectGeoRef(intr, params)
-    tel = fd.telemetry.shifted(flight.telemetry_offset_s)
-    got: dict[str, list[FramePose]] = {"fast": [], "direct": []}
-    with open_frames(flight_dir / "video.mp4", fps=flight.fps or None) as src:
-        for fr in src.iter_frames():
-            t = flight.start_t + fr.t_s
-            fix = fixes_for_frames(tel, flight.region, [t])[0]
-            got["fast"].append(fast.push(fr.frame_idx, t, fr.image, fix))
-            got["direct"].append(direct.push(fr.frame_idx, t, fr.image, fix))
-    fast.close()
-    cat.put_frames(flight.id, FramesTable.from_frames(got["fast"], intr))
-    by_idx = {int(k): i for i, k in enumerate(poses.frame_idx)}
+    import matplotlib
 
-    def errors(frames: list[FramePose]) -> FloatArray:
-        rows = [by_idx[f.frame_idx] for f in frames]
-        truth = [
-            Pose(poses.x_m[i], poses.y_m[i], poses.h_m[i], poses.yaw_rad[i],
-                 poses.pitch_rad[i], poses.roll_rad[i])
-            for i in rows
-        ]  # fmt: skip
-        H = np.stack([f.H_img_to_world for f in frames])
-        return frame_errors_m(intr, H, truth)
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pyarrow.parquet as pq
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Polygon as MplPolygon
 
-    n_ok = sum(1 for f in got["fast"] if f.reason == "ok")
-    return errors(got["fast"]), errors(got["direct"]), n_ok
+    from skyquery.engine.dataframes.matrix import Matrix
+    from skyquery.pipeline.loop import OUTPUTS_DIR, latest_per_cell
+    from skyquery.pipeline.preview import LAYER_STYLE
+    from skyquery.sim.world import World, WorldParams
+
+    world = World(WorldParams(seed=world_seed))
+    routes = []
+    rdirs = sorted((loop_dir / "routes").glob("round-*"))
+    if rdirs:
+        for f in sorted(rdirs[-1].glob("*.json")):
+            wps = json.loads(f.read_text())["waypoints"]
+            routes.append((f.stem, np.array([[w["x_m"], w["y_m"]] for w in wps])))
+    drawn: dict[str, Path] = {}
+    for name, png, title in MAPS:
+        path = loop_dir / OUTPUTS_DIR / f"{name}.parquet"
+        if not path.is_file():
+            continue
+        m = Matrix.from_arrow(pq.read_table(path))
+        grid = m.grid
+        ids, values = latest_per_cell(m)
+        dense = np.full(grid.n_cells, np.nan)
+        dense[ids] = values
+        fig, ax = plt.subplots(figsize=(8, 8), dpi=100)
+        for layer in ("carriageway", "lots", "buildings"):
+            st = LAYER_STYLE[layer]
+            geoms = getattr(world.plan, layer)
+            polys = list(getattr(geoms, "geoms", [geoms])) if not isinstance(geoms, list) else geoms
+            patches = [MplPolygon(np.asarray(q.exterior.coords), closed=True)
+                       for q in polys if hasattr(q, "exterior")]  # fmt: skip
+            ax.add_collection(PatchCollection(patches, facecolor=str(st["fc"]),
+                                              edgecolor=str(st["ec"]), alpha=0.6))  # fmt: skip
+        x0, y0, x1, y1 = grid.bounds_m
+        img = ax.imshow(dense.reshape(grid.n_rows, grid.n_cols), origin="lower",
+                        extent=(x0, x1, y0, y1), cmap="magma", alpha=0.6)  # fmt: skip
+        fig.colorbar(img, ax=ax, shrink=0.7, label=name)
+        for drone, xy in routes:
+            if len(xy):
+                ax.plot(xy[:, 0], xy[:, 1], "-o", ms=3, lw=1.2, label=f"{drone}: last route")
+        px, py = world.pad_center_m
+        ax.plot([px], [py], "s", c="cyan", ms=8, label="pads")
+        wx0, wy0, wx1, wy1 = world.bounds_m
+        ax.set_xlim(wx0, wx1)
+        ax.set_ylim(wy0, wy1)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m, east)")
+        ax.set_ylabel("y (m, north)")
+        ax.set_title(f"{name}: {title}")
+        ax.legend(loc="upper right", fontsize=7)
+        fig.tight_layout()
+        dest = out / png
+        fig.savefig(dest)
+        plt.close(fig)
+        drawn[name] = dest
+    return drawn

@@ -51,6 +51,7 @@ from skyquery.engine.runner import RunParams
 from skyquery.errors import ParamError
 from skyquery.fleet.clock import DEFAULT_START_S
 from skyquery.fleet.fleet_run import FleetParams, pad_lonlat
+from skyquery.fleet.mavlink import LinkParams
 from skyquery.fleet.mission import DroneMission, MissionEvent, MissionParams, State
 from skyquery.fleet.physics import VehicleParams
 from skyquery.fleet.routefile import FlightPlan, plan_from_cells, write_route_file
@@ -173,10 +174,12 @@ class LoopParams:
                 )
 
     def fleet(self) -> FleetParams:
-        """The fleet's settings."""
+        """The fleet's settings (the links wait for a first heartbeat for at least 20 s
+        of wall time, whatever the speed-up: a loaded machine is slow to start a link)."""
+        link = LinkParams(connect_timeout_s=max(30.0, 20.0 * self.speedup))
         return FleetParams(speedup=self.speedup, seed=self.agents_seed, video=self.video,
                            video_scale=self.video_scale, fps=self.fps, vehicle=self.vehicle,
-                           mission=self.mission)  # fmt: skip
+                           mission=self.mission, link=link)  # fmt: skip
 
 
 @dataclass
@@ -216,6 +219,14 @@ def read_priorities(outputs: Path) -> Matrix | None:
     return Matrix.from_arrow(pq.read_table(path))
 
 
+def latest_per_cell(m: Matrix) -> tuple[np.ndarray, np.ndarray]:
+    """``(cell ids, values)``: each observed cell's value at its latest time (NaN as 0)."""
+    order = np.lexsort((np.nan_to_num(m.t, nan=-np.inf), m.cell_id))
+    cid = m.cell_id[order]
+    last = np.r_[cid[1:] != cid[:-1], True] if len(cid) else np.zeros(0, bool)
+    return cid[last].astype(np.int64), np.nan_to_num(m.value[order][last], nan=0.0)
+
+
 def cell_prizes(prio: Matrix | None, survey_grid: Grid) -> tuple[Grid, np.ndarray, np.ndarray]:
     """``(grid, cell ids, prizes)`` for the router.
 
@@ -228,11 +239,8 @@ def cell_prizes(prio: Matrix | None, survey_grid: Grid) -> tuple[Grid, np.ndarra
         ids = np.arange(survey_grid.n_cells, dtype=np.int64)
         return survey_grid, ids, np.ones(len(ids))
     grid = prio.grid
-    order = np.lexsort((np.nan_to_num(prio.t, nan=-np.inf), prio.cell_id))
-    cid = prio.cell_id[order]
-    last = np.r_[cid[1:] != cid[:-1], True]
-    seen = cid[last].astype(np.int64)
-    prizes = np.maximum(np.nan_to_num(prio.value[order][last], nan=0.0), 0.0)
+    seen, prizes = latest_per_cell(prio)
+    prizes = np.maximum(prizes, 0.0)
     unseen = np.setdiff1d(np.arange(grid.n_cells, dtype=np.int64), seen)
     ids = np.r_[seen, unseen]
     return grid, ids, np.r_[prizes, np.full(len(unseen), float(np.median(prizes)))]
@@ -547,11 +555,9 @@ class ClosedLoop:
         prio = read_priorities(self.out / OUTPUTS_DIR)
         top: list[dict[str, float]] = []
         if prio is not None and len(prio):
-            grid, ids, prizes = cell_prizes(prio, prio.grid)
-            n_seen = len(np.unique(prio.cell_id))
-            ids, prizes = ids[:n_seen], prizes[:n_seen]
+            ids, prizes = latest_per_cell(prio)
             order = np.argsort(-prizes, kind="stable")[:5]
-            x, y = grid.id_centre_m(ids[order])
+            x, y = prio.grid.id_centre_m(ids[order])
             top = [{"cell": int(ids[o]), "x_m": float(a), "y_m": float(b),
                     "priority": float(prizes[o])}
                    for o, a, b in zip(order, x, y, strict=True)]  # fmt: skip

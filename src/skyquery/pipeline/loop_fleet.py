@@ -24,16 +24,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from skyquery.errors import SkyQueryError
 from skyquery.fleet.clock import SimClock
 from skyquery.fleet.fleet_run import FleetParams, SimPadCamera
 from skyquery.fleet.mavlink import MavLink
-from skyquery.fleet.mission import DroneMission, MissionEvent, MissionResult
+from skyquery.fleet.mission import DroneMission, MissionEvent, MissionResult, State
 from skyquery.fleet.physics import SimVehicle
 from skyquery.fleet.routefile import FlightPlan
 from skyquery.fleet.upload import SurveyRecord, VideoParams, write_survey_flight
 from skyquery.fleet.vehicle_sim import SimRunner, VehicleServer
 from skyquery.geo.crs import Region
 from skyquery.sim.world import World
+
+#: Wall seconds a relayed write may wait for its reader before the connection is dropped.
+SEND_TIMEOUT_S = 5.0
 
 
 class Radio:
@@ -80,8 +84,10 @@ class Radio:
                         self._close_pair(sel, sock)
                         continue
                     if not self.cut:
-                        with contextlib.suppress(OSError):
+                        try:
                             other.sendall(data)
+                        except OSError:  # a closed or stalled peer (TimeoutError included)
+                            self._close_pair(sel, sock)
         finally:
             for s in list(self._pairs):
                 self._close_pair(sel, s)
@@ -94,9 +100,10 @@ class Radio:
             return
         veh = socket.create_connection(self._vehicle_addr, timeout=5.0)
         for s in (gcs, veh):
-            # Blocking: a read only follows the selector's "readable", and a write must
-            # deliver every byte (a dropped chunk would garble the MAVLink stream).
-            s.setblocking(True)
+            # Blocking with a timeout: a read only follows the selector's "readable", a
+            # write delivers every byte (a dropped chunk would garble the MAVLink stream),
+            # and a peer that takes nothing for SEND_TIMEOUT_S is dropped, not waited for.
+            s.settimeout(SEND_TIMEOUT_S)
             s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             sel.register(s, selectors.EVENT_READ)
         self._pairs[gcs], self._pairs[veh] = veh, gcs
@@ -179,6 +186,9 @@ def fly_round(
 ) -> list[MissionResult]:
     """Fly each plan on the vehicle of its drone, all at once; one result per plan.
 
+    A drone that cannot be reached (no heartbeat) gets a ``failed`` result with the link's
+    message, and the others fly on.
+
     A flight directory is written per landing under ``out/<drone>/<flight id>``. With
     ``precision_landing`` the drone on the world's pad (the first) lands on its marker
     with the simulated downward camera; the others land on GPS.
@@ -216,6 +226,8 @@ def fly_round(
             if on_start is not None:
                 on_start(plan.drone, m)
             results[k] = m.run()
+        except SkyQueryError as e:  # no link at all (a mission's own failures are results)
+            results[k] = MissionResult(plan.drone, State.FAILED, str(e), None, ())
         except BaseException as e:
             with lock:
                 errors.append(e)
