@@ -20,6 +20,9 @@ baseline is one client (the unloaded latency); ratios are p99(N) / p99(1). The r
 N from 20 until p99 passes 200 ms (or the ramp ends). The load generator shares the
 machine's cores with the server, as a browser on the same laptop would.
 
+Also timed: the editor's check round trip (``POST /api/check`` of the parking program, 20
+times, unloaded; the issue's UI target is under 100 ms).
+
 ``--quick``: 3 flights, 5 s per step, a ramp to 160 clients. Full: 8 flights, 20 s per
 step, a ramp to 640. Usage: ``python bench/server.py [--quick]``; writes
 bench/results/server.json and server.png.
@@ -328,6 +331,13 @@ def main() -> int:
                 t1 = time.perf_counter()
                 httpx.get(base + url, timeout=60).raise_for_status()
                 cold.append((time.perf_counter() - t1) * 1000.0)
+            check_ms = []
+            for _ in range(20):  # the editor's check as the user types (issue: < 100 ms)
+                t1 = time.perf_counter()
+                r = httpx.post(f"{base}/api/check", json={"source": PROGRAM}, timeout=30)
+                check_ms.append((time.perf_counter() - t1) * 1000.0)
+                if not r.json()["valid"]:
+                    raise RuntimeError(f"the program does not check: {r.json()['errors']}")
             for name in PAGED:  # the first read of a dataframe loads its Parquet file
                 httpx.get(
                     f"{base}/api/dataframes/parking/{name}/rows", timeout=60
@@ -364,7 +374,8 @@ def main() -> int:
     print(
         f"cold tiles ({len(cold)}): p50 {np.percentile(cold, 50):.1f} ms, "
         f"p99 {np.percentile(cold, 99):.1f} ms; "
-        f"store built in {build_s:.1f} s, the run job took {run_s:.1f} s"
+        f"store built in {build_s:.1f} s, the run job took {run_s:.1f} s; "
+        f"check round trip median {np.median(check_ms):.1f} ms"
     )
     knee_value = knee if knee is not None else ramp[-1] * 2
     targets = [
@@ -373,6 +384,7 @@ def main() -> int:
         target(
             "clients at which p99 passes 200 ms (without the loop)", knee_value, 20, "clients", ">="
         ),
+        target("program check round trip, median", float(np.median(check_ms)), 100.0, "ms"),
     ]
     png = results_path("server", ".png")
     plot(steps, png)
@@ -385,6 +397,7 @@ def main() -> int:
         knee_clients=knee,
         knee_is_lower_bound=knee is None,
         steps=steps,
+        check_round_trip_ms={"p50": float(np.median(check_ms)), "max": float(max(check_ms))},
         cold_tiles={
             "count": len(cold),
             "p50_ms": float(np.percentile(cold, 50)),

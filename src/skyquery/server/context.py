@@ -13,6 +13,7 @@ import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from skyquery.pipeline.context import StoreDetections
 from skyquery.server.dataframes import Dataframes
 from skyquery.server.events import EventHub
 from skyquery.server.jobs import JobQueue
@@ -44,6 +45,7 @@ class ServerContext:
     generation: int = 0
     closed: bool = False
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    _models: tuple[int, list[str]] | None = field(default=None, repr=False)
 
     @property
     def uploads_dir(self) -> Path:
@@ -54,6 +56,18 @@ class ServerContext:
     def cache_dir(self) -> Path:
         """Scratch files the server derives from the store (the region layers for tiles)."""
         return self.data_dir / "cache"
+
+    def model_names(self) -> list[str]:
+        """The detection models the store serves (``groundtruth`` first), cached per
+        generation: a check as the user types does not scan the detections each time."""
+        with self._lock:
+            gen = self.generation
+            if self._models is not None and self._models[0] == gen:
+                return self._models[1]
+        names = list(StoreDetections(self.catalog).models())
+        with self._lock:
+            self._models = (gen, names)
+        return names
 
     def bump(self) -> None:
         """Say that the store's flights, frames or a run's outputs changed."""

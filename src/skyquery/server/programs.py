@@ -11,12 +11,13 @@ from __future__ import annotations
 import os
 import time
 import uuid
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from skyquery.engine.context import AliasedDetections
+from skyquery.engine.dataframes import Detections
 from skyquery.engine.plan import Plan, plan_project
 from skyquery.engine.project import Project, parse_project
 from skyquery.engine.runner import MODEL_HINT, kinds
@@ -92,15 +93,34 @@ class ProgramStore:
             raise NotFoundError(f"expected a program {name!r}, found none") from None
 
 
+@dataclass(frozen=True)
+class _KnownModels:
+    """A detection source that only names its models: a check reads no rows."""
+
+    names: tuple[str, ...]
+
+    def models(self) -> Collection[str]:
+        return self.names
+
+    def detections(self, model: str, flight_ids: Sequence[str]) -> Detections:
+        raise NotFoundError(f"expected no detection reads while checking, got one of {model!r}")
+
+
 def plan_source(
     catalog: Catalog,
     source: str,
     source_name: str,
     models: Mapping[str, str] | None = None,
+    known_models: Collection[str] | None = None,
 ) -> tuple[Project, Plan]:
-    """Parse and plan one program against the store's models (raises ProgramError)."""
+    """Parse and plan one program against the store's models (raises ProgramError).
+
+    ``known_models`` is the store's model list when the caller has it at hand (cached);
+    else the store is asked.
+    """
     project = parse_project([(source_name, source)])
-    detections = AliasedDetections(StoreDetections(catalog), dict(models or {}))
+    base = StoreDetections(catalog) if known_models is None else _KnownModels(tuple(known_models))
+    detections = AliasedDetections(base, dict(models or {}))
     plan = plan_project(project, models=detections.models(), model_hint=MODEL_HINT)
     return project, plan
 
@@ -118,11 +138,15 @@ def error_json(e: ProgramError) -> dict[str, Any]:
 
 
 def check_source(
-    catalog: Catalog, source: str, name: str, models: Mapping[str, str] | None = None
+    catalog: Catalog,
+    source: str,
+    name: str,
+    models: Mapping[str, str] | None = None,
+    known_models: Collection[str] | None = None,
 ) -> dict[str, Any]:
     """The ``Check`` object of ``docs/api.md`` for ``source`` (named ``name`` in messages)."""
     try:
-        project, plan = plan_source(catalog, source, f"{name}{SUFFIX}", models)
+        project, plan = plan_source(catalog, source, f"{name}{SUFFIX}", models, known_models)
     except ProgramError as e:
         return {"ok": True, "valid": False, "statements": 0, "dataframes": [],
                 "errors": [error_json(e)]}  # fmt: skip

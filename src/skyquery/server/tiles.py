@@ -222,7 +222,8 @@ class TileRenderer:
             self._paint_layers(rgba, xm, ym, [la for la in lay if _meets(la.bounds_m, tile_box)])
             self._paint_frames(rgba, xm, ym, frs, tile_box)
         buf = io.BytesIO()
-        Image.fromarray(rgba, "RGBA").save(buf, format="PNG", compress_level=1)
+        # Tiles are cached once rendered: compress well, they cross the wire many times.
+        Image.fromarray(rgba, "RGBA").save(buf, format="PNG", compress_level=6)
         return buf.getvalue()
 
     def _paint_layers(

@@ -41,7 +41,8 @@ class RunIn(BaseModel):
 
 
 def _check(request: Request, source: str, name: str, models: dict[str, str]) -> dict[str, Any]:
-    return check_source(server(request).catalog, source, name, models)
+    ctx = server(request)
+    return check_source(ctx.catalog, source, name, models, ctx.model_names())
 
 
 @router.get("/api/programs")
