@@ -11,7 +11,7 @@ STAMP := $(VENV)/.installed
 LOCK := requirements-dev.lock
 LINT_DIRS := src tests $(wildcard bench)
 
-.PHONY: demo test lint bench format clean lock
+.PHONY: demo test lint bench format clean lock models
 
 # --no-build-isolation: the build back end (setuptools, wheel) comes from the
 # lock too, not from a fresh download. pip check fails when pyproject.toml asks
@@ -36,6 +36,12 @@ lock: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/skyquery demo
+
+# The demo's detectors (pedestrian, car), trained once by our own code on a simulated
+# flight and cached under models/ by a key of their inputs: a second run trains nothing.
+models: $(STAMP)
+	$(BIN)/python -c "from skyquery.detect.demo import demo_models; \
+		[print(c, d) for c, d in demo_models('models').items()]"
 
 lint: $(STAMP)
 	$(BIN)/ruff check $(LINT_DIRS)
