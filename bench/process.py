@@ -132,6 +132,8 @@ def run_once(kind: str, flights: list[Path], model: Path, work: Path) -> dict[st
         "kind": kind,
         "wall_s": wall,
         "stage_span_s": {s: last[s] - first[s] for s in STAGES if s in first},
+        # When each stage ran, in seconds from the run's start (they overlap).
+        "stage_window_s": {s: [first[s] - t0, last[s] - t0] for s in STAGES if s in first},
         "engine_new": rep.engine_new,
         "tables": tables(store, out),
     }
@@ -147,13 +149,15 @@ def plot(runs: list[dict[str, Any]], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 4))
     for i, r in enumerate(runs):
         ax.barh(i, r["wall_s"], color="lightgrey", label="wall" if i == 0 else None)
-        left = 0.0
         for k, s in enumerate(STAGES):
-            v = r["stage_span_s"].get(s, 0.0)
-            ax.barh(i, v, left=left, height=0.4, color=f"C{k}", label=s if i == 0 else None)
-            left += v
+            if s not in r["stage_window_s"]:
+                continue
+            lo, hi = r["stage_window_s"][s]
+            y = i - 0.3 + 0.15 * k  # one lane per stage: they overlap in time
+            ax.barh(y, max(hi - lo, 0.05), left=lo, height=0.13, color=f"C{k}",
+                    label=s if i == 0 else None)  # fmt: skip
     ax.set_yticks(range(len(runs)), [r["kind"] for r in runs])
-    ax.set_xlabel("seconds (grey: wall; colours: each stage's span, end to end)")
+    ax.set_xlabel("seconds from the start (grey: wall; colours: when each stage ran)")
     ax.set_title("skyquery process on 2 cores, by executor")
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
