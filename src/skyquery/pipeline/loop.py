@@ -35,7 +35,6 @@ start and end.
 from __future__ import annotations
 
 import math
-import shutil
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -50,7 +49,7 @@ from skyquery.engine.project import Project, load_project
 from skyquery.engine.runner import RunParams
 from skyquery.errors import ParamError
 from skyquery.fleet.clock import DEFAULT_START_S
-from skyquery.fleet.fleet_run import FleetParams, pad_lonlat
+from skyquery.fleet.fleet_run import FleetParams
 from skyquery.fleet.mavlink import LinkParams
 from skyquery.fleet.mission import DroneMission, MissionEvent, MissionParams, State
 from skyquery.fleet.physics import VehicleParams
@@ -349,12 +348,9 @@ class ClosedLoop:
         wall0, sim0 = time.monotonic(), st.sim_t_s
         failed: list[str] = []
         self._process_pending(st)  # landed before a kill, not processed yet
-        region = self.world.region
-        pad_plan = self._pad_plan()
-        pads = [
-            pad_lonlat(pad_plan, i, self.p.fleet().pad_spacing_m) for i in range(len(self.names))
-        ]
-        fleet = start_loop_fleet(self.names, region, pads, self.p.fleet(), st.sim_t_s)
+        fleet = start_loop_fleet(
+            self.names, self.world.region, self._pads(), self.p.fleet(), st.sim_t_s
+        )
         try:
             while not self._finished(st):
                 failed += self._round(st, fleet)
@@ -368,11 +364,14 @@ class ClosedLoop:
             return True
         return p.sim_hours is not None and st.sim_t_s - p.start_s >= p.sim_hours * 3600.0
 
-    def _pad_plan(self) -> FlightPlan:
-        """A plan at the world's pad, for the pads' positions."""
+    def _pads(self) -> list[tuple[float, float]]:
+        """Pad i, ``pad_spacing_m * i`` east of the world's pad (where ``fly_fleet`` puts
+        them), as lon/lat."""
         px, py = self.world.pad_center_m
-        return plan_from_cells(self.names[0], self.world.region, self.p.alt_m, self.p.speed_mps,
-                               (px, py), [(px + 10.0, py)], [-1], [0.0])  # fmt: skip
+        dx = self.p.fleet().pad_spacing_m
+        n = len(self.names)
+        lon, lat = self.world.region.to_lonlat([px + dx * i for i in range(n)], [py] * n)
+        return [(float(a), float(b)) for a, b in zip(lon, lat, strict=True)]
 
     def _round(self, st: LoopState, fleet: LoopFleet) -> list[str]:
         """Plan, fly and process one round; the missions that failed (one line each)."""
@@ -642,10 +641,3 @@ def run_loop(
     """Run the closed loop (see the module docstring); the summary."""
     return ClosedLoop(store, out, params, program=program, on_event=on_event,
                       progress=progress).run()  # fmt: skip
-
-
-def remove_loop_outputs(out: Path) -> None:
-    """Remove what a loop wrote in ``out`` (its state, flights, routes, outputs)."""
-    for name in (FLIGHTS_DIR, ROUTES_DIR, OUTPUTS_DIR):
-        shutil.rmtree(out / name, ignore_errors=True)
-    (out / "loop.json").unlink(missing_ok=True)
