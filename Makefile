@@ -35,7 +35,7 @@ lock: $(STAMP)
 		--no-emit-index-url --no-emit-find-links --output-file $(LOCK) pyproject.toml
 
 demo: $(STAMP)
-	$(BIN)/skyquery demo
+	DEMO_HEADLESS=1 $(BIN)/skyquery demo
 
 # The demo's detectors (pedestrian, car), trained once by our own code on a simulated
 # flight and cached under models/ by a key of their inputs: a second run trains nothing.
