@@ -47,10 +47,13 @@ def test_nominal_mission_flies_lands_charges_and_writes_the_flight(tmp_path: Pat
         assert fd.flight.drone == "d1" and fd.flight.region.anchor_lon == ANCHOR[0]
         dt = np.diff(tel.t)
         assert np.allclose(np.median(dt), 0.1, atol=1e-3)
-        # The recorded track passes both waypoints within the GPS error and WP radius.
+        # The recorded track passes both waypoints within the WP radius (2 m, on the
+        # vehicle's GPS estimate), the GPS error twice (estimate and recorded fix: 0.3 m
+        # each) and half a sample's spacing (8 m/s at 10 Hz: 0.4 m): 3.0 m. (2.5 m failed
+        # once in CI, at 2.69 m, on a loaded machine.)
         tx, ty = REGION.to_local(tel.lon, tel.lat)
         for wx, wy in p.waypoints_m():
-            assert np.min(np.hypot(tx - wx, ty - wy)) < 2.5
+            assert np.min(np.hypot(tx - wx, ty - wy)) < 3.0
         assert np.all(np.abs(tel.alt_m - p.alt_m) < 1.5)
         # Events are JSON-able, and stream in order.
         d = m.events[0].to_dict()

@@ -229,27 +229,32 @@ def test_killed_at_random_points_it_carries_on(
 
 @pytest.mark.parametrize("kind", ["processes", "ray"])
 def test_every_executor_writes_the_same_tables(
-    kind: str, flights: list[Path], model_dir: Path, tmp_path: Path
+    kind: str, flights: list[Path], model_dir: Path, program: Path, tmp_path: Path
 ) -> None:
     """A process pool and a local Ray (2 CPUs) write what the in-process run writes:
-    alignments, detections (ids included) and the programs' outputs."""
-    from skyquery.engine import parse_project
+    alignments, detections (ids included) and the programs' outputs.
 
+    Each run is ``skyquery process`` in a fresh interpreter, as a user runs it: Ray started
+    from inside a pytest-xdist worker re-runs the worker's own command line for a child and
+    waits on it for ever.
+    """
     if kind == "ray":
         pytest.importorskip("ray")
-    project = parse_project([("cars.sky", PROGRAM)])
     results = []
     for k in ("inprocess", kind):
         store, out = tmp_path / f"{k}.duckdb", tmp_path / f"{k}-out"
         _register(store, model_dir)
-        ex = make_executor(k, workers=2)
-        try:
-            rep = process_flights(flights, store, executor=ex, project=project, out=out)
-        finally:
-            ex.close()
-        assert [o.error for o in rep.flights] == [None, None, None]
-        assert rep.detect_models == ("car_model",)
-        assert (rep.engine_new, rep.engine_total) == (3, 3)
+        extra = {"inprocess": [], "processes": ["--processes"], "ray": ["--ray", "auto"]}[k]
+        cmd = [sys.executable, "-m", "skyquery.cli.entry", "process", *map(str, flights),
+               "--store", str(store), "--program", str(program), "--out", str(out),
+               "--workers", "2", *extra]  # fmt: skip
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+        lines = done.stdout.splitlines()
+        assert lines[:3] == [
+            f"f{n}: ingest done, align done, detect done, engine done" for n in range(3)
+        ]
+        assert lines[3].startswith("programs: 3 new flights (3 in all)")
         results.append(_tables(store, out))
     assert results[0] == results[1]
     assert len(results[0]["frames"]) == 60 and len(results[0]["detections"]) > 100

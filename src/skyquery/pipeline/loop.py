@@ -547,10 +547,11 @@ class ClosedLoop:
         self, st: LoopState, wall_s: float, sim_s: float, failed: list[str]
     ) -> LoopSummary:
         from skyquery.store import Catalog
+        from skyquery.store.queries import count_rows
 
         with Catalog.open(self.store) as cat:
-            frames = int(cat.query("SELECT count(*) AS n FROM frames").column(0)[0].as_py())
-            detections = int(cat.query("SELECT count(*) AS n FROM detections").column(0)[0].as_py())
+            frames = count_rows(cat, "frames")
+            detections = count_rows(cat, "detections")
         prio = read_priorities(self.out / OUTPUTS_DIR)
         top: list[dict[str, float]] = []
         if prio is not None and len(prio):
