@@ -19,14 +19,27 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
-from skyquery.fleet.clock import Deadline
+from skyquery.fleet.clock import Deadline, SimClock
 from skyquery.fleet.mavlink_env import mav
-from skyquery.fleet.physics import SUPPORTED_COMMANDS, NavItem, VehicleRejectedError
+from skyquery.fleet.physics import SUPPORTED_COMMANDS, NavItem, SimVehicle, VehicleRejectedError
 
-if TYPE_CHECKING:
-    from skyquery.fleet.vehicle_sim import VehicleServer
+
+class MissionHost(Protocol):
+    """What :class:`MissionServer` uses of the server it answers for
+    (:class:`~skyquery.fleet.vehicle_sim.VehicleServer`), so that neither module imports the
+    other's class."""
+
+    vehicle: SimVehicle
+    clock: SimClock
+
+    def send(self, msg: Any, peer: Any = None) -> None: ...
+
+    def statustext(self, text: str, severity: int = ...) -> None: ...
+
+    def telemetry(self, name: str) -> Any: ...
+
 
 #: Simulated seconds before a missing item is requested again, and before an upload is dropped.
 RETRY_S = 1.0
@@ -56,7 +69,7 @@ class _Upload:
 class MissionServer:
     """The mission protocol state of one :class:`~skyquery.fleet.vehicle_sim.VehicleServer`."""
 
-    def __init__(self, server: VehicleServer) -> None:
+    def __init__(self, server: MissionHost) -> None:
         self._srv = server
         self._up: _Upload | None = None
 
