@@ -34,8 +34,10 @@ lock: $(STAMP)
 		--extra dev --strip-extras --all-build-deps \
 		--no-emit-index-url --no-emit-find-links --output-file $(LOCK) pyproject.toml
 
+# The closed loop with the web UI on http://127.0.0.1:8080 until stopped;
+# DEMO_HEADLESS=1 make demo runs a fixed number of rounds, prints a summary, exits 0.
 demo: $(STAMP)
-	DEMO_HEADLESS=1 $(BIN)/skyquery demo
+	$(BIN)/skyquery demo
 
 # The demo's detectors (pedestrian, car), trained once by our own code on a simulated
 # flight and cached under models/ by a key of their inputs: a second run trains nothing.
