@@ -35,8 +35,9 @@ start and end.
 from __future__ import annotations
 
 import math
+import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -318,6 +319,7 @@ class ClosedLoop:
         on_event: Callable[[dict[str, Any]], None] | None = None,
         progress: LoopProgress | None = None,
         on_mission: Callable[[str, DroneMission, LoopFleet], None] | None = None,
+        output_formats: Sequence[str] | None = None,
     ) -> None:
         self.store, self.out, self.p = Path(store), Path(out), params
         self.program = Path(program) if program is not None else DEFAULT_PROGRAM
@@ -329,6 +331,10 @@ class ClosedLoop:
         self.tick = progress or (lambda stage, k, n: None)
         self.on_mission = on_mission
         self.run_params = RunParams(bounds_m=self.world.bounds_m, models=dict(params.models))
+        if output_formats is not None:  # the server's demo serves GeoJSON and CSV too
+            self.run_params = RunParams(bounds_m=self.world.bounds_m, models=dict(params.models),
+                                        formats=tuple(output_formats))  # fmt: skip
+        self._stop_requested = threading.Event()
         self.settings = {
             "drones": params.drones,
             "program": self.program.read_text(encoding="utf-8"),
@@ -358,7 +364,13 @@ class ClosedLoop:
             fleet.stop()
         return self._summary(st, time.monotonic() - wall0, st.sim_t_s - sim0, failed)
 
+    def request_stop(self) -> None:
+        """Stop after the round in flight (from any thread; the server's demo on Ctrl-C)."""
+        self._stop_requested.set()
+
     def _finished(self, st: LoopState) -> bool:
+        if self._stop_requested.is_set():
+            return True
         p = self.p
         if p.rounds is not None and st.rounds_done >= p.rounds:
             return True
