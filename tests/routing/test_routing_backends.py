@@ -56,9 +56,13 @@ def test_one_default_back_end_everywhere() -> None:
 def test_a_fake_back_end_is_one_row(monkeypatch: pytest.MonkeyPatch) -> None:
     """A row added to the table is accepted by solve(), which gets its routes and label."""
     seen: list[tuple[int, float, int]] = []
+    starts: list[Routes | None] = []
 
-    def fake(scaled: ScaledProblem, params: Params, started_s: float) -> dict[str, Routes]:
+    def fake(
+        scaled: ScaledProblem, params: Params, started_s: float, initial: Routes | None
+    ) -> dict[str, Routes]:
         seen.append((scaled.n_cells, params.time_limit_s, params.seed))
+        starts.append(initial)
         return {"fake": [[2, 0]]}  # 30 m out, back to 10 m, home: 60 s, prize 6
 
     monkeypatch.setitem(BACKENDS, "fake", BackendEntry(fake, "a test back end"))
@@ -67,15 +71,42 @@ def test_a_fake_back_end_is_one_row(monkeypatch: pytest.MonkeyPatch) -> None:
     assert plan.solver == "fake" and plan.score == 6.0
     assert plan.routes[0].cells.tolist() == [2, 0]
     assert plan.routes[0].duration_s == pytest.approx(60.0)
+    assert starts == [None]
+
+
+def test_the_back_end_gets_the_warm_start_as_candidate_positions(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A warm start of cell ids reaches the back end as positions among the candidates:
+    the claimed cell and the unknown id are dropped, the rest keeps its order."""
+    starts: list[Routes | None] = []
+
+    def fake(
+        scaled: ScaledProblem, params: Params, started_s: float, initial: Routes | None
+    ) -> dict[str, Routes]:
+        starts.append(initial)
+        return {"fake": initial or [[]]}
+
+    monkeypatch.setitem(BACKENDS, "fake", BackendEntry(fake, "a test back end"))
+    base = _line_problem()  # cells 0, 1, 2 at 10, 20, 30 m; 70 s of battery
+    problem = RoutingProblem(base.depot_xy_m, base.drones, base.cells, claimed_ids=(0,))
+    plan = solve(problem, "fake", 0.1, initial=[[2, 99, 0, 1]])
+    # Candidates are cells 1 and 2 (cell 0 is claimed): id 2 is position 1, id 1 position 0.
+    assert starts == [[[1, 0]]]
+    assert plan.routes[0].cells.tolist() == [2, 1] and plan.score == 6.0
 
 
 def test_the_best_route_set_wins_and_ties_keep_the_first(monkeypatch: pytest.MonkeyPatch) -> None:
     """Of several route sets the highest float score wins; on a tie the first one does."""
 
-    def two(scaled: ScaledProblem, params: Params, started_s: float) -> dict[str, Routes]:
+    def two(
+        scaled: ScaledProblem, params: Params, started_s: float, initial: Routes | None
+    ) -> dict[str, Routes]:
         return {"low": [[0, 1]], "high": [[2]]}
 
-    def tie(scaled: ScaledProblem, params: Params, started_s: float) -> dict[str, Routes]:
+    def tie(
+        scaled: ScaledProblem, params: Params, started_s: float, initial: Routes | None
+    ) -> dict[str, Routes]:
         return {"first": [[2]], "second": [[2]]}
 
     monkeypatch.setitem(BACKENDS, "two", BackendEntry(two, "two route sets"))

@@ -11,4 +11,5 @@ from skyquery.routing.problem import Drone as Drone
 from skyquery.routing.problem import Plan as Plan
 from skyquery.routing.problem import Route as Route
 from skyquery.routing.problem import RoutingProblem as RoutingProblem
+from skyquery.routing.solve import plan_cell_ids as plan_cell_ids
 from skyquery.routing.solve import solve as solve

@@ -27,11 +27,13 @@ BEST_PYVRP_SHARE = 0.8
 #: Per drone, the visited candidate cells (0-based positions among the scaled cells), in order.
 Routes = list[list[int]]
 
-#: A back end: ``(scaled, params, started_s) -> route sets``. ``started_s`` is the
-#: ``time.perf_counter()`` at which :func:`solve` began (its time limit counts from there).
-#: The result maps the name of the search that made each route set to the routes;
-#: :func:`solve` checks each in float64 and keeps the highest score (ties: the first).
-Backend = Callable[[ScaledProblem, "RouteParams", float], dict[str, Routes]]
+#: A back end: ``(scaled, params, started_s, initial) -> route sets``. ``started_s`` is
+#: the ``time.perf_counter()`` at which :func:`solve` began (its time limit counts from
+#: there); ``initial`` is a warm start (per drone, candidate positions in order, fitting
+#: every battery in integer time) or None. The result maps the name of the search that
+#: made each route set to the routes; :func:`solve` checks each in float64 and keeps the
+#: highest score (ties: the first).
+Backend = Callable[[ScaledProblem, "RouteParams", float, Routes | None], dict[str, Routes]]
 
 
 @dataclass(frozen=True)
@@ -99,23 +101,33 @@ class RouteParams:
 # Each back end imports its solver lazily: each pulls in a large native library.
 
 
-def ortools(scaled: ScaledProblem, params: RouteParams, started_s: float) -> dict[str, Routes]:
-    """OR-Tools: multi-start first solutions, then guided local search (the paper's)."""
+def ortools(
+    scaled: ScaledProblem, params: RouteParams, started_s: float, initial: Routes | None
+) -> dict[str, Routes]:
+    """OR-Tools: multi-start first solutions (or the warm start), then guided local search."""
     from skyquery.routing.solve_ortools import solve_ortools
 
-    return {"ortools": solve_ortools(scaled, params.time_limit_s, params.seed)}
+    return {"ortools": solve_ortools(scaled, params.time_limit_s, params.seed, initial=initial)}
 
 
-def pyvrp(scaled: ScaledProblem, params: RouteParams, started_s: float) -> dict[str, Routes]:
-    """PyVRP: prize-collecting iterated local search (with an optional iteration budget)."""
+def pyvrp(
+    scaled: ScaledProblem, params: RouteParams, started_s: float, initial: Routes | None
+) -> dict[str, Routes]:
+    """PyVRP: prize-collecting iterated local search (with an optional iteration budget),
+    from the warm start when there is one."""
     from skyquery.routing.solve_pyvrp import solve_pyvrp
 
-    routes = solve_pyvrp(scaled, params.time_limit_s, params.seed, params.max_iterations)
+    routes = solve_pyvrp(
+        scaled, params.time_limit_s, params.seed, params.max_iterations, initial=initial
+    )
     return {"pyvrp": routes}
 
 
-def best(scaled: ScaledProblem, params: RouteParams, started_s: float) -> dict[str, Routes]:
-    """PyVRP for ``BEST_PYVRP_SHARE`` of the budget, then OR-Tools from PyVRP's routes.
+def best(
+    scaled: ScaledProblem, params: RouteParams, started_s: float, initial: Routes | None
+) -> dict[str, Routes]:
+    """PyVRP for ``BEST_PYVRP_SHARE`` of the budget (from the warm start when there is
+    one), then OR-Tools from PyVRP's routes.
 
     Both route sets come back, OR-Tools' first (a tie keeps OR-Tools, the paper's solver).
     Why PyVRP goes first and gets most of the budget: ``docs/routing.md``.
@@ -124,7 +136,7 @@ def best(scaled: ScaledProblem, params: RouteParams, started_s: float) -> dict[s
     from skyquery.routing.solve_pyvrp import solve_pyvrp
 
     limit_s = params.time_limit_s
-    first = solve_pyvrp(scaled, limit_s * BEST_PYVRP_SHARE, params.seed)
+    first = solve_pyvrp(scaled, limit_s * BEST_PYVRP_SHARE, params.seed, initial=initial)
     left = max(limit_s - (time.perf_counter() - started_s), limit_s / 20)
     return {"ortools": solve_ortools(scaled, left, params.seed, initial=first), "pyvrp": first}
 

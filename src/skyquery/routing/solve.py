@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -71,6 +72,82 @@ def repair(problem: RoutingProblem, drone: int, cells: list[int]) -> tuple[list[
     return route, dropped
 
 
+def _check_initial(problem: RoutingProblem, initial: Sequence[Sequence[int]]) -> None:
+    """One route of cell ids per drone, or the one-line error."""
+    k = len(problem.drones)
+    if isinstance(initial, str | bytes) or len(initial) != k:
+        got = f"{len(initial)} routes" if not isinstance(initial, str | bytes) else repr(initial)
+        raise RoutingError(
+            f"expected a warm start with one route (a list of cell ids) per drone, {k} in all, "
+            f"got {got}"
+        )
+    for v, ids in enumerate(initial):
+        if isinstance(ids, str | bytes) or not all(
+            isinstance(c, int | np.integer) and not isinstance(c, bool) for c in ids
+        ):
+            raise RoutingError(
+                f"expected the warm start of drone {problem.drones[v].name!r} to be a list of "
+                f"cell ids (integers), got {ids!r}"
+            )
+
+
+def warm_routes(
+    problem: RoutingProblem, cand: IntArray, initial: Sequence[Sequence[int]]
+) -> list[list[int]]:
+    """A warm start as back-end routes: per drone, positions in ``cand``, in order.
+
+    ``initial`` holds, per drone of ``problem``, cell *ids* in visiting order (a previous
+    plan, :func:`plan_cell_ids`). Between two rounds the cells move on: an id that is no
+    longer a candidate (unknown, claimed, without prize, out of the drone's reach) or
+    that an earlier drone already visits is dropped, and :func:`repair` then drops cells
+    until each route fits its battery in float64 (so it also fits in integer time).
+
+    Raises
+    ------
+    RoutingError
+        When ``initial`` does not have one route per drone.
+
+    Examples
+    --------
+    >>> from skyquery.routing.problem import Cells, Drone
+    >>> p = RoutingProblem((0.0, 0.0), (Drone("d", 0.0, 0.0, 25.0, 1.0),),
+    ...                    Cells.from_columns(x_m=[10.0, 0.0], y_m=[0.0, 30.0], prize=[1, 5],
+    ...                                       ids=[7, 8]))
+    >>> warm_routes(p, np.array([0, 1]), [[9, 7, 8]])  # 9 is gone, 8 does not fit
+    [[0]]
+    """
+    _check_initial(problem, initial)
+    position = {int(problem.cells.ids[c]): i for i, c in enumerate(cand.tolist())}
+    reach = reachable(problem)
+    seen: set[int] = set()
+    routes = []
+    for v, ids in enumerate(initial):
+        cells = []
+        for cid in ids:
+            i = position.get(int(cid))
+            if i is None or i in seen or not reach[v, cand[i]]:
+                continue
+            seen.add(i)
+            cells.append(int(cand[i]))
+        fitted, _ = repair(problem, v, cells)
+        routes.append([position[int(problem.cells.ids[c])] for c in fitted])
+    return routes
+
+
+def plan_cell_ids(problem: RoutingProblem, plan: Plan) -> list[list[int]]:
+    """Per drone, the cell ids of ``plan``'s route in order: the next round's warm start.
+
+    Examples
+    --------
+    >>> from skyquery.routing.problem import Cells, Drone
+    >>> p = RoutingProblem((0.0, 0.0), (Drone("d", 0.0, 0.0, 100.0, 1.0),),
+    ...                    Cells.from_columns(x_m=[10.0], y_m=[0.0], prize=[1], ids=[42]))
+    >>> plan_cell_ids(p, solve(p, time_limit_s=0.1))
+    [[42]]
+    """
+    return [problem.cells.ids[r.cells].astype(int).tolist() for r in plan.routes]
+
+
 def _finish(problem: RoutingProblem, raw: Routes, cand: IntArray, solver: str, t0: float) -> Plan:
     routes = []
     seen: set[int] = set()
@@ -105,6 +182,7 @@ def solve(
     *,
     seed: int = 0,
     max_iterations: int | None = None,
+    initial: Sequence[Sequence[int]] | None = None,
 ) -> Plan:
     """Route the problem's drones to collect the most prize within their batteries.
 
@@ -125,6 +203,12 @@ def solve(
     max_iterations : int or None
         PyVRP only: an iteration budget (the search also stops at ``time_limit_s``), which
         makes the plan reproducible across machines and loads.
+    initial : sequence of sequences of int, or None
+        A warm start: per drone, cell *ids* in visiting order, typically the previous
+        round's plan (:func:`plan_cell_ids`) while the priorities have moved. Cells that
+        are no longer candidates are dropped and each route is cut to fit its battery
+        (:func:`warm_routes`); every back end then searches from it (PyVRP's iterated
+        local search, OR-Tools' guided local search; ``"best"`` hands it to PyVRP).
 
     Returns
     -------
@@ -137,7 +221,8 @@ def solve(
     ParamError
         For an unknown solver or a bad time limit.
     RoutingError
-        When a drone cannot even fly straight to the depot within its battery.
+        When a drone cannot even fly straight to the depot within its battery, or
+        ``initial`` does not have one route per drone.
 
     Examples
     --------
@@ -151,6 +236,8 @@ def solve(
         solver=solver, time_limit_s=time_limit_s, seed=seed, max_iterations=max_iterations
     )
     t0 = time.perf_counter()
+    if initial is not None:
+        _check_initial(problem, initial)
     if not problem.drones:
         return _empty(problem, "none", t0, "there are no drones to route")
     for i, d in enumerate(problem.drones):
@@ -164,7 +251,8 @@ def solve(
     if reason is not None:
         return _empty(problem, "none", t0, reason)
     scaled = scale(problem, cand)
-    found = BACKENDS[params.solver].run(scaled, params, t0)
+    start = warm_routes(problem, cand, initial) if initial is not None else None
+    found = BACKENDS[params.solver].run(scaled, params, t0, start if start and any(start) else None)
     plans = [_finish(problem, raw, cand, name, t0) for name, raw in found.items()]
     best = max(plans, key=lambda p: p.score)  # ties keep the first
     return Plan(

@@ -93,7 +93,8 @@ def solve_ortools(
     and no more starts than ``MIN_START_S`` allows) and the best plan is kept; a larger
     one is solved once from ``LARGE_START``. With
     ``initial`` (per drone, the candidate cells of a starting solution), one guided
-    local search runs from it. Either way :func:`insert_remaining` finishes the plan.
+    local search runs from it, and the start itself is kept if the search ends below it
+    (or is stopped). Either way :func:`insert_remaining` finishes the plan.
 
     ``seed`` is unused: OR-Tools' search is deterministic for a given time budget.
     """
@@ -106,6 +107,8 @@ def solve_ortools(
 
     if initial is not None and any(initial):
         best = _guarded_search(sp, LARGE_START, left_s(), initial)
+        if _value(sp, initial) > _value(sp, best):
+            best = [list(r) for r in initial]
     else:
         starts = STARTS if sp.n_cells <= MULTI_START_MAX_CELLS else (LARGE_START,)
         starts = starts[: max(1, min(len(starts), int(time_limit_s / MIN_START_S)))]

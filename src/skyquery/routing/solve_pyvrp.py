@@ -12,7 +12,8 @@ import warnings
 from typing import Any, cast
 
 import numpy as np
-from pyvrp import Client, Depot, Location, ProblemData, VehicleType
+from pyvrp import Client, Depot, Location, ProblemData, Solution, VehicleType
+from pyvrp import Route as PyvrpRoute
 from pyvrp import solve as pyvrp_solve
 from pyvrp.exceptions import PenaltyBoundWarning
 from pyvrp.stop import MaxIterations, MaxRuntime, MultipleCriteria, StoppingCriterion
@@ -21,12 +22,18 @@ from skyquery.routing.scaled import ScaledProblem
 
 
 def solve_pyvrp(
-    sp: ScaledProblem, time_limit_s: float, seed: int = 0, max_iterations: int | None = None
+    sp: ScaledProblem,
+    time_limit_s: float,
+    seed: int = 0,
+    max_iterations: int | None = None,
+    initial: list[list[int]] | None = None,
 ) -> list[list[int]]:
     """Solve a scaled problem; returns, per drone, the visited candidate cells in order.
 
     The search stops at ``time_limit_s`` or, when given, after ``max_iterations``
-    iterations, whichever comes first.
+    iterations, whichever comes first. With ``initial`` (per drone, the candidate cells
+    of a starting solution that fits every battery) the iterated local search starts from
+    it instead of from a random solution improved by local search.
     """
     k, n = sp.n_drones, sp.n_cells
     n_nodes = 1 + k + n
@@ -85,15 +92,38 @@ def solve_pyvrp(
         stop: StoppingCriterion = MaxRuntime(time_limit_s)
         if max_iterations is not None:
             stop = MultipleCriteria([MaxIterations(max_iterations), stop])
-        result = pyvrp_solve(data, stop=stop, seed=seed, collect_stats=False, display=False)
+        members_of = list(groups.values())
+        start = _initial_solution(data, members_of, k, initial) if initial else None
+        result = pyvrp_solve(
+            data,
+            stop=stop,
+            seed=seed,
+            collect_stats=False,
+            display=False,
+            initial_solution=start,
+        )
     routes: list[list[int]] = [[] for _ in range(k)]
     if not result.best.is_feasible():
         return routes
     used = {i: 0 for i in range(len(vehicle_types))}
-    members_of = list(groups.values())
     for route in result.best.routes():
         t = route.vehicle_type()
         v = members_of[t][used[t]]
         used[t] += 1
         routes[v] = [int(a.idx) for a in route if a.is_client()]
     return routes
+
+
+def _initial_solution(
+    data: ProblemData, members_of: list[list[int]], k: int, initial: list[list[int]]
+) -> Solution | None:
+    """``initial`` (per drone, candidate cells) as a PyVRP solution; None when it is empty.
+
+    A drone's route goes to the vehicle type of its group (PyVRP assigns the type's
+    vehicles itself); a visit is the client's index, which is the cell's candidate
+    position, as in the routes that :func:`solve_pyvrp` reads back.
+    """
+    del k
+    type_of = {v: t for t, members in enumerate(members_of) for v in members}
+    routes = [PyvrpRoute(data, list(r), type_of[v]) for v, r in enumerate(initial) if r]
+    return Solution(data, routes) if routes else None
