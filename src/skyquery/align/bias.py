@@ -121,3 +121,52 @@ class GpsOffset:
         if self._t is None:
             return np.zeros(2)
         return np.asarray(self._off * math.exp(-abs(t - self._t) / self.tau_s), dtype=np.float64)
+
+
+class AnchorOffset:
+    """The telemetry's offset to an absolute frame (a reference orthophoto, GCPs).
+
+    Measured where a frame is placed absolutely (``absolute pose - telemetry pose`` in
+    position and heading), smoothed over ``smooth_s``, and applied to the frames in
+    between for ``max_age_s`` after the last measurement: their observations and poses
+    then live in the absolute frame instead of the GPS one. Unlike :class:`GpsOffset` it
+    does not decay: within ``max_age_s`` the GPS bias hardly moves, and past it the
+    offset is not used at all.
+
+    Examples
+    --------
+    >>> a = AnchorOffset(max_age_s=10.0)
+    >>> a.update(0.0, (1.0, -2.0), 0.01)
+    >>> a.fresh(5.0), a.fresh(11.0)
+    (True, False)
+    >>> [round(v, 2) for v in a.value()]
+    [1.0, -2.0, 0.01]
+    """
+
+    def __init__(self, max_age_s: float, smooth_s: float = 2.0) -> None:
+        self.max_age_s = float(max_age_s)
+        self.smooth_s = float(smooth_s)
+        self._off = np.zeros(3)
+        self._t: float | None = None
+        #: Measurements taken.
+        self.n = 0
+
+    def update(self, t: float, off_xy_m: tuple[float, float], off_yaw_rad: float) -> None:
+        """Add a measurement ``absolute - telemetry`` at time ``t``."""
+        m = np.array([off_xy_m[0], off_xy_m[1], math.remainder(off_yaw_rad, 2 * math.pi)])
+        if self._t is None or not self.fresh(t):
+            self._off = m
+        else:
+            a = min(max(t - self._t, 0.0) / self.smooth_s, 1.0)
+            a = max(a, 0.2)  # key frames close together still move the estimate
+            self._off = (1 - a) * self._off + a * m
+        self._t = t
+        self.n += 1
+
+    def fresh(self, t: float) -> bool:
+        """Whether a measurement was taken within ``max_age_s`` of ``t``."""
+        return self._t is not None and abs(t - self._t) <= self.max_age_s
+
+    def value(self) -> tuple[float, float, float]:
+        """The offset ``(dx_m, dy_m, dyaw_rad)`` (zeros before any measurement)."""
+        return float(self._off[0]), float(self._off[1]), float(self._off[2])

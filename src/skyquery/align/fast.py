@@ -40,6 +40,18 @@ that saw it, and a global group averages its stable groups over every pass and f
 White GPS and compass noise average out within a pass; the slowly varying GPS bias (the
 simulator's Gauss-Markov walk, 120 s) averages out only across passes that are minutes
 apart, so the accuracy grows with how often a place has been flown over.
+
+Anchoring (:mod:`skyquery.align.reference`): given a reference orthophoto, every key frame
+is also matched to the reference's features inside the GPS prior's window. An accepted
+match is the key frame's pose; the stable groups seen in it are observed under that pose
+with ``weight`` observations' weight (so the frames up to the next key frame are placed
+from it by the image motion), the offset of the telemetry to the reference is measured
+(:class:`~skyquery.align.bias.AnchorOffset`) and, for ``max_age_s`` after it, moves the
+observation pose of the frames in between, their fall-back poses and the link
+predictions into the reference's frame; groups closed meanwhile enter the global groups
+with ``votes`` votes. Frames whose key frame found no acceptable match, once the
+anchor has aged out, carry the reference's reason and are aligned as without one. With
+no reference nothing of this runs, and the results are those of the method without it.
 """
 
 from __future__ import annotations
@@ -52,12 +64,13 @@ from dataclasses import replace
 import numpy as np
 
 from skyquery.align.baselines import fallback_pose
-from skyquery.align.bias import CompassBias, GpsOffset
+from skyquery.align.bias import AnchorOffset, CompassBias, GpsOffset
 from skyquery.align.global_ import GlobalGroups
 from skyquery.align.keypoints import SiftExtractor, gray_std, prepare, sharpness
 from skyquery.align.params import AlignParams
-from skyquery.align.pose import fit_nadir_pose, ground_points
+from skyquery.align.pose import accumulate, fit_nadir_pose, ground_points
 from skyquery.align.prior import Prior, PriorTracker
+from skyquery.align.reference import ReferenceMatch, ReferenceMatcher, ReferenceParams
 from skyquery.align.stable import ClosedGroups, StableGroups
 from skyquery.align.types import REASON_OK, FramePose, Image, TelemetryFix, pose_homography
 from skyquery.geo.camera import Intrinsics, Pose
@@ -79,6 +92,9 @@ class FastAligner:
         Thresholds and the key-frame policy.
     groups : GlobalGroups, optional
         The region's global groups from earlier flights (updated in place).
+    reference : ReferenceMatcher, optional
+        A reference orthophoto's features: key frames are matched to it and the
+        alignment anchored to it (see the module docstring).
     """
 
     def __init__(
@@ -86,6 +102,7 @@ class FastAligner:
         intrinsics: Intrinsics,
         params: AlignParams | None = None,
         groups: GlobalGroups | None = None,
+        reference: ReferenceMatcher | None = None,
     ) -> None:
         self.intrinsics = intrinsics
         self.params = params or AlignParams()
@@ -104,6 +121,14 @@ class FastAligner:
         self._last_pose: Pose | None = None
         self.compass = CompassBias(self.params.bias_min_baseline_m)
         self.gps_offset = GpsOffset(self.params.gps_tau_s)
+        self.reference = reference
+        rp = reference.params if reference is not None else ReferenceParams()
+        self._ref_weight = rp.weight
+        self._ref_votes = rp.votes
+        self.anchor = AnchorOffset(rp.max_age_s, rp.smooth_s)
+        # This frame's reference match (key frames only), and the last key frame's problem.
+        self._ref_match: ReferenceMatch | None = None
+        self._ref_reason = "reference: no key frame matched yet"
         # GPS/compass pose (raw compass) at the last key frame: the odometry anchor.
         self._anchor: tuple[float, float, float, float] | None = None
         self._t = -math.inf
@@ -121,6 +146,7 @@ class FastAligner:
         c0 = time.perf_counter()
         raw = fix
         self._t = t
+        self._ref_match = None
         if not math.isfinite(self._last_prune_t):
             self._last_prune_t = t
         if p.estimate_bias and self.compass.ready and math.isfinite(fix.yaw_rad):
@@ -213,9 +239,17 @@ class FastAligner:
 
     def _merge(self, closed: ClosedGroups) -> None:
         c = time.perf_counter()
-        off = self._fresh_offset(self._t) if self.params.merge_with_offset else np.zeros(2)
+        anchored = self.anchor.fresh(self._t)
+        # Anchored groups are already in the map's (the reference's) frame.
+        use_off = self.params.merge_with_offset and not anchored
+        off = self._fresh_offset(self._t) if use_off else np.zeros(2)
         self.groups.merge(
-            closed, self.params.T_d_m, self.params.T_f, self._t, (float(off[0]), float(off[1]))
+            closed,
+            self.params.T_d_m,
+            self.params.T_f,
+            self._t,
+            (float(off[0]), float(off[1])),
+            votes=self._ref_votes if anchored else 1,
         )
         self.timings["merge"] += time.perf_counter() - c
 
@@ -251,6 +285,12 @@ class FastAligner:
         self._odometry(prior, raw)
         self.timings["bias"] += time.perf_counter() - c
         self.stable.add(kps, unmatched)
+        if self.reference is not None and prior.pose is not None:
+            c = time.perf_counter()
+            window = self._in_map(prior, t).pose or prior.pose
+            m = self.reference.match(kps, self._proc, window, prior.pose)
+            self._ref_match, self._ref_reason = m, m.reason
+            self.timings["reference"] += time.perf_counter() - c
         c = time.perf_counter()
         self._link(prior, self._in_map(prior, t))
         self.timings["link"] += time.perf_counter() - c
@@ -325,7 +365,16 @@ class FastAligner:
         return self.gps_offset.at(t)
 
     def _in_map(self, prior: Prior, t: float) -> Prior:
-        """The prior moved by the GPS offset to the map (the frame the aligned poses are in)."""
+        """The prior moved by the GPS offset to the map (the frame the aligned poses are in).
+
+        While anchored (a reference match within ``max_age_s``) it is moved by the
+        anchor offset instead: the reference's frame is the map's.
+        """
+        if prior.pose is not None and self.anchor.fresh(t):
+            dx, dy, dyaw = self.anchor.value()
+            pp = prior.pose
+            moved = Pose(pp.x_m + dx, pp.y_m + dy, pp.h_m, pp.yaw_rad + dyaw)
+            return Prior(moved, prior.problems, prior.usable)
         if prior.pose is None or not self.params.use_gps_offset:
             return prior
         dx, dy = self._fresh_offset(t)
@@ -382,16 +431,42 @@ class FastAligner:
         d = math.remainder(pose.yaw_rad - pp.yaw_rad, 2 * math.pi)
         return abs(d) < math.radians(self.params.max_prior_dev_deg)
 
+    def _observe_anchored(
+        self, idx: np.ndarray, xn: np.ndarray, yn: np.ndarray, pose: Pose
+    ) -> None:
+        """Observe groups under an absolute pose with ``weight`` observations' weight."""
+        n = len(idx)
+        ATA, ATb = np.zeros((n, 3, 3)), np.zeros((n, 3))
+        rows = np.arange(n)
+        accumulate(ATA, ATb, rows, xn, yn, pose.x_m, pose.y_m, pose.h_m, pose.yaw_rad, True)
+        self.stable.ATA[idx] += self._ref_weight * ATA
+        self.stable.ATb[idx] += self._ref_weight * ATb
+        self.stable.n_obs[idx] += 1
+
     def _pose(self, frame_idx: int, t: float, prior: Prior, extra: tuple[str, ...]) -> FramePose:
         p = self.params
         seen = np.flatnonzero(self.stable.seen)
+        ref = self._ref_match if self._ref_match is not None and self._ref_match.ok else None
+        if ref is not None and ref.pose is not None and prior.pose is not None:
+            pp = prior.pose
+            d_yaw = ref.pose.yaw_rad - pp.yaw_rad
+            self.anchor.update(t, (ref.pose.x_m - pp.x_m, ref.pose.y_m - pp.y_m), d_yaw)
+        anchored = self.anchor.fresh(t)
+        in_map = self._in_map(prior, t)
         if prior.usable and prior.pose is not None and len(seen):
             xn, yn = self._normalized(seen)
-            pp = prior.pose
-            self.stable.observe(seen, xn, yn, (pp.x_m, pp.y_m, pp.h_m, pp.yaw_rad))
-        in_map = self._in_map(prior, t)
-        fit = self._fit_global()
+            if ref is not None and ref.pose is not None:
+                self._observe_anchored(seen, xn, yn, ref.pose)
+            else:
+                # In the reference's frame while anchored, else the GPS's (as without one).
+                pp = in_map.pose if anchored and in_map.pose is not None else prior.pose
+                self.stable.observe(seen, xn, yn, (pp.x_m, pp.y_m, pp.h_m, pp.yaw_rad))
+        if self.reference is not None and not anchored:
+            extra = (*extra, self._ref_reason)
+        fit = self._fit_global() if ref is None or ref.pose is None else None
         weight, source = 1.0, ""
+        if ref is not None and ref.pose is not None:
+            fit = (ref.pose, ref.n_inliers, ref.rms_m)
         if fit is not None and not self._plausible(fit[0], prior):
             fit = None
         if fit is not None and prior.usable and prior.pose is not None:
@@ -399,7 +474,10 @@ class FastAligner:
         if fit is None:
             fit = self._fit_stable()
             weight, source = 0.6, "aligned to this pass's stable groups (ground not seen before)"
-            if fit is not None and p.use_gps_offset:
+            if anchored:
+                # Placed in the reference's frame: as good as the map.
+                weight, source = 1.0, ""
+            elif fit is not None and p.use_gps_offset:
                 # Stable groups are placed with this moment's GPS: move them into the map.
                 dx, dy = self._fresh_offset(t)
                 f0 = fit[0]

@@ -194,6 +194,7 @@ class GlobalGroups:
         T_f: float,
         t: float = -math.inf,
         offset_xy_m: tuple[float, float] = (0.0, 0.0),
+        votes: int = 1,
     ) -> None:
         """Fold closed stable groups in: linked ones into their group, the rest by distance.
 
@@ -208,7 +209,10 @@ class GlobalGroups:
         than restarting it at this flight's GPS bias). A sample that joins an existing
         group keeps its GPS position: that is the independent draw of the bias that
         makes the map converge. ``t`` (Unix seconds) is recorded as the time the touched
-        groups were last seen.
+        groups were last seen. ``votes`` is the weight of each closed group in the means
+        (and in ``count``): stable groups anchored to a reference orthophoto or to
+        ground control points are placed in an absolute frame, and outvote the GPS draws
+        of the flights before them.
 
         Examples
         --------
@@ -225,6 +229,8 @@ class GlobalGroups:
         """
         if len(closed) == 0:
             return
+        if isinstance(votes, bool) or not isinstance(votes, int) or votes < 1:
+            raise ParamError(f"merge votes must be an integer >= 1, got {votes!r}")
         gid = closed.global_id.copy()
         free = np.flatnonzero(gid < 0)
         if len(free) and self._n:
@@ -255,9 +261,14 @@ class GlobalGroups:
         xyz = closed.xyz_m.copy()
         xyz[new, 0] += offset_xy_m[0]
         xyz[new, 1] += offset_xy_m[1]
-        np.add.at(self._xyz_sum, gid, xyz)
-        np.add.at(self._count, gid, 1)
-        np.add.at(self._desc_sum, gid, closed.desc)
+        if votes == 1:
+            np.add.at(self._xyz_sum, gid, xyz)
+            np.add.at(self._count, gid, 1)
+            np.add.at(self._desc_sum, gid, closed.desc)
+        else:
+            np.add.at(self._xyz_sum, gid, votes * xyz)
+            np.add.at(self._count, gid, votes)
+            np.add.at(self._desc_sum, gid, np.float32(votes) * closed.desc)
         self._last_t[gid] = t
         self._refresh(np.unique(gid))
 
