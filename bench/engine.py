@@ -20,13 +20,16 @@ Timed, in one process:
   (both with the published ``TrackParams()``; ObjectTracking's own world-metre defaults
   differ, see :class:`~skyquery.engine.ops.tracking.ObjectTrackingParams`).
 
-The incremental batch computes only the new rows of the append operators (ObjectDetection,
-ObjectTracking, Select on appended input) and keeps their full outputs as sorted runs,
-merged when first read. Two checks are targets, computed after timing and written either
-way (the script then exits non-zero when one fails): every named dataframe after the
-flight-by-flight batches equals the one batch over all flights, column for column (compared
-by a digest of its Arrow columns, so that one executor is held at a time), and the batched
-SORT's tracks equal the reference loop's.
+Every flight's batch is timed too (``incremental_every_batch_s``; the first starts from
+nothing): a batch in which Merge's pool doubles its capacity copies the pool once
+(:class:`~skyquery.engine.ops.merge._GrowingPool`), so batches differ by more than their
+flights do. The incremental batch computes only the new rows of the append operators
+(ObjectDetection, ObjectTracking, Select on appended input) and keeps their full outputs as
+sorted runs, merged when first read. Two checks are targets, computed after timing and
+written either way (the script then exits non-zero when one fails): every named dataframe
+after the flight-by-flight batches equals the one batch over all flights, column for column
+(compared by a digest of its Arrow columns, so that one executor is held at a time), and
+the batched SORT's tracks equal the reference loop's.
 
 Peak memory is the process peak (the largest of ``ru_maxrss`` and the phases'), and per
 phase (generate; whole run; incremental) the Linux ``VmHWM``, reset between phases; the
@@ -42,6 +45,7 @@ import argparse
 import contextlib
 import gc
 import hashlib
+import os
 import resource
 import sys
 import time
@@ -172,11 +176,15 @@ def main() -> int:
     _peak_mib(reset=True)
 
     ex2 = Executor(plan, ctx(), persist=False)
+    batch_s = []  # every flight's batch (the first one starts from nothing)
     for f in flights[:-1]:
+        t0 = time.perf_counter()
         ex2.run_batch([f])
+        batch_s.append(time.perf_counter() - t0)
     t0 = time.perf_counter()
     inc = ex2.run_batch(flights[-1:])
     inc_s = time.perf_counter() - t0
+    batch_s.append(inc_s)
     inc_ops = {names[k]: v for k, v in ex2.timings.items()}
     inc_mib = _peak_mib(reset=False)
     inc_fp = _fingerprints(inc)
@@ -240,6 +248,7 @@ def main() -> int:
         ("generate (s)", f"{gen_s:.2f}"),
         ("whole run (s)", f"{whole_s:.2f}"),
         ("incremental, last flight (s)", f"{inc_s:.2f}"),
+        ("every flight's batch (s)", " ".join(f"{b:.2f}" for b in batch_s)),
         ("one-flight SORT, reference loop (s)", f"{ref_s:.2f}"),
         ("one-flight SORT, batched (s)", f"{ours_s:.2f}"),
         ("peak memory (MiB)", f"{peak_mib:.0f}"),
@@ -288,6 +297,8 @@ def main() -> int:
         minutes=p.minutes,
         whole_s=whole_s,
         incremental_s=inc_s,
+        incremental_every_batch_s=batch_s,
+        load_avg_1_5_15_min=[round(v, 2) for v in os.getloadavg()],
         whole_ops_s=whole_ops,
         incremental_ops_s=inc_ops,
         sort_reference_one_flight_s=ref_s,

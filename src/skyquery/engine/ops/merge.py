@@ -69,6 +69,8 @@ class _Visibility:
     """
 
     BLOCK = 64
+    #: In :meth:`seen_many`, every PROBE-th candidate frame of a box is tested first.
+    PROBE = 16
     #: Most (query, block) rows expanded at once, to bound memory.
     CHUNK = 2_000_000
 
@@ -159,13 +161,30 @@ class _Visibility:
         ok = (fb[:, 0] <= bx[:, 0]) & (fb[:, 1] <= bx[:, 1]) & (fb[:, 2] >= bx[:, 2])
         ok &= fb[:, 3] >= bx[:, 3]
         qf, fr, bx = qf[ok], fr[ok], bx[ok]
-        polys = self.poly[fr]
-        inside = np.ones(len(qf), bool)
-        for xc, yc in ((0, 1), (2, 1), (2, 3), (0, 3)):
-            inside &= shapely.intersects_xy(polys, bx[:, xc], bx[:, yc])
         hit = np.zeros(len(boxes), bool)
-        hit[qf[inside]] = True
+        if len(qf) == 0:
+            return hit
+        # A box seen at all is mostly seen in many frames of its window: every PROBE-th
+        # candidate frame of each box is tested first, and the other frames only of the
+        # boxes that these did not show (qf is ascending).
+        starts = np.flatnonzero(np.append(True, qf[1:] != qf[:-1]))
+        rank = np.arange(len(qf)) - np.repeat(starts, np.diff(np.append(starts, len(qf))))
+        probe = rank % self.PROBE == 0
+        for sel in (np.flatnonzero(probe), None):
+            if sel is None:
+                sel = np.flatnonzero(~probe & ~hit[qf])
+            hit[qf[sel[self._inside(fr[sel], bx[sel])]]] = True
         return hit
+
+    def _inside(self, fr: IntArray, bx: FloatArray) -> npt.NDArray[np.bool_]:
+        """Whether box ``k`` lies wholly in the footprint of frame ``fr[k]`` (its four
+        corners, each tested only where the earlier ones were inside)."""
+        inside = np.zeros(len(fr), bool)
+        pos = np.arange(len(fr))
+        for xc, yc in ((0, 1), (2, 1), (2, 3), (0, 3)):
+            pos = pos[shapely.intersects_xy(self.poly[fr[pos]], bx[pos, xc], bx[pos, yc])]
+        inside[pos] = True
+        return inside
 
 
 class _GrowingPool:
@@ -178,9 +197,14 @@ class _GrowingPool:
     beyond every view already handed out, so no earlier view changes. It appends in place
     only when ``prev`` is the very view it last handed out (and the columns match);
     otherwise it copies, as ``Detections.concat`` does.
+
+    The capacity doubles when it runs out, so a pool of ``n`` rows has been copied fewer
+    than ``n`` rows in all, and the batch that doubles it copies the pool once. The room
+    not yet written costs address space only: the memory pages of a large ``np.empty`` are
+    touched when the rows are written.
     """
 
-    GROWTH = 1.25
+    GROWTH = 2.0
 
     def __init__(self) -> None:
         self.bufs: dict[str, npt.NDArray[Any]] = {}
