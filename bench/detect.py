@@ -20,7 +20,8 @@ one hour later (same agents: the parked cars stay), with I_k from the same fligh
 the earlier flight's frames.
 
 Speed: frames per second of stacking (warping), the network and peak finding on frames
-upscaled to 1920 x 1080, two threads, torch and (when it exports) ONNX Runtime.
+upscaled to 1920 x 1080, two threads, on ONNX Runtime (the default backend); the best
+pedestrian model is also timed on torch beside it.
 
 Real imagery: the car model, single-frame, on the Stanford Drone Dataset's
 ``nexus/video5/reference.jpg`` (0.045 m/px); precision and recall against the car boxes of
@@ -165,30 +166,12 @@ def hd_frames(flight: Path, H_of: dict[int, np.ndarray], n: int) -> list[Any]:
     return out
 
 
-def onnx_fps(model_dir: Path, frames: list[Any], work: Path) -> float | None:
-    """ONNX Runtime's frames per second for the same network, if torch exports it."""
-    import torch
-
-    from skyquery.detect.baselines import OnnxBackend
-
-    det = load_detector(model_dir, threads=2)
-    net = det.backend.net  # type: ignore[attr-defined]
-    path = work / "net.onnx"
-    try:
-        torch.onnx.export(
-            net, (torch.zeros(1, net.in_channels, 64, 64),), str(path), input_names=["x"],
-            output_names=["y"], dynamic_axes={"x": {0: "n", 2: "h", 3: "w"}}, dynamo=False,
-        )  # fmt: skip
-    except Exception as e:  # the exporter needs optional packages in some torch builds
-        print(f"  ONNX export failed: {str(e).splitlines()[0]}")
-        return None
-
-    class Sig(OnnxBackend):
-        def heatmaps(self, batch: np.ndarray) -> np.ndarray:
-            return 1 / (1 + np.exp(-super().heatmaps(batch)))
-
-    det.backend = Sig(path, threads=2)
-    return fps_of(det, frames)
+def backend_fps(model_dir: Path, frames: list[Any]) -> dict[str, float]:
+    """Frames per second of the same model on each backend (ONNX Runtime is the default)."""
+    return {
+        b: round(fps_of(load_detector(model_dir, threads=2, backend=b), frames), 2)
+        for b in ("onnxruntime", "torch")
+    }
 
 
 def sdd_check(model_dir: Path) -> dict[str, Any] | None:
@@ -228,8 +211,10 @@ def main() -> None:
     # Flights of 30 s (150 frames each at 5 frames/s) in both modes: on the shared
     # 2-core machine rendering and aligning longer ones would not fit the bench's time.
     minutes = 0.5
-    budget_s = 45.0 if quick else 90.0
-    epochs = 5 if quick else 40
+    # Training time per model: the time limit ends each run (its learning rate annealed
+    # within it); epochs only cap it.
+    budget_s = 60.0 if quick else 150.0
+    epochs = 40
     resolutions = {c: r[:1] if quick else r for c, r in RESOLUTIONS.items()}
     work = args.work or Path(tempfile.mkdtemp(prefix="bench-detect-"))
     work.mkdir(parents=True, exist_ok=True)
@@ -308,7 +293,8 @@ def main() -> None:
             sc = score(cols, truth["test_later"], flights["test_later"], cls)
             longterm.append({"cls": cls, "long_term_source": source, **sc})
             print(longterm[-1], flush=True)
-    onnx = onnx_fps(best_models["pedestrian"], timing_frames, work)
+    onnx = backend_fps(best_models["pedestrian"], timing_frames)
+    print("backends:", onnx)
     sdd = sdd_check(best_models["car"])
     print("SDD:", sdd)
     _report(rows, longterm, onnx, sdd, quick, time.perf_counter() - t_start, list(resolutions))
@@ -335,7 +321,7 @@ def _pick(rows: list[dict[str, Any]], cls: str, kind: str, key: str = "ap_all") 
     return max(cand, key=lambda r: r[key])
 
 
-def _report(rows: list[dict[str, Any]], longterm: list[dict[str, Any]], onnx: float | None,
+def _report(rows: list[dict[str, Any]], longterm: list[dict[str, Any]], onnx: dict[str, float],
             sdd: dict[str, Any] | None, quick: bool, total_s: float,
             classes: list[str]) -> None:  # fmt: skip
     import matplotlib
@@ -390,7 +376,7 @@ def _report(rows: list[dict[str, Any]], longterm: list[dict[str, Any]], onnx: fl
     fig.savefig(results_path("detect", ".png"), dpi=120)
     out = write_results(
         "detect", quick=quick, targets=targets, rows=rows, long_term=longterm,
-        onnx_runtime_fps_1080p=onnx, sdd_real_image=sdd,
+        fps_1080p_by_backend=onnx, sdd_real_image=sdd,
         tuned_on=f"world seed {TRAIN_WORLD} (flights 1, 2)",
         reported_on=f"world seed {TEST_WORLD} (flight seed 5)", total_s=round(total_s, 1),
     )  # fmt: skip

@@ -7,9 +7,13 @@ closer than one object) and above ``min_score``, refined to sub-cell position by
 the 3 x 3 scores around it. Each centre becomes the class's box in metres: a rectangle in
 the frame's pixels mapped to a world polygon through the frame's pose.
 
-The torch backend runs batched under ``torch.inference_mode`` in channels-last layout with
-the thread count set. :func:`detect_flight` streams: frames are decoded, stacked and
-detected ``batch_size`` at a time, so memory is bounded whatever the flight's length.
+Our network runs by default through ONNX Runtime (:class:`OrtNetBackend`: the network with
+its sigmoid exported once at load time, in memory), measured 2 to 4 times faster than torch
+on this machine's CPU for the same weights; :class:`TorchBackend` (batched under
+``torch.inference_mode``, channels-last, the thread count set) is the fallback where the
+export fails, and what training validates with. :func:`detect_flight` streams: frames are
+decoded, stacked and detected ``batch_size`` at a time, so memory is bounded whatever the
+flight's length.
 """
 
 from __future__ import annotations
@@ -58,6 +62,55 @@ class TorchBackend:
             x = x.float().div_(255.0)
             y = torch.sigmoid(self.net(x))
         return np.asarray(y[:, 0].numpy(), dtype=np.float32)
+
+
+class OrtNetBackend:
+    """The same network through ONNX Runtime: exported (with its sigmoid) to an in-memory
+    ONNX graph with dynamic batch and frame size, run on ``threads`` intra-op threads."""
+
+    def __init__(self, net: Any, threads: int | None = None) -> None:
+        import io
+        import warnings
+
+        import onnxruntime as ort
+        import torch
+
+        class _WithSigmoid(torch.nn.Module):
+            def __init__(self, inner: Any) -> None:
+                super().__init__()
+                self.inner = inner
+
+            def forward(self, x: torch.Tensor) -> torch.Tensor:
+                return torch.sigmoid(self.inner(x))
+
+        buf = io.BytesIO()
+        probe = torch.zeros(1, net.in_channels, 64, 64)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the exporter's notes on its legacy path
+            torch.onnx.export(
+                # The exporter writes to any binary file object; its stub says paths only.
+                _WithSigmoid(net.eval()), (probe,), buf,  # type: ignore[arg-type]
+                input_names=["x"], output_names=["y"],
+                dynamic_axes={"x": {0: "n", 2: "h", 3: "w"}}, dynamo=False,
+            )  # fmt: skip
+        opts = ort.SessionOptions()
+        if threads is not None:
+            opts.intra_op_num_threads = threads
+            opts.inter_op_num_threads = 1
+        self.session = ort.InferenceSession(
+            buf.getvalue(), opts, providers=["CPUExecutionProvider"]
+        )
+
+    def heatmaps(self, batch: Image) -> Float32Array:
+        """Scores of a (N, H, W, C) uint8 batch."""
+        x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32)
+        x *= np.float32(1.0 / 255.0)
+        y = self.session.run(None, {"x": x})[0]
+        return np.asarray(y[:, 0], dtype=np.float32)
+
+
+#: Backends :func:`load_detector` can run our network on.
+BACKENDS = ("auto", "onnxruntime", "torch")
 
 
 @dataclass(frozen=True)
@@ -131,6 +184,27 @@ def find_peaks(
     return (xs + 0.5 + dx) * cell_px, (ys + 0.5 + dy) * cell_px, s
 
 
+#: Share of the class's centre spacing a peak's suppression may reach.
+NMS_REACH = 0.6
+
+
+def nms_cells_for(spacing_m: float, m_per_px: float, cell_px: int) -> int:
+    """The side (cells, odd, >= 3) of the neighbourhood a peak must dominate.
+
+    A peak suppresses lower cells up to ``side // 2`` cells away (in x and y); that reach
+    stays within :data:`NMS_REACH` of the class's spacing, so two objects as close as
+    they ever come (parked cars side by side, about 2 m apart) give two peaks.
+
+    Examples
+    --------
+    >>> nms_cells_for(2.0, 0.25, 4), nms_cells_for(2.0, 0.1, 4), nms_cells_for(0.5, 0.08, 4)
+    (3, 7, 3)
+    """
+    cell_m = m_per_px * cell_px
+    reach = max(1, math.floor(NMS_REACH * spacing_m / cell_m + 1e-9))
+    return 2 * reach + 1
+
+
 @dataclass
 class Detector:
     """A model directory's description and its backend."""
@@ -150,12 +224,12 @@ class Detector:
         )  # fmt: skip
 
     def nms_cells(self) -> int:
-        """The peak neighbourhood, cells."""
+        """The peak neighbourhood, cells: odd, at least 3, and no wider than
+        :func:`nms_cells_for` allows for the class's spacing."""
         if self.peaks.nms_cells is not None:
             return self.peaks.nms_cells
-        side_px = min(self.info.size_m) / self.info.m_per_px
-        n = max(3, round(side_px / self.info.cell_px))
-        return n if n % 2 == 1 else n + 1
+        i = self.info
+        return nms_cells_for(i.spacing_m or min(i.size_m), i.m_per_px, i.cell_px)
 
     def detect_batch(self, images: Image) -> list[tuple[FloatArray, FloatArray, FloatArray]]:
         """Peaks (processing pixels) of a (N, H, W, C) batch of stacks."""
@@ -168,11 +242,22 @@ class Detector:
 
 
 def load_detector(
-    model_dir: str | Path, *, threads: int | None = None, peaks: PeakParams | None = None
+    model_dir: str | Path,
+    *,
+    threads: int | None = None,
+    peaks: PeakParams | None = None,
+    backend: str = "auto",
 ) -> Detector:
-    """The detector of a model directory (errors as :func:`read_model_info`)."""
+    """The detector of a model directory (errors as :func:`read_model_info`).
+
+    ``backend`` runs our network on ONNX Runtime (``"onnxruntime"``), torch (``"torch"``),
+    or ONNX Runtime unless its export fails, then torch (``"auto"``). Other kinds have
+    their own backend.
+    """
+    if backend not in BACKENDS:
+        raise ParamError(f"expected a backend among {', '.join(BACKENDS)}, got {backend!r}")
     info = read_model_info(model_dir)
-    backend: Backend
+    runner: Backend
     if info.kind in ("change-aware", "single-frame"):
         from skyquery.detect.model import ChangeAwareNet
 
@@ -188,12 +273,23 @@ def load_detector(
                 f"expected weights of the network model.json describes in {model_dir}, "
                 f"got others ({first})"
             ) from None
-        backend = TorchBackend(net, threads)
+        runner = _net_backend(net, threads, backend)
     else:
         from skyquery.detect.baselines import backend_for
 
-        backend = backend_for(info, Path(model_dir))
-    return Detector(info, backend, peaks or PeakParams(), Path(model_dir).name)
+        runner = backend_for(info, Path(model_dir))
+    return Detector(info, runner, peaks or PeakParams(), Path(model_dir).name)
+
+
+def _net_backend(net: Any, threads: int | None, backend: str) -> Backend:
+    if backend == "torch":
+        return TorchBackend(net, threads)
+    if backend == "onnxruntime":
+        return OrtNetBackend(net, threads)
+    try:
+        return OrtNetBackend(net, threads)
+    except Exception:  # the exporter or ONNX Runtime missing or failing: torch runs it
+        return TorchBackend(net, threads)
 
 
 #: Columns of :func:`detect_flight`'s result (the store's detections columns).

@@ -2,8 +2,8 @@
 
 A model directory holds::
 
-    model.json     format_version, kind, cls, size_m, m_per_px, cell_px, the stack's
-                   dt_s and long_gap_s, the network's width, and the training metrics
+    model.json     format_version, kind, cls, size_m, spacing_m, m_per_px, cell_px, the
+                   stack's dt_s and long_gap_s, the network's width, the training metrics
     weights.pt     the network's state dict (kinds "change-aware" and "single-frame")
     model.onnx     a user's own network (kind "onnx", see :mod:`skyquery.detect.baselines`)
 
@@ -64,6 +64,9 @@ class ModelInfo:
         Channels of the network's hidden layers.
     dt_s, long_gap_s : float
         The stack's recent and long-term frame offsets (seconds).
+    spacing_m : float or None
+        The closest two objects of the class come, centre to centre (metres): peak
+        suppression never reaches that far. None: the smaller side of ``size_m``.
     metrics : dict
         Training metrics (validation AP per epoch, best epoch, seconds).
     """
@@ -77,6 +80,7 @@ class ModelInfo:
     width: int = 24
     dt_s: float = 0.4
     long_gap_s: float = 20.0
+    spacing_m: float | None = None
     metrics: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -98,6 +102,10 @@ class ModelInfo:
             raise ModelDirError(f"expected dt_s > 0 seconds, got {self.dt_s!r}")
         if not (math.isfinite(self.long_gap_s) and self.long_gap_s >= self.dt_s):
             raise ModelDirError(f"expected long_gap_s >= dt_s, got {self.long_gap_s!r}")
+        if self.spacing_m is not None and not (
+            math.isfinite(self.spacing_m) and self.spacing_m > 0
+        ):
+            raise ModelDirError(f"expected spacing_m > 0 metres or null, got {self.spacing_m!r}")
 
     def to_json(self) -> dict[str, Any]:
         """The content of ``model.json``."""

@@ -8,9 +8,9 @@ For frame j, :class:`FrameStacker` rescales the frame to the model's processing 
 
 both warped into frame j's pixels through the frames' poses (``H_img_to_world``: pixels to
 ground metres, the alignment's estimate at inference), so that they align with I_j at
-ground height, then shifted by the residual translation ECC image registration finds (the
-poses' relative error between frames 0.4 s apart is a few pixels, as large as a
-pedestrian). Where a warped frame does not cover I_j, I_j itself shows through, which
+ground height (optionally, ``refine``, shifted by the residual translation ECC image
+registration finds: with the fast aligner's poses it is about 1 px at 0.08 m/px, so the
+default leaves it off). Where a warped frame does not cover I_j, I_j itself shows through, which
 reads as "no change" there: the stack degrades to the single-frame input, never to black.
 
 Where I_k comes from: :class:`LongTermMemory` keeps, per ground cell of ``cell_m`` metres
@@ -57,7 +57,8 @@ class StackParams:
         9 (the stack) or 3 (I_j alone; nothing is warped).
     refine : bool
         Refine each warp by the residual shift image registration finds (ECC), after the
-        poses: the poses alone leave frames a few pixels apart.
+        poses. Off by default: with the fast aligner's poses the residual is about 1 px at
+        0.08 m/px (a tenth of a pedestrian), and ECC costs more than the network.
     """
 
     m_per_px: float
@@ -67,7 +68,7 @@ class StackParams:
     memory_cell_m: float = 15.0
     max_frames: int = 400
     in_channels: int = 9
-    refine: bool = True
+    refine: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.m_per_px) and self.m_per_px > 0):

@@ -12,8 +12,13 @@ centres. :func:`train` fits :class:`ChangeAwareNet` on random crops of them:
 * validation AP (centre within 1 m) on held-out frames after every epoch; the best epoch's
   weights are kept, and training stops after ``patience`` epochs without improvement.
 
+The learning rate follows a one-cycle schedule (:func:`lr_at`) over the planned steps: all
+epochs', or fewer when the pace so far (validation included) says ``time_limit_s`` will
+end the run first, so a run the time limit ends is annealed like a full one.
+
 The seed fixes the frame split, the crops, the augmentation and the initial weights, and
-the thread count is fixed, so the same inputs give the same weights.
+the thread count is fixed, so the same inputs give the same weights (while the time limit
+does not bind: then the plan depends on the machine's speed).
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from skyquery.arrays import Float32Array, FloatArray, Image
+from skyquery.arrays import Float32Array, FloatArray, Image, IntArray
 from skyquery.detect.data import Annotations
 from skyquery.detect.evaluate import centre_ap
 from skyquery.detect.registry import ModelInfo, write_model_dir
@@ -41,6 +46,9 @@ CLASS_DEFAULTS: dict[str, tuple[float, float]] = {
     "cyclist": (1.6, 0.1),
     "car": (3.6, 0.2),
 }
+#: How close two objects of a class come, centre to centre (metres): cars parked side by
+#: side are a car's width (1.8 to 2 m) apart; peak suppression stays inside it.
+CLASS_SPACING_M: dict[str, float] = {"pedestrian": 0.5, "cyclist": 0.8, "car": 1.9}
 
 
 @dataclass(frozen=True)
@@ -205,7 +213,11 @@ def _gaussian_target(centres: FloatArray, h: int, w: int, cell: int, sigma: floa
 def augment(
     sample: Sample, crop: int, rng: np.random.Generator, positive: bool
 ) -> tuple[Image, FloatArray]:
-    """A random augmented crop of a sample and its centres (see the module docstring)."""
+    """A random augmented crop of a sample and its centres (see the module docstring).
+
+    Only a window around the crop's centre (large enough for any rotation at the largest
+    scale) is warped, never the whole stack: a crop costs the same whatever the frame size.
+    """
     img = sample.image
     h, w = img.shape[:2]
     if positive and len(sample.centres_px):
@@ -214,17 +226,12 @@ def augment(
         c = np.array([rng.uniform(0, w), rng.uniform(0, h)])
     angle = rng.uniform(0, 360)
     scale = float(np.exp(rng.uniform(np.log(0.8), np.log(1.25))))
-    M = cv2.getRotationMatrix2D((float(c[0]), float(c[1])), angle, scale)
+    M = np.asarray(cv2.getRotationMatrix2D((float(c[0]), float(c[1])), angle, scale), np.float64)
     M[:, 2] += np.array([crop / 2, crop / 2]) - c
     if rng.random() < 0.5:
         M[0] = -M[0]
         M[0, 2] += crop
-    parts = [
-        cv2.warpAffine(img[..., k : k + 3], M, (crop, crop), flags=cv2.INTER_LINEAR,
-                       borderMode=cv2.BORDER_REFLECT101)
-        for k in range(0, img.shape[2], 3)
-    ]  # fmt: skip
-    out: Float32Array = np.concatenate(parts, axis=2).astype(np.float32)
+    out: Float32Array = warp_crop(img, M, crop).astype(np.float32)
     gain = rng.uniform(0.75, 1.25, 3)
     bias = rng.uniform(-25, 25, 3)
     for k in range(0, out.shape[2], 3):
@@ -236,6 +243,70 @@ def augment(
     xy = sample.centres_px
     xy = xy @ M[:, :2].T + M[:, 2] if len(xy) else xy
     return np.clip(out, 0, 255).astype(np.uint8), xy
+
+
+def warp_crop(img: Image, M: FloatArray, crop: int) -> Image:
+    """``cv2.warpAffine(img, M, (crop, crop))`` (linear, reflected borders), three channels
+    at a time, warping only the window of ``img`` the crop draws from.
+
+    The window is the crop's corners mapped back through ``M`` (with a margin of 2 px for
+    the interpolation), cut with borders reflected like the warp's own, so the result is
+    the full warp's; its cost does not grow with the frame.
+    """
+    inv = cv2.invertAffineTransform(np.asarray(M, np.float64))
+    corners = np.array([[0, 0], [crop, 0], [0, crop], [crop, crop]], np.float64)
+    src = corners @ inv[:, :2].T + inv[:, 2]
+    x0, y0 = (np.floor(src.min(axis=0)).astype(int) - 2).tolist()
+    x1, y1 = (np.ceil(src.max(axis=0)).astype(int) + 3).tolist()
+    win = _window(img, x0, y0, x1, y1)
+    Mw = np.asarray(M, np.float64).copy()
+    Mw[:, 2] += Mw[:, :2] @ np.array([x0, y0], np.float64)
+    parts = [
+        cv2.warpAffine(np.ascontiguousarray(win[..., k : k + 3]), Mw, (crop, crop),
+                       flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT101)
+        for k in range(0, img.shape[2], 3)
+    ]  # fmt: skip
+    return np.asarray(np.concatenate(parts, axis=2), np.uint8)
+
+
+def _window(img: Image, x0: int, y0: int, x1: int, y1: int) -> Image:
+    """``img[y0:y1, x0:x1]`` where the window may leave the image: reflected there (101)."""
+    h, w = img.shape[:2]
+    ys = np.arange(y0, y1)
+    xs = np.arange(x0, x1)
+    if y0 >= 0 and x0 >= 0 and y1 <= h and x1 <= w:
+        return img[y0:y1, x0:x1]
+    return img[np.ix_(_reflect101(ys, h), _reflect101(xs, w))]
+
+
+def _reflect101(i: IntArray, n: int) -> IntArray:
+    """Indices reflected into [0, n) as OpenCV's BORDER_REFLECT_101 does."""
+    if n == 1:
+        return np.zeros_like(i)
+    period = 2 * n - 2
+    j = np.mod(i, period)
+    return np.where(j < n, j, period - j)
+
+
+def lr_at(progress: float, lr: float, warmup: float = 0.15, final_div: float = 1e3) -> float:
+    """The learning rate at ``progress`` in [0, 1] of training: a one-cycle schedule.
+
+    A linear warm-up from ``lr / 25`` to ``lr`` over the first ``warmup`` of training, then
+    a cosine down to ``lr / final_div`` at its end. ``train`` takes progress over the steps
+    it plans, fewer than all epochs' when the time limit will end the run first, so that
+    run still ends annealed (a schedule laid out over all epochs would stop it mid-warm-up).
+
+    Examples
+    --------
+    >>> [round(lr_at(p, 1.0), 4) for p in (0.0, 0.15, 1.0)]
+    [0.04, 1.0, 0.001]
+    """
+    p = min(max(progress, 0.0), 1.0)
+    if p < warmup:
+        return lr / 25 + (lr - lr / 25) * p / warmup
+    q = (p - warmup) / (1 - warmup)
+    lo = lr / final_div
+    return lo + (lr - lo) * 0.5 * (1 + math.cos(math.pi * q))
 
 
 def _split(samples: Sequence[Sample], val_fraction: float) -> tuple[list[Sample], list[Sample]]:
@@ -302,7 +373,6 @@ def train(
     net = ChangeAwareNet(ch, params.width, 4)
     opt = torch.optim.AdamW(net.parameters(), lr=params.lr, weight_decay=1e-4)
     total = params.epochs * params.steps_per_epoch
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, params.lr, total_steps=total, pct_start=0.15)
     assert params.m_per_px is not None and params.size_m is not None
     size_px = params.size_m / params.m_per_px
     sigma = max(0.7, size_px / 4 / 4)
@@ -310,6 +380,7 @@ def train(
         kind="single-frame" if params.single_frame else "change-aware", cls=params.cls,
         size_m=(params.size_m, params.size_m), m_per_px=params.m_per_px, cell_px=4,
         in_channels=ch, width=params.width, dt_s=params.dt_s, long_gap_s=params.long_gap_s,
+        spacing_m=CLASS_SPACING_M.get(params.cls),
     )  # fmt: skip
     det = Detector(info, TorchBackend(net), PeakParams(min_score=0.02))
     crop, cell = params.crop_px, 4
@@ -317,10 +388,24 @@ def train(
     best_state: dict[str, Any] | None = None
     t0 = time.perf_counter()
     since_best = 0
+    step = 0
+    planned = total
+    lr = params.lr
     for epoch in range(params.epochs):
         net.train()
         losses = []
         for _ in range(params.steps_per_epoch):
+            elapsed = time.perf_counter() - t0
+            if elapsed >= params.time_limit_s:
+                break
+            if step:  # the steps the time limit allows at the pace so far (validation in)
+                planned = min(planned, max(step + 1, int(step * params.time_limit_s / elapsed)))
+            if step >= planned:
+                break
+            lr = lr_at(step / planned, params.lr)
+            for g in opt.param_groups:
+                g["lr"] = lr
+            step += 1
             xs, ys = [], []
             for _ in range(params.batch_size):
                 s = tr[int(rng.integers(len(tr)))]
@@ -334,8 +419,9 @@ def train(
             opt.zero_grad()
             loss.backward()
             opt.step()
-            sched.step()
             losses.append(float(loss.detach()))
+        if not losses and best_state is not None:  # the time limit ended training
+            break
         ap = validation_ap(det, va, params.m_per_px)
         res.val_ap.append(ap)
         if best_state is None or ap > res.val_ap[res.best_epoch]:
@@ -345,7 +431,7 @@ def train(
         else:
             since_best += 1
         if on_epoch is not None:
-            on_epoch(epoch, float(np.mean(losses)), ap)
+            on_epoch(epoch, float(np.mean(losses)) if losses else float("nan"), ap)
         if since_best >= params.patience or time.perf_counter() - t0 > params.time_limit_s:
             break
     res.seconds = time.perf_counter() - t0
@@ -356,6 +442,8 @@ def train(
         "train_frames": len(tr),
         "val_frames": len(va),
         "train_seconds": round(res.seconds, 1),
+        "steps": step,
+        "final_lr": lr,
         "seed": params.seed,
     }
     info = ModelInfo(**{**info.__dict__, "metrics": metrics})
