@@ -81,6 +81,43 @@ def overlap_pairs(
     return ii, jj, np.divide(inter, area_a, out=area_a)
 
 
+def _overlap_pairs_one(
+    a_xyxy: FloatArray, b_xyxy: FloatArray
+) -> tuple[IntArray, IntArray, FloatArray]:
+    """:func:`overlap_pairs` when every box has the same code: the same pairs, in the same
+    order, with the same IoU (a key ``0 * stride + x`` is ``x``), without the code keys."""
+    e = np.zeros(0, np.int64)
+    if len(a_xyxy) == 0 or len(b_xyxy) == 0:
+        return e, e.copy(), np.zeros(0)
+    order = np.argsort(b_xyxy[:, 0], kind="stable")
+    skey = b_xyxy[order, 0]
+    wmax = float(np.max(b_xyxy[:, 2] - b_xyxy[:, 0]))
+    lo_i = np.searchsorted(skey, a_xyxy[:, 0] - wmax, "left")
+    cnt = np.searchsorted(skey, a_xyxy[:, 2], "left")
+    cnt -= lo_i
+    np.maximum(cnt, 0, out=cnt)
+    total = int(cnt.sum())
+    if total == 0:
+        return e, e.copy(), np.zeros(0)
+    ii = np.repeat(np.arange(len(a_xyxy), dtype=np.int64), cnt)
+    jj = order[np.arange(total) + np.repeat(lo_i - (np.cumsum(cnt) - cnt), cnt)]
+    a, b = a_xyxy[ii], b_xyxy[jj]
+    w = np.minimum(a[:, 2], b[:, 2])
+    w -= np.maximum(a[:, 0], b[:, 0])
+    h = np.minimum(a[:, 3], b[:, 3])
+    h -= np.maximum(a[:, 1], b[:, 1])
+    ok = w > 0
+    ok &= h > 0
+    ii, jj, a, b = ii[ok], jj[ok], a[ok], b[ok]
+    inter = w[ok]
+    inter *= h[ok]
+    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
+    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+    area_a += area_b
+    area_a -= inter
+    return ii, jj, np.divide(inter, area_a, out=area_a)
+
+
 def overlap_pairs_2d(
     a_xyxy: FloatArray, b_xyxy: FloatArray
 ) -> tuple[IntArray, IntArray, FloatArray]:
@@ -167,9 +204,8 @@ def sort_flights(
             streak[tsu > 0] = 0
             tsu += 1
             pred = kalman.x_to_xyxy(st[:4].T)
-            nan = np.isnan(pred).any(1)
-            if nan.any():
-                keep = ~nan
+            if np.isnan(pred).any():
+                keep = ~np.isnan(pred).any(1)
                 st, pred = st[:, keep], pred[keep]
                 ids, tcode, streak, tsu = ids[keep], tcode[keep], streak[keep], tsu[keep]
             track_det = np.full(st.shape[1], -1, np.int64)
@@ -224,7 +260,10 @@ def _associate_step(
 ) -> tuple[IntArray, IntArray, IntArray]:  # fmt: skip
     """One step's matching, flight by flight (see the module docstring)."""
     m = len(dets)
-    di, tj, iou = overlap_pairs(dets, dcode, pred, tcode, stride)
+    if n_codes == 1:
+        di, tj, iou = _overlap_pairs_one(dets, pred)
+    else:
+        di, tj, iou = overlap_pairs(dets, dcode, pred, tcode, stride)
     above = iou > thr
     di, tj = di[above], tj[above]
     if n_codes == 1:
