@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from skyquery.errors import RoutingError
+from skyquery.errors import ParamError, RoutingError
 from skyquery.routing import Cells, Drone, RoutingProblem, plan_cell_ids, solve
 from skyquery.routing.solve import warm_routes
 
@@ -127,3 +127,33 @@ def test_two_drones_warm_start_keeps_each_drone_its_route() -> None:
         plan = solve(p, solver, 0.3, initial=[[2], [1]])
         assert plan.score == 5.0, solver
         assert sorted(plan_cell_ids(p, plan)) == [[1], [2]], solver
+
+
+def test_history_length_reaches_pyvrp(monkeypatch: pytest.MonkeyPatch) -> None:
+    """history_length sets PyVRP's late-acceptance history; None keeps its default, 300."""
+    seen: list[int] = []
+    real = pyvrp_mod.pyvrp_solve
+
+    def spy(data: Any, **kw: Any) -> Any:
+        seen.append(kw["params"].ils.history_length)
+        return real(data, **kw)
+
+    monkeypatch.setattr(pyvrp_mod, "pyvrp_solve", spy)
+    p = _line_problem()
+    assert solve(p, "pyvrp", 1.0, max_iterations=20, history_length=30).score == 7.0
+    assert solve(p, "pyvrp", 1.0, max_iterations=20).score == 7.0
+    assert seen == [30, 300]
+
+
+@pytest.mark.parametrize(
+    ("solver", "history", "match"),
+    [
+        ("pyvrp", 0, r"history_length must be an integer >= 1 or None, got 0$"),
+        ("pyvrp", 2.5, r"history_length must be an integer >= 1 or None, got 2.5$"),
+        ("ortools", 30, r"history_length applies to the pyvrp and best solvers only, got solver"),
+    ],
+)
+def test_bad_history_length_is_one_line(solver: str, history: Any, match: str) -> None:
+    """A history that is not a positive integer, or one for OR-Tools, is a ParamError."""
+    with pytest.raises(ParamError, match=match):
+        solve(_line_problem(), solver, 0.1, history_length=history)

@@ -21,6 +21,10 @@ from skyquery.routing.scaled import ScaledProblem
 #: would hold the caller that long even on a tiny instance (PyVRP searches to its limit).
 MAX_TIME_LIMIT_S = 86400.0
 
+#: PyVRP's late-acceptance history for short budgets (its default is 300), tuned on the
+#: tune split of ``bench/route_sizes.py``; pass it as ``solve(..., history_length=...)``.
+SHORT_HISTORY = 30
+
 #: Share of the ``"best"`` solver's budget that PyVRP gets; OR-Tools has the rest.
 BEST_PYVRP_SHARE = 0.8
 
@@ -69,12 +73,19 @@ class RouteParams:
         PyVRP only: stop after this many iterations of its search (or at ``time_limit_s``,
         whichever comes first). With a generous time limit the plan is then the same on a
         fast or a loaded machine; a wall-clock budget alone is not reproducible.
+    history_length : int or None
+        PyVRP and ``"best"``: the late-acceptance history of PyVRP's iterated local search
+        (a candidate is accepted when it beats the solution this many iterations back).
+        None keeps PyVRP's default (300). A short history converges sooner, which pays on
+        budgets of a few thousand iterations: ``SHORT_HISTORY`` was tuned on the
+        scheduler-sized instances of ``bench/route_sizes.py`` (``docs/routing_sizes.md``).
     """
 
     solver: str = DEFAULT_SOLVER
     time_limit_s: float = 1.0
     seed: int = 0
     max_iterations: int | None = None
+    history_length: int | None = None
 
     def __post_init__(self) -> None:
         if self.solver not in BACKENDS:
@@ -95,6 +106,15 @@ class RouteParams:
             if self.solver != "pyvrp":
                 raise ParamError(
                     f"max_iterations applies to the pyvrp solver only, got solver {self.solver!r}"
+                )
+        h = self.history_length
+        if h is not None:
+            if isinstance(h, bool) or not isinstance(h, int) or h < 1:
+                raise ParamError(f"history_length must be an integer >= 1 or None, got {h!r}")
+            if self.solver not in ("pyvrp", "best"):
+                raise ParamError(
+                    f"history_length applies to the pyvrp and best solvers only, got solver "
+                    f"{self.solver!r}"
                 )
 
 
@@ -118,7 +138,12 @@ def pyvrp(
     from skyquery.routing.solve_pyvrp import solve_pyvrp
 
     routes = solve_pyvrp(
-        scaled, params.time_limit_s, params.seed, params.max_iterations, initial=initial
+        scaled,
+        params.time_limit_s,
+        params.seed,
+        params.max_iterations,
+        initial=initial,
+        history_length=params.history_length,
     )
     return {"pyvrp": routes}
 
@@ -136,7 +161,13 @@ def best(
     from skyquery.routing.solve_pyvrp import solve_pyvrp
 
     limit_s = params.time_limit_s
-    first = solve_pyvrp(scaled, limit_s * BEST_PYVRP_SHARE, params.seed, initial=initial)
+    first = solve_pyvrp(
+        scaled,
+        limit_s * BEST_PYVRP_SHARE,
+        params.seed,
+        initial=initial,
+        history_length=params.history_length,
+    )
     left = max(limit_s - (time.perf_counter() - started_s), limit_s / 20)
     return {"ortools": solve_ortools(scaled, left, params.seed, initial=first), "pyvrp": first}
 

@@ -183,6 +183,7 @@ def solve(
     seed: int = 0,
     max_iterations: int | None = None,
     initial: Sequence[Sequence[int]] | None = None,
+    history_length: int | None = None,
 ) -> Plan:
     """Route the problem's drones to collect the most prize within their batteries.
 
@@ -209,6 +210,10 @@ def solve(
         are no longer candidates are dropped and each route is cut to fit its battery
         (:func:`warm_routes`); every back end then searches from it (PyVRP's iterated
         local search, OR-Tools' guided local search; ``"best"`` hands it to PyVRP).
+    history_length : int or None
+        PyVRP and ``"best"``: the late-acceptance history of PyVRP's search (None: PyVRP's
+        default, 300; :data:`~skyquery.routing.backends.SHORT_HISTORY` is tuned for short
+        budgets on the scheduler's sizes).
 
     Returns
     -------
@@ -233,7 +238,11 @@ def solve(
     [0]
     """
     params = RouteParams(
-        solver=solver, time_limit_s=time_limit_s, seed=seed, max_iterations=max_iterations
+        solver=solver,
+        time_limit_s=time_limit_s,
+        seed=seed,
+        max_iterations=max_iterations,
+        history_length=history_length,
     )
     t0 = time.perf_counter()
     if initial is not None:

@@ -12,7 +12,16 @@ import warnings
 from typing import Any, cast
 
 import numpy as np
-from pyvrp import Client, Depot, Location, ProblemData, Solution, VehicleType
+from pyvrp import (
+    Client,
+    Depot,
+    IteratedLocalSearchParams,
+    Location,
+    ProblemData,
+    Solution,
+    SolveParams,
+    VehicleType,
+)
 from pyvrp import Route as PyvrpRoute
 from pyvrp import solve as pyvrp_solve
 from pyvrp.exceptions import PenaltyBoundWarning
@@ -27,13 +36,15 @@ def solve_pyvrp(
     seed: int = 0,
     max_iterations: int | None = None,
     initial: list[list[int]] | None = None,
+    history_length: int | None = None,
 ) -> list[list[int]]:
     """Solve a scaled problem; returns, per drone, the visited candidate cells in order.
 
     The search stops at ``time_limit_s`` or, when given, after ``max_iterations``
     iterations, whichever comes first. With ``initial`` (per drone, the candidate cells
     of a starting solution that fits every battery) the iterated local search starts from
-    it instead of from a random solution improved by local search.
+    it instead of from a random solution improved by local search. ``history_length``
+    sets the late-acceptance history of the search (None: PyVRP's default).
     """
     k, n = sp.n_drones, sp.n_cells
     n_nodes = 1 + k + n
@@ -101,6 +112,7 @@ def solve_pyvrp(
             collect_stats=False,
             display=False,
             initial_solution=start,
+            params=_params(history_length),
         )
     routes: list[list[int]] = [[] for _ in range(k)]
     if not result.best.is_feasible():
@@ -127,3 +139,10 @@ def _initial_solution(
     type_of = {v: t for t, members in enumerate(members_of) for v in members}
     routes = [PyvrpRoute(data, list(r), type_of[v]) for v, r in enumerate(initial) if r]
     return Solution(data, routes) if routes else None
+
+
+def _params(history_length: int | None) -> SolveParams:
+    """PyVRP's default solve parameters, with the given late-acceptance history."""
+    if history_length is None:
+        return SolveParams()
+    return SolveParams(ils=IteratedLocalSearchParams(history_length=history_length))
