@@ -147,6 +147,8 @@ class GcpList:
         The rows that were not read, with their line numbers and reasons.
     source : str
         Where it was read from (for messages); empty for a list made in memory.
+    region : Region or None
+        The frame of ``x_m``/``y_m``; None means the frame of whoever uses the list.
 
     Examples
     --------
@@ -159,6 +161,7 @@ class GcpList:
     gcps: tuple[Gcp, ...]
     skipped: tuple[SkippedRow, ...] = ()
     source: str = ""
+    region: Region | None = None
 
     def __len__(self) -> int:
         return len(self.gcps)
@@ -182,6 +185,22 @@ class GcpList:
         """Each label's surveyed ``(x_m, y_m, z_m)`` in the region frame."""
         return {g.label: (g.x_m, g.y_m, g.z_m) for g in self.gcps}
 
+    def in_region(self, region: Region) -> GcpList:
+        """The same points in another region's frame (through WGS84; heights unchanged).
+
+        A list without a region (made in memory) is taken to be in ``region`` already.
+        """
+        if self.region is None or self.region == region or not self.gcps:
+            return GcpList(self.crs_text, self.gcps, self.skipped, self.source, region)
+        lon, lat = self.region.to_lonlat([g.x_m for g in self.gcps], [g.y_m for g in self.gcps])
+        x, y = region.to_local(lon, lat)
+        gcps = tuple(
+            Gcp(g.label, float(a), float(b), g.z_m, g.u_px, g.v_px, g.image, g.frame, g.line,
+                g.extra)
+            for g, a, b in zip(self.gcps, x, y, strict=True)
+        )  # fmt: skip
+        return GcpList(self.crs_text, gcps, self.skipped, self.source, region)
+
     def with_checks(self, labels: Iterable[str]) -> GcpList:
         """This list with the points ``labels`` turned into check points (``chk`` + label).
 
@@ -197,7 +216,7 @@ class GcpList:
             _relabel(g, CHECK_PREFIX + g.label) if g.label in want and not g.is_check else g
             for g in self.gcps
         )
-        return GcpList(self.crs_text, gcps, self.skipped, self.source)
+        return GcpList(self.crs_text, gcps, self.skipped, self.source, self.region)
 
 
 def is_check_label(label: str) -> bool:
@@ -323,7 +342,7 @@ def read_gcp_list(path: str | Path, region: Region) -> GcpList:
             f"{p}: expected at least one valid row after the CRS line, found none "
             f"({len(skipped_all)} rows skipped; {skipped_all[0]})"
         )
-    return GcpList(header, tuple(gcps), skipped_all, str(p))
+    return GcpList(header, tuple(gcps), skipped_all, str(p), region)
 
 
 def write_gcp_list(

@@ -7,19 +7,27 @@ keypoints' rays (the paper's equations (1)-(2) with the ground at ``h = 0``), wi
 positions and EXIF heights as priors, by a robust (Huber) Levenberg-Marquardt in which the
 landmarks are eliminated analytically. It is hand-written rather than SciPy's
 ``least_squares``; why, and the timings, are in docs/align.md ("Photo sets").
+
+Ground control points (:class:`ControlPoints`) enter as weighted observations: a marked
+pixel's ray, at the point's surveyed height above the ground plane, must land on the
+surveyed point, with the marking's stated pixel noise as its standard deviation
+(docs/align_gcp.md).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import PurePath
 
 import numpy as np
 from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 
+from skyquery.align.gcp_file import Gcp, GcpList
 from skyquery.align.photo_types import PairMatches, PhotoAlignParams, PhotoSet, ground_xy
 from skyquery.arrays import FloatArray, IndexArray
+from skyquery.errors import ParamError
 from skyquery.geo.crs import wrap_angle_rad
 
 
@@ -67,11 +75,108 @@ def chain_landmarks(n_photos: int, pairs: Sequence[PairMatches]) -> Landmarks:
     )
 
 
+@dataclass(frozen=True)
+class ControlPoints:
+    """Ground control point observations tied to fixed, surveyed world points.
+
+    ``photo`` (G,) is the photo of each observation, ``uv_px`` (G, 2) its marked
+    full-resolution pixel, ``xy_m`` (G, 2) the surveyed point in the region frame and
+    ``dz_m`` (G,) its height above the ground plane; ``sigma_px`` is the marking's
+    standard deviation in full-resolution pixels.
+    """
+
+    photo: IndexArray
+    uv_px: FloatArray
+    xy_m: FloatArray
+    dz_m: FloatArray
+    sigma_px: float
+
+    def __len__(self) -> int:
+        return len(self.photo)
+
+
+def control_points(
+    gcp: GcpList, files: Sequence[str], sigma_px: float
+) -> tuple[ControlPoints | None, IndexArray, float]:
+    """The control observations of ``gcp`` (region frame) that name photos of ``files``.
+
+    An image name matches a photo by its file name (case-insensitively when nothing
+    matches exactly); a video frame names no photo. Returns the control points (None
+    when no control point is seen), the photo of every observation of ``gcp`` (-1 for
+    none) and the ground plane's height: the median height of the control points seen
+    (of all points seen, when only check points are).
+
+    Raises
+    ------
+    ParamError
+        No row of ``gcp`` names a photo of ``files``.
+    """
+    exact = {f: i for i, f in enumerate(files)}
+    by_name = {PurePath(f).name: i for i, f in enumerate(files)}
+    folded = {PurePath(f).name.lower(): i for i, f in enumerate(files)}
+
+    def find(g: Gcp) -> int:
+        if g.frame is not None and _frame_of_video(g):
+            return -1
+        name = PurePath(g.image.replace("\\", "/")).name
+        for table, key in ((exact, g.image), (by_name, name), (folded, name.lower())):
+            if key in table:
+                return table[key]
+        return -1
+
+    photo = np.array([find(g) for g in gcp.gcps], dtype=np.intp)
+    seen = photo >= 0
+    if not seen.any():
+        names = sorted({g.image_name for g in gcp.gcps})
+        raise ParamError(
+            f"expected GCP rows naming photos of the set (e.g. {files[0]}), got none of "
+            f"{len(gcp.gcps)} rows (they name {', '.join(names[:3])}"
+            f"{', ...' if len(names) > 3 else ''})"
+        )
+    is_ctl = seen & ~np.array([g.is_check for g in gcp.gcps], dtype=bool)
+    z_of = {
+        g.label: g.z_m for g, m in zip(gcp.gcps, is_ctl if is_ctl.any() else seen, strict=True) if m
+    }
+    ground_z = float(np.median(list(z_of.values())))
+    if not is_ctl.any():
+        return None, photo, ground_z
+    sel = [g for g, m in zip(gcp.gcps, is_ctl, strict=True) if m]
+    control = ControlPoints(
+        photo=photo[is_ctl],
+        uv_px=np.array([[g.u_px, g.v_px] for g in sel], dtype=np.float64),
+        xy_m=np.array([[g.x_m, g.y_m] for g in sel], dtype=np.float64),
+        dz_m=np.array([g.z_m - ground_z for g in sel], dtype=np.float64),
+        sigma_px=float(sigma_px),
+    )
+    return control, photo, ground_z
+
+
+def _frame_of_video(g: Gcp) -> bool:
+    """Whether an observation names a frame of a video (not a photo or a frame file)."""
+    return g.image_name != g.image
+
+
+def ray_ground_xy(
+    xy_n: FloatArray, pose: FloatArray, k: FloatArray, dz_m: FloatArray
+) -> FloatArray:
+    """Where distorted normalised rays (N, 2) under poses (N, 4) reach heights ``dz_m`` (N,).
+
+    The undistortion is ``(k1, k2)`` of :func:`bundle_adjust`; a point ``dz_m`` above the
+    ground plane lies ``h - dz_m`` below the camera.
+    """
+    xd, yd = xy_n[:, 0], xy_n[:, 1]
+    r2 = xd * xd + yd * yd
+    f = 1.0 + k[0] * r2 + k[1] * r2 * r2
+    depth = np.column_stack([pose[:, :2], pose[:, 2] - dz_m, pose[:, 3]])
+    return ground_xy(depth, xd * f, yd * f)
+
+
 def bundle_adjust(
     photos: PhotoSet,
     lms: Landmarks,
     yaw0_rad: FloatArray,
     params: PhotoAlignParams | None = None,
+    control: ControlPoints | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Solve ``(x, y, h, yaw)`` per photo, landmarks ``(x, y)`` and distortion ``(k1, k2)``.
 
@@ -79,7 +184,9 @@ def bundle_adjust(
     nominal camera. Residuals, in units of their standard deviation: a keypoint's ground
     point minus its landmark over the photo's height (normalised image units, so a
     reprojection error; ``pixel_sigma_px``), the GPS position and the EXIF height minus
-    the photo's.
+    the photo's, and, with ``control``, each control point observation's ray at the
+    point's height minus the surveyed point over the camera's height above it
+    (``control.sigma_px``, full-resolution pixels).
 
     For given poses the best landmark is the mean of its keypoints' ground points, so
     the landmarks are eliminated (variable projection): the solver sees only the
@@ -123,13 +230,51 @@ def bundle_adjust(
         f = 1.0 + k[0] * r2 + k[1] * r2 * r2
         return ground_xy(pose[pk], xd * f, yd * f)
 
+    cp = control.photo if control is not None else np.zeros(0, np.intp)
+    cxy = intr.pixel_to_normalized(control.uv_px) if control is not None else np.zeros((0, 2))
+    cxd, cyd = cxy[:, 0], cxy[:, 1]
+    cr2 = cxd * cxd + cyd * cyd
+    c_xy = control.xy_m if control is not None else np.zeros((0, 2))
+    c_dz = control.dz_m if control is not None else np.zeros(0)
+    sig_c = (control.sigma_px if control is not None else 1.0) / intr.fx
+    mc = len(cp)
+
+    def control_res(z: FloatArray) -> FloatArray:
+        pose, k = unpack(z)
+        depth = pose[cp, 2] - c_dz
+        g = ray_ground_xy(cxy, pose[cp], k, c_dz)
+        return np.asarray((g - c_xy) / (depth * sig_c)[:, None], dtype=np.float64)
+
     def fun(z: FloatArray) -> FloatArray:
         pose, _ = unpack(z)
         g = ground(z)
         r_obs = centred(g) / (pose[pk, 2:3] * sig_n)
         r_gps = (pose[:, :2] - gps) / p.gps_sigma_m
         r_h = (pose[:, 2] - alt) / p.height_sigma_m
-        return np.concatenate([r_obs.ravel(), r_gps.ravel(), r_h])
+        return np.concatenate([r_obs.ravel(), r_gps.ravel(), r_h, control_res(z).ravel()])
+
+    def control_jac(z: FloatArray) -> FloatArray:
+        pose, k = unpack(z)
+        f = 1.0 + k[0] * cr2 + k[1] * cr2 * cr2
+        xu, yu = cxd * f, cyd * f
+        depth, yaw = pose[cp, 2] - c_dz, pose[cp, 3]
+        s, c = np.sin(yaw), np.cos(yaw)
+        D = np.zeros((mc, 2, n_par))
+        rc, cb = np.arange(mc), 4 * cp
+        D[rc, 0, cb] = 1.0
+        D[rc, 1, cb + 1] = 1.0
+        D[rc, 0, cb + 2] = s * xu - c * yu
+        D[rc, 1, cb + 2] = -c * xu - s * yu
+        D[rc, 0, cb + 3] = depth * (c * xu + s * yu)
+        D[rc, 1, cb + 3] = depth * (s * xu - c * yu)
+        for j, t in enumerate((cr2, cr2 * cr2)[:nk]):
+            dxu, dyu = cxd * t, cyd * t
+            D[:, 0, 4 * n + j] = depth * (s * dxu - c * dyu)
+            D[:, 1, 4 * n + j] = depth * (-c * dxu - s * dyu)
+        e = ray_ground_xy(cxy, pose[cp], k, c_dz) - c_xy
+        J = D / (depth * sig_c)[:, None, None]
+        J[rc, :, cb + 2] -= e / (depth * depth * sig_c)[:, None]
+        return J.reshape(2 * mc, n_par)
 
     rows = np.arange(m)
 
@@ -159,7 +304,7 @@ def bundle_adjust(
         J_pri[2 * i, 4 * i] = 1.0 / p.gps_sigma_m
         J_pri[2 * i + 1, 4 * i + 1] = 1.0 / p.gps_sigma_m
         J_pri[2 * n + i, 4 * i + 2] = 1.0 / p.height_sigma_m
-        return np.vstack([J_obs.reshape(2 * m, n_par), J_pri])
+        return np.vstack([J_obs.reshape(2 * m, n_par), J_pri, control_jac(z)])
 
     x0 = np.concatenate([np.column_stack([gps, alt, yaw0_rad]).ravel(), np.zeros(nk)])
     z = _huber_lm(fun, jac, x0, p.huber_sigmas)

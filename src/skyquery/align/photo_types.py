@@ -50,6 +50,9 @@ class PhotoAlignParams:
         The track heading (flipped by 180 degrees where the images say so) is used as the
         starting heading when it is within this of the image heading; otherwise the image
         heading is (the camera is not aligned with the flight line).
+    gcp_sigma_px : float
+        Standard deviation of a ground control point's marked pixel, in full-resolution
+        pixels: the weight of the control points in the joint refinement.
     """
 
     scale: float = 0.25
@@ -64,6 +67,7 @@ class PhotoAlignParams:
     huber_sigmas: float = 3.0
     fit_distortion: bool = True
     max_track_dev_deg: float = 30.0
+    gcp_sigma_px: float = 1.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -75,6 +79,7 @@ class PhotoAlignParams:
             "pixel_sigma_px",
             "huber_sigmas",
             "max_track_dev_deg",
+            "gcp_sigma_px",
         ):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0):

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -47,7 +47,8 @@ import numpy as np
 import numpy.typing as npt
 from PIL import Image as PILImage
 
-from skyquery.align.photo_ba import bundle_adjust, chain_landmarks
+from skyquery.align.gcp_file import GcpList, read_gcp_list
+from skyquery.align.photo_ba import bundle_adjust, chain_landmarks, control_points
 from skyquery.align.photo_types import (
     PairMatches,
     PhotoAlignParams,
@@ -109,6 +110,13 @@ class PhotoAlignment:
     resolved track heading, the nominal pinhole camera). ``quality`` is in [0, 1] and
     ``reason`` says why a photo fell back; ``n_obs`` counts each photo's landmark
     observations and ``rms_px`` their final residual (processing-scale pixels).
+    ``undistort_k`` is the solved undistortion ``(k1, k2)`` of the bundle adjustment.
+
+    With ground control points, ``gcp`` is the list in the photo set's region frame,
+    ``gcp_photo`` the photo of each of its observations (-1: not a photo of the set) and
+    ``ground_z_m`` the ground plane's height in the list's vertical datum (the median
+    height of the control points) and ``gcp_sigma_px`` the stated pixel noise they were
+    weighted with; :mod:`skyquery.align.gcp_report` reports on them.
     """
 
     photos: PhotoSet
@@ -123,6 +131,11 @@ class PhotoAlignment:
     n_obs: IndexArray
     rms_px: float
     fx_scale: float
+    undistort_k: FloatArray = field(default_factory=lambda: np.zeros(2))
+    gcp: GcpList | None = None
+    gcp_photo: IndexArray = field(default_factory=lambda: np.zeros(0, np.intp))
+    ground_z_m: float = 0.0
+    gcp_sigma_px: float = 1.0
 
     def H_img_to_world(self, direct: bool = False) -> FloatArray:
         """Stacked (N, 3, 3) undistorted-pixel-to-ground homographies."""
@@ -385,25 +398,45 @@ def estimate_headings(
 # ----- landmarks and the bundle adjustment ------------------------------------------------
 
 
-def align_photos(path: str | Path, params: PhotoAlignParams | None = None) -> PhotoAlignment:
+def align_photos(
+    path: str | Path,
+    params: PhotoAlignParams | None = None,
+    gcp: GcpList | str | Path | None = None,
+) -> PhotoAlignment:
     """Align a folder of overlapping nadir photos with EXIF GPS (see the module docstring).
+
+    ``gcp`` is a gcp_list.txt (a path, read into the photo set's region) or a
+    :class:`~skyquery.align.gcp_file.GcpList`: its control points join the joint
+    refinement as weighted observations (``params.gcp_sigma_px``); its check points
+    (labels ``chk...``) are left out, for :func:`skyquery.align.gcp_report.gcp_report`.
 
     Examples
     --------
-    >>> al = align_photos("toledo_photos/")  # doctest: +SKIP
+    >>> al = align_photos("toledo_photos/", gcp="toledo_photos/gcp_list.txt")  # doctest: +SKIP
     >>> al.poses[0].yaw_rad, al.quality[0]  # doctest: +SKIP
     """
     p = params or PhotoAlignParams()
     photos = load_photos(path, p)
+    if isinstance(gcp, str | Path):
+        gcp = read_gcp_list(gcp, photos.region)
     pairs = match_pairs(photos, p)
-    return align_loaded(photos, pairs, p)
+    return align_loaded(photos, pairs, p, gcp=gcp)
 
 
 def align_loaded(
-    photos: PhotoSet, pairs: list[PairMatches], params: PhotoAlignParams | None = None
+    photos: PhotoSet,
+    pairs: list[PairMatches],
+    params: PhotoAlignParams | None = None,
+    gcp: GcpList | None = None,
 ) -> PhotoAlignment:
     """:func:`align_photos` on photos already loaded and matched."""
     p = params or PhotoAlignParams()
+    if gcp is not None:
+        gcp = gcp.in_region(photos.region)
+        control, gcp_photo, ground_z = control_points(gcp, photos.files, p.gcp_sigma_px)
+    else:
+        control, gcp_photo, ground_z = None, np.zeros(0, np.intp), 0.0
+    extra = (np.zeros(2), gcp, gcp_photo, ground_z, p.gcp_sigma_px)
     n = len(photos)
     intr = photos.intrinsics
     heads = estimate_headings(photos, pairs, p.max_track_dev_deg)
@@ -417,9 +450,9 @@ def align_loaded(
         return PhotoAlignment(
             photos, pairs, heads, direct, intr, direct, intr,
             np.full(n, DIRECT_QUALITY), ("no image matches; telemetry pose",) * n,
-            n_obs, float("nan"), 1.0,
+            n_obs, float("nan"), 1.0, *extra,
         )  # fmt: skip
-    pose, _, k = bundle_adjust(photos, lms, heads.yaw_rad, p)
+    pose, _, k = bundle_adjust(photos, lms, heads.yaw_rad, p, control)
     # The residual of each observation at the solution, in processing-scale pixels.
     xyn = intr.pixel_to_normalized(lms.uv_px)
     r2, r4 = undistort_terms(xyn[:, 0], xyn[:, 1])
@@ -453,7 +486,7 @@ def align_loaded(
     fx_scale = float(np.median(photos.alt_m[n_obs > 0] / pose[n_obs > 0, 2]))
     return PhotoAlignment(
         photos, pairs, heads, poses, ours_intr, direct, intr, quality, tuple(reason),
-        n_obs, rms, fx_scale,
+        n_obs, rms, fx_scale, k, *extra[1:],
     )  # fmt: skip
 
 

@@ -52,6 +52,16 @@ def register(app: typer.Typer) -> None:
         force: bool = typer.Option(
             False, "--force", help="Replace a previous simulate output at --out."
         ),
+        gcps: int = typer.Option(
+            0,
+            "--gcps",
+            help="Lay N ground control points (0-100) and write each flight's gcp_list.txt "
+            "(OpenDroneMap's format, WGS84 UTM): true ground points, their pixels in the "
+            "frames that see them.",
+        ),
+        gcp_noise_px: float = typer.Option(
+            1.0, "--gcp-noise-px", help="Gaussian noise of the GCPs' marked pixels (px, 0-100)."
+        ),
     ) -> None:
         """Simulate flights and write flight.json, video.mp4, telemetry.csv, groundtruth/, layers/.
 
@@ -83,6 +93,8 @@ def register(app: typer.Typer) -> None:
             fps=fps,
             flight_id=flight_id,
             force=force,
+            gcps=gcps,
+            gcp_noise_px=gcp_noise_px,
         )
         with progress_bar() as bar:
             task = bar.add_task("simulating fleet" if p.fleet else "simulating", total=None)

@@ -38,6 +38,7 @@ SIM_ENTRIES = frozenset(
         SCENARIO_JSON,
         WORLD_DIR,
         "flights",
+        "gcp_list.txt",  # skyquery.sim.gcp.GCP_LIST_TXT (simulate --gcps N)
     }
 )
 

@@ -23,6 +23,7 @@ from skyquery.sim.fleet import (
     RouteSource,
     run_fleet,
 )
+from skyquery.sim.gcp import MAX_GCPS, GcpSimParams, write_flight_gcps
 from skyquery.sim.ids import check_flight_id
 from skyquery.sim.outdir import check_out_dir
 from skyquery.sim.scenario import FlightResult, ScenarioParams, run_flight
@@ -70,6 +71,11 @@ class SimulateParams:
         The flight's id (a fleet: the prefix of its sortie ids); None derives one.
     force : bool
         Replace a previous simulator output at ``out``.
+    gcps : int
+        Ground control points to lay and mark in each flight's ``gcp_list.txt`` (0: none;
+        :mod:`skyquery.sim.gcp`).
+    gcp_noise_px : float
+        Standard deviation of their marked pixels (full-resolution pixels, per axis).
     """
 
     world: Path
@@ -83,6 +89,8 @@ class SimulateParams:
     fps: float = 30.0
     flight_id: str | None = None
     force: bool = False
+    gcps: int = 0
+    gcp_noise_px: float = 1.0
 
     def __post_init__(self) -> None:
         _in_range("--minutes", self.minutes, 0.0, MAX_MINUTES, low_open=True)
@@ -99,6 +107,9 @@ class SimulateParams:
             )
         if self.flight_id is not None:
             check_flight_id(self.flight_id, "--flight-id")
+        if not (0 <= self.gcps <= MAX_GCPS):
+            raise ParamError(f"expected --gcps in [0, {MAX_GCPS}], got {self.gcps}")
+        _in_range("--gcp-noise-px", self.gcp_noise_px, 0.0, 100.0)
         check_paths(self)
 
     @property
@@ -146,7 +157,10 @@ def simulate(
             camera_scale=p.scale,
             id_prefix=p.flight_id,
         )
-        return run_fleet(world, source, fp, p.out, on_flight=on_progress, overwrite=p.force)
+        fleet = run_fleet(world, source, fp, p.out, on_flight=on_progress, overwrite=p.force)
+        for f in fleet.flights if p.gcps else ():
+            write_flight_gcps(f.out_dir, GcpSimParams(p.gcps, p.gcp_noise_px, seed=p.seed))
+        return fleet
     params = ScenarioParams(
         seed=p.seed,
         minutes=p.minutes,
@@ -156,7 +170,10 @@ def simulate(
         flight_id=p.flight_id,
     )
     route = Route.from_file(p.route)
-    return run_flight(world, route, params, p.out, on_frame=on_progress, overwrite=p.force)
+    res = run_flight(world, route, params, p.out, on_frame=on_progress, overwrite=p.force)
+    if p.gcps:
+        write_flight_gcps(res.out_dir, GcpSimParams(p.gcps, p.gcp_noise_px, seed=p.seed))
+    return res
 
 
 def _in_range(option: str, v: float, lo: float, hi: float, *, low_open: bool = False) -> None:
