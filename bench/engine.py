@@ -20,8 +20,11 @@ Timed, in one process:
   (both with the published ``TrackParams()``; ObjectTracking's own world-metre defaults
   differ, see :class:`~skyquery.engine.ops.tracking.ObjectTrackingParams`).
 
-Every flight's batch is timed too (``incremental_every_batch_s``; the first starts from
-nothing): a batch in which Merge's pool doubles its capacity copies the pool once
+The targets are on wall-clock seconds; the process's CPU seconds of both runs are written
+beside them (``cpu_s``: on a shared machine they show the work when other jobs stretch the
+wall time; threads would count twice). Every flight's batch is timed too
+(``incremental_every_batch_s``; the first starts from nothing): a batch in which Merge's
+pool doubles its capacity copies the pool once
 (:class:`~skyquery.engine.ops.merge._GrowingPool`), so batches differ by more than their
 flights do. The incremental batch computes only the new rows of the append operators
 (ObjectDetection, ObjectTracking, Select on appended input) and keeps their full outputs as
@@ -163,9 +166,9 @@ def main() -> int:
 
     gen_mib = _peak_mib(reset=True)
     ex = Executor(plan, ctx(), persist=False)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     whole = ex.run_batch(flights)
-    whole_s = time.perf_counter() - t0
+    whole_s, whole_cpu_s = time.perf_counter() - t0, time.process_time() - c0
     whole_ops = {names[k]: v for k, v in ex.timings.items()}
     whole_mib = _peak_mib(reset=False)  # before the digests below
     whole_fp = _fingerprints(whole)
@@ -181,9 +184,9 @@ def main() -> int:
         t0 = time.perf_counter()
         ex2.run_batch([f])
         batch_s.append(time.perf_counter() - t0)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     inc = ex2.run_batch(flights[-1:])
-    inc_s = time.perf_counter() - t0
+    inc_s, inc_cpu_s = time.perf_counter() - t0, time.process_time() - c0
     batch_s.append(inc_s)
     inc_ops = {names[k]: v for k, v in ex2.timings.items()}
     inc_mib = _peak_mib(reset=False)
@@ -248,6 +251,10 @@ def main() -> int:
         ("generate (s)", f"{gen_s:.2f}"),
         ("whole run (s)", f"{whole_s:.2f}"),
         ("incremental, last flight (s)", f"{inc_s:.2f}"),
+        (
+            "  CPU seconds of the whole run / the last flight",
+            f"{whole_cpu_s:.2f} / {inc_cpu_s:.2f}",
+        ),
         ("every flight's batch (s)", " ".join(f"{b:.2f}" for b in batch_s)),
         ("one-flight SORT, reference loop (s)", f"{ref_s:.2f}"),
         ("one-flight SORT, batched (s)", f"{ours_s:.2f}"),
@@ -298,6 +305,7 @@ def main() -> int:
         whole_s=whole_s,
         incremental_s=inc_s,
         incremental_every_batch_s=batch_s,
+        cpu_s={"whole": whole_cpu_s, "incremental": inc_cpu_s},
         load_avg_1_5_15_min=[round(v, 2) for v in os.getloadavg()],
         whole_ops_s=whole_ops,
         incremental_ops_s=inc_ops,
