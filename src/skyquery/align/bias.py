@@ -151,10 +151,13 @@ class AnchorOffset:
         #: Measurements taken.
         self.n = 0
 
-    def update(self, t: float, off_xy_m: tuple[float, float], off_yaw_rad: float) -> None:
-        """Add a measurement ``absolute - telemetry`` at time ``t``."""
+    def update(
+        self, t: float, off_xy_m: tuple[float, float], off_yaw_rad: float, smooth: bool = True
+    ) -> None:
+        """Add a measurement ``absolute - telemetry`` at time ``t`` (``smooth=False``: an
+        estimate that is already smoothed replaces the last one)."""
         m = np.array([off_xy_m[0], off_xy_m[1], math.remainder(off_yaw_rad, 2 * math.pi)])
-        if self._t is None or not self.fresh(t):
+        if self._t is None or not self.fresh(t) or not smooth:
             self._off = m
         else:
             a = min(max(t - self._t, 0.0) / self.smooth_s, 1.0)

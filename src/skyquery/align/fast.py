@@ -71,6 +71,7 @@ from skyquery.align.params import AlignParams
 from skyquery.align.pose import accumulate, fit_nadir_pose, ground_points
 from skyquery.align.prior import Prior, PriorTracker
 from skyquery.align.reference import ReferenceMatch, ReferenceMatcher, ReferenceParams
+from skyquery.align.reference_gcp import GcpOffset, VideoGcps, gcp_pose
 from skyquery.align.stable import ClosedGroups, StableGroups
 from skyquery.align.types import REASON_OK, FramePose, Image, TelemetryFix, pose_homography
 from skyquery.geo.camera import Intrinsics, Pose
@@ -95,6 +96,12 @@ class FastAligner:
     reference : ReferenceMatcher, optional
         A reference orthophoto's features: key frames are matched to it and the
         alignment anchored to it (see the module docstring).
+    gcps : VideoGcps, optional
+        Ground control points by frame: a frame that shows some is moved onto them and
+        anchors the alignment as a reference match does.
+    reference_params : ReferenceParams, optional
+        The anchoring's weight and ages when there are GCPs but no reference (a
+        reference brings its own).
     """
 
     def __init__(
@@ -103,6 +110,8 @@ class FastAligner:
         params: AlignParams | None = None,
         groups: GlobalGroups | None = None,
         reference: ReferenceMatcher | None = None,
+        gcps: VideoGcps | None = None,
+        reference_params: ReferenceParams | None = None,
     ) -> None:
         self.intrinsics = intrinsics
         self.params = params or AlignParams()
@@ -122,13 +131,18 @@ class FastAligner:
         self.compass = CompassBias(self.params.bias_min_baseline_m)
         self.gps_offset = GpsOffset(self.params.gps_tau_s)
         self.reference = reference
-        rp = reference.params if reference is not None else ReferenceParams()
+        self.gcps = gcps
+        #: Frames moved onto their control points.
+        self.n_gcp_frames = 0
+        self._gcp_offset = GcpOffset()
+        rp = reference.params if reference is not None else reference_params or ReferenceParams()
         self._ref_weight = rp.weight
         self._ref_votes = rp.votes
         self.anchor = AnchorOffset(rp.max_age_s, rp.smooth_s)
         # This frame's reference match (key frames only), and the last key frame's problem.
         self._ref_match: ReferenceMatch | None = None
         self._ref_reason = "reference: no key frame matched yet"
+        self._ref_t = -math.inf  # when the last match was accepted
         # GPS/compass pose (raw compass) at the last key frame: the odometry anchor.
         self._anchor: tuple[float, float, float, float] | None = None
         self._t = -math.inf
@@ -210,6 +224,8 @@ class FastAligner:
             # Thin during the flight too: memory and link cost follow the area, not time.
             self._prune()
         out = self._pose(frame_idx, t, prior, tuple(extra))
+        if self.gcps is not None:
+            out = self._on_gcps(out, prior)
         tm["pose"] += time.perf_counter() - c3
         return out
 
@@ -432,16 +448,52 @@ class FastAligner:
         return abs(d) < math.radians(self.params.max_prior_dev_deg)
 
     def _observe_anchored(
-        self, idx: np.ndarray, xn: np.ndarray, yn: np.ndarray, pose: Pose
+        self, idx: np.ndarray, xn: np.ndarray, yn: np.ndarray, pose: Pose, weight: float = 0.0
     ) -> None:
-        """Observe groups under an absolute pose with ``weight`` observations' weight."""
+        """Observe groups under an absolute pose with ``weight`` (default: the anchor's)."""
+        w = weight or self._ref_weight
         n = len(idx)
         ATA, ATb = np.zeros((n, 3, 3)), np.zeros((n, 3))
         rows = np.arange(n)
         accumulate(ATA, ATb, rows, xn, yn, pose.x_m, pose.y_m, pose.h_m, pose.yaw_rad, True)
-        self.stable.ATA[idx] += self._ref_weight * ATA
-        self.stable.ATb[idx] += self._ref_weight * ATb
+        self.stable.ATA[idx] += w * ATA
+        self.stable.ATb[idx] += w * ATb
         self.stable.n_obs[idx] += 1
+
+    def _on_gcps(self, out: FramePose, prior: Prior) -> FramePose:
+        """Measure the telemetry's offset on a frame's control points; move the frame onto them.
+
+        The offset (:class:`~skyquery.align.reference_gcp.GcpOffset`, against the raw
+        telemetry, so no pose error feeds back into it) anchors the frames after it.
+        """
+        g = self.gcps.get(out.frame_idx) if self.gcps is not None else None
+        if g is None or out.pose is None or prior.pose is None:
+            return out
+        est = self._gcp_offset.add(out.t, prior.pose, self.intrinsics, g)
+        if est is None:
+            return replace(out, reason=f"{out.reason}; GCPs disagree with the telemetry")
+        self.anchor.update(out.t, (est[0], est[1]), est[2], smooth=False)
+        pp = prior.pose
+        base = Pose(out.pose.x_m, out.pose.y_m, out.pose.h_m, pp.yaw_rad + est[2])
+        fix = gcp_pose(base, self.intrinsics, g)
+        if fix.pose is None:
+            return replace(out, reason=f"{out.reason}; {fix.reason}", quality=0.8 * out.quality)
+        pose = fix.pose
+        self.n_gcp_frames += 1
+        self._last_pose = pose
+        problems = [r for r in out.reason.split("; ") if r.startswith(("telemetry", "GPS"))]
+        reason = "; ".join([f"aligned to {fix.n_used} ground control point(s)", *problems])
+        q = min(1.0, 0.6 + 0.1 * fix.n_used)
+        return FramePose(
+            out.frame_idx,
+            out.t,
+            pose,
+            pose_homography(self.intrinsics, pose),
+            q,
+            reason,
+            self.name,
+            out.n_inliers + fix.n_used,
+        )
 
     def _pose(self, frame_idx: int, t: float, prior: Prior, extra: tuple[str, ...]) -> FramePose:
         p = self.params
@@ -451,6 +503,7 @@ class FastAligner:
             pp = prior.pose
             d_yaw = ref.pose.yaw_rad - pp.yaw_rad
             self.anchor.update(t, (ref.pose.x_m - pp.x_m, ref.pose.y_m - pp.y_m), d_yaw)
+            self._ref_t = t
         anchored = self.anchor.fresh(t)
         in_map = self._in_map(prior, t)
         if prior.usable and prior.pose is not None and len(seen):

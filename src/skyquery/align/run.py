@@ -4,8 +4,9 @@
 video (or frames folder), pushes every frame (or a sample of them) with its telemetry fix
 through the method's aligner and returns the poses and their :class:`FramesTable`. What
 the methods need from outside ``align`` comes in from the caller: the fast methods' global
-groups (kept per region in the store) and, for ortho-sift, the simulator's world of the
-flight (its orthoimage is the world's basemap).
+groups (kept per region in the store), their reference orthophoto's features (cached per
+region in the store, :mod:`skyquery.store.references`) and, for ortho-sift, the
+simulator's world of the flight (its orthoimage is the world's basemap).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from skyquery.align.frames_table import FramesTable
 from skyquery.align.global_ import GlobalGroups
 from skyquery.align.ortho import orthoimage
 from skyquery.align.params import AlignParams
+from skyquery.align.reference import ReferenceFeatures, ReferenceMatcher, ReferenceParams
 from skyquery.align.types import Aligner, FramePose, fixes_for_frames
 from skyquery.errors import ParamError
 from skyquery.flight.io import FlightDir
@@ -41,12 +43,15 @@ class FlightAlignment:
 
     ``frames`` are the aligner's poses in frame order and ``table`` their frames table;
     ``groups`` are the fast methods' global groups after the flight (None for the others),
-    for the caller to keep.
+    for the caller to keep. ``reference`` counts, with a reference, the key frames
+    matched to it (``matched``) of those tried (``tried``), and the seconds spent
+    matching (``match_s``).
     """
 
     frames: list[FramePose]
     table: FramesTable
     groups: GlobalGroups | None
+    reference: dict[str, float] | None = None
 
 
 def align_params(method: str, scale: float) -> AlignParams:
@@ -63,6 +68,8 @@ def align_flight(
     *,
     global_groups: Callable[[], GlobalGroups | None] | None = None,
     world_of_seed: Callable[[int], Any] | None = None,
+    reference: Callable[[], ReferenceFeatures | None] | None = None,
+    reference_params: ReferenceParams | None = None,
     sample_fps: float | None = None,
     on_start: Callable[[int], None] | None = None,
     on_frame: Callable[[FramePose], None] | None = None,
@@ -82,6 +89,11 @@ def align_flight(
         by the fast methods only. Without it they start from an empty map.
     world_of_seed : callable, optional
         The simulator's world of a seed (``skyquery.sim.World``); ortho-sift needs it.
+    reference : callable, optional
+        Returns the features of a reference orthophoto (None for none); the fast methods
+        anchor to it (:mod:`skyquery.align.reference`). Other methods refuse one.
+    reference_params : ReferenceParams, optional
+        How the reference is matched.
     sample_fps : float, optional
         Align only this many frames per second.
     on_start, on_frame : callable, optional
@@ -92,7 +104,15 @@ def align_flight(
     if media is None:
         raise ParamError(f"flight {fd.root} has no video or frames/ to align")
     tel = fd.telemetry.shifted(flight.telemetry_offset_s)
-    aligner = _make(method, fd, params, global_groups, world_of_seed)
+    matcher = None
+    if reference is not None:
+        if not method.startswith("fast"):
+            raise ParamError(
+                f"a reference orthophoto anchors the fast methods, got --method {method}"
+            )
+        feats = reference()
+        matcher = ReferenceMatcher(feats, reference_params) if feats is not None else None
+    aligner = _make(method, fd, params, global_groups, world_of_seed, matcher)
     frames: list[FramePose] = []
     with open_frames(media, fps=flight.fps or None) as src:
         info = src.info
@@ -108,7 +128,15 @@ def align_flight(
                 on_frame(pose)
     aligner.close()
     groups = aligner.groups if isinstance(aligner, FastAligner) else None
-    return FlightAlignment(frames, FramesTable.from_frames(frames, flight.camera), groups)
+    stats = None
+    if matcher is not None and isinstance(aligner, FastAligner):
+        stats = {
+            "matched": float(matcher.n_matched),
+            "tried": float(matcher.n_tried),
+            "match_s": float(aligner.timings.get("reference", 0.0)),
+        }
+    table = FramesTable.from_frames(frames, flight.camera)
+    return FlightAlignment(frames, table, groups, stats)
 
 
 def _make(
@@ -117,6 +145,7 @@ def _make(
     params: AlignParams,
     global_groups: Callable[[], GlobalGroups | None] | None,
     world_of_seed: Callable[[int], Any] | None,
+    matcher: ReferenceMatcher | None = None,
 ) -> Aligner:
     flight = fd.flight
     if method == "direct":
@@ -124,7 +153,7 @@ def _make(
     if method == "ortho-sift":
         return _ortho(flight, fd, params, world_of_seed)
     groups = global_groups() if global_groups is not None else None
-    return FastAligner(flight.camera, params, groups)
+    return FastAligner(flight.camera, params, groups, matcher)
 
 
 def _ortho(

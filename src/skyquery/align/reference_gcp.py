@@ -1,0 +1,263 @@
+"""Ground control points on video: per-frame anchors of the fast method, and their residuals.
+
+A video flight's ``gcp_list.txt`` (:mod:`skyquery.align.gcp_file`) has rows whose image
+is a frame of the flight (``video.mp4:FRAME`` or ``frames/000123.jpg``). :class:`VideoGcps`
+holds the control points (check points are left out of the solve) by frame.
+
+In a frame that shows control points, :func:`gcp_pose` moves the frame's aligned pose so
+that the points' pixels land on their surveyed positions: one point gives the shift, two
+or more a rigid fit (shift and heading; the height stays the image's). Points whose
+offset disagrees with the others by more than ``max_spread_m``, or a correction larger
+than ``max_dev_m`` (a mislabelled point, a wrong frame number), are not used. The fast
+aligner then treats the corrected pose as it treats a reference match: its stable groups
+are observed under it with the anchor weight, and the telemetry's offset to it anchors
+the frames after it (:mod:`skyquery.align.fast`).
+
+:func:`gcp_residuals` measures every observation, control and check, against the final
+poses, as OpenDroneMap's report does: per point the mean and largest ground distance
+between its surveyed position and where the frame's pose puts its pixel. A point whose
+residual is far off the others' (more than ``flag_factor`` times their median and more
+than ``flag_min_m``) is flagged.
+
+Heights: the aligner's ground is the plane at 0 (heights above take-off); GCP heights are
+used relative to their median (a flat-ground aligner reads them relative to each other).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from skyquery.align.gcp_file import Gcp, GcpList
+from skyquery.align.pose import ground_points
+from skyquery.align.types import FramePose
+from skyquery.arrays import FloatArray
+from skyquery.errors import ParamError
+from skyquery.geo.camera import Intrinsics, Pose
+
+
+@dataclass(frozen=True)
+class FrameGcps:
+    """The control points of one frame: full-resolution pixels (N, 2), ground (N, 3)."""
+
+    uv_px: FloatArray
+    xyz_m: FloatArray
+    labels: tuple[str, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class VideoGcps:
+    """Control points of a video flight by frame index (see the module docstring)."""
+
+    by_frame: dict[int, FrameGcps]
+    n_points: int
+
+    def __len__(self) -> int:
+        return len(self.by_frame)
+
+    def get(self, frame_idx: int) -> FrameGcps | None:
+        """The control points seen in a frame, or None."""
+        return self.by_frame.get(frame_idx)
+
+    @classmethod
+    def from_gcp_list(cls, gcps: GcpList) -> VideoGcps:
+        """The control points of ``gcps`` whose image is a video frame or a frame file.
+
+        Raises :class:`~skyquery.errors.ParamError` when none is (a photo set's list).
+        """
+        rows = [g for g in gcps.control if g.frame is not None]
+        if not rows:
+            raise ParamError(
+                f"expected control points on video frames (image video.mp4:FRAME or "
+                f"frames/NNNNNN.jpg) in {gcps.source or 'the GCP list'}, got none of "
+                f"{len(gcps.gcps)} rows"
+            )
+        z0 = float(np.median([g.z_m for g in rows]))
+        frames: dict[int, list[Gcp]] = {}
+        for g in rows:
+            frames.setdefault(int(g.frame or 0), []).append(g)
+        out = {
+            k: FrameGcps(
+                np.array([[g.u_px, g.v_px] for g in gs], dtype=np.float64),
+                np.array([[g.x_m, g.y_m, g.z_m - z0] for g in gs], dtype=np.float64),
+                tuple(g.label for g in gs),
+            )
+            for k, gs in frames.items()
+        }
+        return cls(out, len({g.label for g in rows}))
+
+
+@dataclass(frozen=True)
+class GcpFix:
+    """A frame's pose corrected by its control points, how many were used, and why not."""
+
+    pose: Pose | None
+    n_used: int
+    reason: str
+
+
+def gcp_pose(
+    pose: Pose,
+    intr: Intrinsics,
+    g: FrameGcps,
+    max_spread_m: float = 1.5,
+    max_dev_m: float = 8.0,
+) -> GcpFix:
+    """The pose that puts the frame's control points on their surveyed positions."""
+    xn = intr.pixel_to_normalized(g.uv_px)
+    pred = np.vstack(
+        [
+            ground_points(xn[k : k + 1, 0], xn[k : k + 1, 1], pose, g.xyz_m[k, 2])
+            for k in range(len(xn))
+        ]
+    )
+    d = g.xyz_m[:, :2] - pred
+    med = np.median(d, axis=0)
+    keep = np.hypot(*(d - med).T) <= max_spread_m if len(d) >= 3 else np.ones(len(d), bool)
+    if len(d) == 2 and math.hypot(*(d[0] - d[1])) > max_spread_m:
+        return GcpFix(
+            None, 0, f"GCPs {', '.join(g.labels)} disagree by more than {max_spread_m:g} m"
+        )
+    if not keep.any():
+        return GcpFix(None, 0, "GCPs disagree with each other")
+    p, q = pred[keep], g.xyz_m[keep, :2]
+    theta = 0.0
+    if len(p) >= 2:
+        pc, qc = p - p.mean(axis=0), q - q.mean(axis=0)
+        theta = math.atan2(
+            float(np.sum(pc[:, 0] * qc[:, 1] - pc[:, 1] * qc[:, 0])),
+            float(np.sum(pc[:, 0] * qc[:, 0] + pc[:, 1] * qc[:, 1])),
+        )
+        # Points close together fix the heading poorly: keep it when it is small.
+        if abs(theta) > math.radians(5.0):
+            theta = 0.0
+    c, s = math.cos(theta), math.sin(theta)
+    pm, qm = p.mean(axis=0), q.mean(axis=0)
+    cx, cy = pose.x_m - pm[0], pose.y_m - pm[1]
+    new_xy = (qm[0] + c * cx - s * cy, qm[1] + s * cx + c * cy)
+    shift = math.hypot(new_xy[0] - pose.x_m, new_xy[1] - pose.y_m)
+    if shift > max_dev_m:
+        return GcpFix(None, 0, f"GCP correction of {shift:.1f} m (limit {max_dev_m:g} m)")
+    fixed = Pose(new_xy[0], new_xy[1], pose.h_m, pose.yaw_rad + theta)
+    return GcpFix(fixed, int(keep.sum()), "")
+
+
+@dataclass(frozen=True)
+class GcpResidual:
+    """One point's residuals over the frames that show it (metres on the ground)."""
+
+    label: str
+    is_check: bool
+    n_obs: int
+    mean_m: float
+    max_m: float
+    flagged: bool
+
+
+def gcp_residuals(
+    frames: Sequence[FramePose],
+    intr: Intrinsics,
+    gcps: GcpList,
+    flag_factor: float = 3.0,
+    flag_min_m: float = 1.0,
+) -> list[GcpResidual]:
+    """Residual of every point (control and check) under the final frame poses."""
+    poses: dict[int, Pose] = {f.frame_idx: f.pose for f in frames if f.pose is not None}
+    rows = [g for g in gcps.gcps if g.frame is not None and g.frame in poses]
+    if not rows:
+        return []
+    z0 = float(np.median([g.z_m for g in rows]))
+    res: dict[str, list[float]] = {}
+    check: dict[str, bool] = {}
+    for g in rows:
+        pose = poses[int(g.frame or 0)]
+        check[g.label] = g.is_check
+        xn = intr.pixel_to_normalized(np.array([[g.u_px, g.v_px]]))
+        gp = ground_points(xn[:, 0], xn[:, 1], pose, g.z_m - z0)[0]
+        res.setdefault(g.label, []).append(float(math.hypot(gp[0] - g.x_m, gp[1] - g.y_m)))
+    means = {k: float(np.mean(v)) for k, v in res.items()}
+    med = float(np.median(list(means.values())))
+    return [
+        GcpResidual(
+            k,
+            check[k],
+            len(v),
+            means[k],
+            float(np.max(v)),
+            means[k] > max(flag_factor * med, flag_min_m),
+        )
+        for k, v in res.items()
+    ]
+
+
+class GcpOffset:
+    """The telemetry's offset to the control points, from the recent GCP observations.
+
+    Each observation compares a point's surveyed position ``q`` with where the telemetry
+    pose (GPS, compass) puts its pixel, ``p``. Over ``window_s`` the GPS bias ``e``
+    hardly moves and the compass error ``delta`` is constant, so
+    ``q - p = e + delta * J (p - c)`` (``c`` the camera's ground position, ``J`` a
+    quarter turn) is a linear least squares in ``(e_x, e_y, delta)``: a point that moves
+    across the image fixes the heading as well as the shift. A prior of
+    ``yaw_sigma_rad`` keeps ``delta`` near 0 while the lever arms are short.
+    Observations more than ``max_spread_m`` from the window's median offset are not used
+    (a mislabelled point or a wrong frame).
+
+    Examples
+    --------
+    >>> from skyquery.sim.render import paper_camera
+    >>> from skyquery.geo.camera import Camera
+    >>> intr = paper_camera(0.25)
+    >>> truth, told = Pose(0.0, 0.0, 60.0, 0.0), Pose(1.0, -0.5, 60.0, 0.0)
+    >>> q = np.array([[10.0, 5.0, 0.0]])
+    >>> g = FrameGcps(Camera(intr, truth).ground_to_pixel(q[:, :2]), q, ("a",))
+    >>> est = GcpOffset().add(0.0, told, intr, g)
+    >>> [round(v, 3) for v in est]
+    [-1.0, 0.5, 0.0]
+    """
+
+    def __init__(
+        self,
+        window_s: float = 4.0,
+        yaw_sigma_rad: float = math.radians(3.0),
+        noise_m: float = 0.3,
+        max_spread_m: float = 3.0,
+    ) -> None:
+        self.window_s = float(window_s)
+        self.max_spread_m = float(max_spread_m)
+        self._yaw_w = (noise_m / yaw_sigma_rad) ** 2
+        self._rows: list[tuple[float, FloatArray, FloatArray]] = []  # t, d (N, 2), J(p - c)
+
+    def add(
+        self, t: float, prior: Pose, intr: Intrinsics, g: FrameGcps
+    ) -> tuple[float, float, float] | None:
+        """Add a frame's observations; the offset ``(dx_m, dy_m, dyaw_rad)`` or None."""
+        xn = intr.pixel_to_normalized(g.uv_px)
+        p = np.vstack(
+            [
+                ground_points(xn[k : k + 1, 0], xn[k : k + 1, 1], prior, float(g.xyz_m[k, 2]))
+                for k in range(len(xn))
+            ]
+        )
+        lever = p - (prior.x_m, prior.y_m)
+        self._rows.append((t, g.xyz_m[:, :2] - p, np.column_stack([-lever[:, 1], lever[:, 0]])))
+        self._rows = [r for r in self._rows if t - r[0] <= self.window_s]
+        d = np.vstack([r[1] for r in self._rows])
+        jl = np.vstack([r[2] for r in self._rows])
+        keep = np.hypot(*(d - np.median(d, axis=0)).T) <= self.max_spread_m
+        if not keep.any():
+            return None
+        d, jl = d[keep], jl[keep]
+        n = len(d)
+        A = np.zeros((2 * n, 3))
+        A[0::2, 0] = 1.0
+        A[1::2, 1] = 1.0
+        A[0::2, 2] = jl[:, 0]
+        A[1::2, 2] = jl[:, 1]
+        ATA = A.T @ A
+        ATA[2, 2] += self._yaw_w
+        sol = np.linalg.solve(ATA, A.T @ d.reshape(-1))
+        return float(sol[0]), float(sol[1]), float(sol[2])
