@@ -24,11 +24,24 @@ from skyquery.align.gcp_report import (
     read_photo_gcps,
     write_gcp_report,
 )
-from skyquery.align.photo_ba import control_points, ray_ground_xy
+from skyquery.align.photo_ba import (
+    ControlPoints,
+    Landmarks,
+    bundle_adjust,
+    control_points,
+    ray_ground_xy,
+)
 from skyquery.align.photo_types import PhotoAlignParams, PhotoSet
-from skyquery.align.photos import PhotoAlignment, align_loaded, load_photos, match_pairs
+from skyquery.align.photos import (
+    PhotoAlignment,
+    align_loaded,
+    align_photos,
+    load_photos,
+    match_pairs,
+)
 from skyquery.errors import ParamError
 from skyquery.geo.camera import Camera, Intrinsics, Pose
+from skyquery.geo.crs import Region
 from skyquery.sim import Renderer, RenderParams, World, WorldParams, paper_camera
 from skyquery.sim.gcp import observe_gcps, place_gcps
 
@@ -124,6 +137,51 @@ def _ground_error_m(al: PhotoAlignment, sim: SimPhotos) -> np.ndarray:
     return np.array(out)
 
 
+def test_exact_marks_recover_the_true_poses_under_biased_gps() -> None:
+    """Exact keypoints and GCPs (no images): the solve returns the truth despite a 2.5 m GPS bias.
+
+    Without the GCPs the same solve keeps the bias, which no match can see.
+    """
+    intr = paper_camera(0.5)
+    rng = np.random.default_rng(1)
+    truth = np.array(
+        [[x, y, 70.0 + rng.normal(0, 0.5), yaw] for y, yaw in ((-25, 0.0), (25, math.pi))
+         for x in (-40.0, -20.0, 0.0, 20.0, 40.0)]
+    )  # fmt: skip
+    n = len(truth)
+    ground = rng.uniform([-60, -45], [60, 45], (400, 2))
+    photo, lm, uv = [], [], []
+    for i, p in enumerate(truth):
+        cam = Camera(intr, Pose(*p))
+        q = cam.ground_to_pixel(ground)
+        ok = (q[:, 0] > 0) & (q[:, 0] < 960) & (q[:, 1] > 0) & (q[:, 1] < 540)
+        photo += [i] * int(ok.sum())
+        lm += np.nonzero(ok)[0].tolist()
+        uv.append(q[ok])
+    lm_arr = np.unique(np.array(lm), return_inverse=True)[1]
+    lms = Landmarks(np.array(photo), lm_arr, np.vstack(uv), int(lm_arr.max()) + 1)
+    ps = PhotoSet(
+        Path("exact"), tuple(f"P{i}.JPG" for i in range(n)), Region("exact", 8.68, 50.11),
+        np.arange(n) * 5.0, truth[:, :2] + GPS_BIAS_M, truth[:, 2] + 2.0, intr, [], np.ones(2),
+    )  # fmt: skip
+    gcp_xy = np.array([[-50.0, -35.0], [50.0, -35.0], [0.0, 0.0], [-50.0, 35.0], [50.0, 35.0]])
+    cp, cuv = [], []
+    for i, p in enumerate(truth):
+        q = Camera(intr, Pose(*p)).ground_to_pixel(gcp_xy)
+        for k in np.nonzero((q[:, 0] > 0) & (q[:, 0] < 960) & (q[:, 1] > 0) & (q[:, 1] < 540))[0]:
+            cp.append((i, k))
+            cuv.append(q[k])
+    ci = np.array(cp)
+    control = ControlPoints(ci[:, 0], np.array(cuv), gcp_xy[ci[:, 1]], np.zeros(len(ci)), 1.0)
+    p = PhotoAlignParams(fit_distortion=False)
+    yaw0 = truth[:, 3] + 0.03
+    pose, _, _ = bundle_adjust(ps, lms, yaw0, p, control)
+    assert np.abs(pose[:, :3] - truth[:, :3]).max() < 0.01
+    assert np.abs(np.angle(np.exp(1j * (pose[:, 3] - truth[:, 3])))).max() < 1e-4
+    plain, _, _ = bundle_adjust(ps, lms, yaw0, p)
+    assert np.median(plain[:, :2] - truth[:, :2], axis=0) == pytest.approx(GPS_BIAS_M, abs=0.05)
+
+
 def test_ray_at_a_height_by_hand() -> None:
     """Heading north at 100 m, the ray (0.1, -0.2) meets a point 20 m up 8 m E, 16 m N."""
     g = ray_ground_xy(
@@ -209,7 +267,7 @@ def test_hold_out_the_inner_points(gcp_file: Path, sim: SimPhotos) -> None:
     ctl = [lb for lb in gcp.labels if not lb.startswith("chk")]
     c = np.mean([v[:2] for v in pts.values()], axis=0)
     nearest = min(ctl, key=lambda lb: math.hypot(pts[lb][0] - c[0], pts[lb][1] - c[1]))
-    held = hold_out_checkpoints(gcp, 1)
+    held = read_photo_gcps(gcp_file, sim.photos, checkpoints=1)
     assert f"chk{nearest}" in held.labels and nearest not in held.labels
     with pytest.raises(ParamError, match=r"expected --checkpoints in \[0, 4\].*got 5"):
         hold_out_checkpoints(gcp, 5)
@@ -266,8 +324,7 @@ def test_toledo_gcps_move_the_alignment_onto_the_surveyed_frame(
             if 50 < uv[0] < intr.width_px - 50 and 50 < uv[1] < intr.height_px - 50:
                 gcps.append(Gcp(f"p{j}", xy[0] + 5.0, xy[1] - 3.0, 180.0, *uv, photos.files[i]))
     gcp_path = write_gcp_list(tmp_path / "gcp_list.txt", gcps, photos.region, "WGS84 UTM 17N")
-    gcp = read_photo_gcps(gcp_path, photos)
-    al = align_loaded(photos, pairs, params, gcp=gcp)
+    al = align_photos(tmp_path, params, gcp=gcp_path)  # reads the file into the photos' region
     shift = np.array(
         [[a.x_m - b.x_m, a.y_m - b.y_m] for a, b in zip(al.poses, plain.poses, strict=True)]
     )
