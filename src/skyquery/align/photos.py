@@ -24,7 +24,10 @@ The steps (:func:`align_photos`):
    paper's equations (1)-(2) with the ground at ``h = 0``), with the GPS positions and
    EXIF heights as priors. Two radial distortion terms shared by all photos are solved
    with them: the FC350's wide lens bends its corners by many pixels, which no pose can
-   absorb.
+   absorb. Ground control points (``gcp=``, :mod:`skyquery.align.gcp_file`) join it: each
+   marked pixel is one more observation, tied to its surveyed point and weighted by the
+   stated marking noise; :mod:`skyquery.align.gcp_report` reports their residuals and the
+   check points' errors (docs/align_gcp.md).
 
 The flat ground leaves only ``h / fx`` observable, so the solved heights against the EXIF
 heights check the focal length: :attr:`PhotoAlignment.fx_scale` is the focal length that
@@ -115,7 +118,7 @@ class PhotoAlignment:
     With ground control points, ``gcp`` is the list in the photo set's region frame,
     ``gcp_photo`` the photo of each of its observations (-1: not a photo of the set) and
     ``ground_z_m`` the ground plane's height in the list's vertical datum (the median
-    height of the control points) and ``gcp_sigma_px`` the stated pixel noise they were
+    height of the control points), and ``gcp_sigma_px`` the stated pixel noise they were
     weighted with; :mod:`skyquery.align.gcp_report` reports on them.
     """
 
