@@ -213,7 +213,7 @@ def main() -> None:
     minutes = 0.5
     # Training time per model: the time limit ends each run (its learning rate annealed
     # within it); epochs only cap it.
-    budget_s = 60.0 if quick else 150.0
+    budget_s = 60.0 if quick else 120.0
     epochs = 40
     resolutions = {c: r[:1] if quick else r for c, r in RESOLUTIONS.items()}
     work = args.work or Path(tempfile.mkdtemp(prefix="bench-detect-"))
@@ -241,8 +241,11 @@ def main() -> None:
     timing_frames = hd_frames(flights["test"], H["test"], 12 if quick else 16)
     for cls, res_list in resolutions.items():
         for res in res_list:
+            # One torch thread: the machine is shared, and two threads that wait on each
+            # other under load train 3 to 6 times slower than one.
             p = TrainParams(cls=cls, m_per_px=res, epochs=epochs, time_limit_s=budget_s,
-                            max_frames=60 if quick else 150, patience=8)  # fmt: skip
+                            max_frames=60 if quick else 150, patience=8,
+                            threads=1)  # fmt: skip
             samples: list[Sample] = []
             for k in ("train1", "train2"):
                 fd = read_flight_dir(flights[k])

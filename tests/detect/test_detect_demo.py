@@ -5,7 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from skyquery.detect.baselines import background_model
-from skyquery.detect.demo import DEMO_ROUTE, DEMO_WORLD, demo_key, demo_models
+from skyquery.detect.demo import (
+    DEMO_MINUTES,
+    DEMO_ROUTE,
+    DEMO_WORLD,
+    demo_key,
+    demo_models,
+    demo_params,
+)
 from skyquery.detect.train import TrainParams
 
 
@@ -25,8 +32,8 @@ def test_key_follows_the_inputs(tmp_path: Path) -> None:
 
 def test_cached_models_are_returned_without_training(tmp_path: Path) -> None:
     """With model directories under the key already there, nothing is simulated or trained."""
-    params = {c: TrainParams(cls=c) for c in ("pedestrian", "car")}
-    key = demo_key(DEMO_WORLD, DEMO_ROUTE, 1, 2.0, 0.5, params)
+    params = demo_params()
+    key = demo_key(DEMO_WORLD, DEMO_ROUTE, 1, DEMO_MINUTES, 0.5, params)
     for c in params:
         background_model(tmp_path / f"{c}-{key}", c, (1.0, 1.0), 0.1)
     dirs = demo_models(tmp_path)

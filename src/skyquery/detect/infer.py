@@ -66,7 +66,11 @@ class TorchBackend:
 
 class OrtNetBackend:
     """The same network through ONNX Runtime: exported (with its sigmoid) to an in-memory
-    ONNX graph with dynamic batch and frame size, run on ``threads`` intra-op threads."""
+    ONNX graph with dynamic batch and frame size, run on ``threads`` intra-op threads.
+
+    The graph takes NCHW float32: a graph taking the uint8 stacks as they are (layout and
+    scaling inside) measured slower, ONNX Runtime's transpose being single-threaded.
+    """
 
     def __init__(self, net: Any, threads: int | None = None) -> None:
         import io
@@ -81,7 +85,7 @@ class OrtNetBackend:
                 self.inner = inner
 
             def forward(self, x: torch.Tensor) -> torch.Tensor:
-                return torch.sigmoid(self.inner(x))
+                return torch.sigmoid(self.inner(x)[:, 0])
 
         buf = io.BytesIO()
         probe = torch.zeros(1, net.in_channels, 64, 64)
@@ -103,10 +107,9 @@ class OrtNetBackend:
 
     def heatmaps(self, batch: Image) -> Float32Array:
         """Scores of a (N, H, W, C) uint8 batch."""
-        x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32)
+        x = np.ascontiguousarray(np.asarray(batch).transpose(0, 3, 1, 2), dtype=np.float32)
         x *= np.float32(1.0 / 255.0)
-        y = self.session.run(None, {"x": x})[0]
-        return np.asarray(y[:, 0], dtype=np.float32)
+        return np.asarray(self.session.run(None, {"x": x})[0], dtype=np.float32)
 
 
 #: Backends :func:`load_detector` can run our network on.
@@ -273,7 +276,7 @@ def load_detector(
                 f"expected weights of the network model.json describes in {model_dir}, "
                 f"got others ({first})"
             ) from None
-        runner = _net_backend(net, threads, backend)
+        runner = net_backend(net, threads, backend)
     else:
         from skyquery.detect.baselines import backend_for
 
@@ -281,7 +284,8 @@ def load_detector(
     return Detector(info, runner, peaks or PeakParams(), Path(model_dir).name)
 
 
-def _net_backend(net: Any, threads: int | None, backend: str) -> Backend:
+def net_backend(net: Any, threads: int | None, backend: str = "auto") -> Backend:
+    """A backend for our network: ``backend`` as :func:`load_detector` takes it."""
     if backend == "torch":
         return TorchBackend(net, threads)
     if backend == "onnxruntime":
@@ -403,11 +407,10 @@ def detect_image(
     info = det.info
     h0, w0 = image.shape[:2]
     s = m_per_px / info.m_per_px
-    from skyquery.detect.stack import processing_size
+    from skyquery.detect.stack import processing_size, resize_to
 
     w, h = processing_size(w0, h0, s, info.cell_px)
-    interp = cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR
-    cur = np.asarray(cv2.resize(image, (w, h), interpolation=interp), dtype=np.uint8)
+    cur = resize_to(image, w, h)
     reps = info.in_channels // 3 if info.kind != "background" else 3
     batch = np.asarray(np.concatenate([cur] * reps, axis=2)[None], dtype=np.uint8)
     x, y, sc = det.detect_batch(batch)[0]

@@ -231,15 +231,20 @@ def augment(
     if rng.random() < 0.5:
         M[0] = -M[0]
         M[0, 2] += crop
+    n_frames = img.shape[2] // 3
+    # Colour: a gain and offset per colour channel, the same for every frame of the stack,
+    # times a small brightness flicker per frame; one multiply-add over the crop.
+    gain = np.tile(rng.uniform(0.75, 1.25, 3), n_frames)
+    gain *= np.repeat(rng.uniform(0.97, 1.03, n_frames), 3)
+    bias = np.tile(rng.uniform(-25, 25, 3), n_frames)
     out: Float32Array = warp_crop(img, M, crop).astype(np.float32)
-    gain = rng.uniform(0.75, 1.25, 3)
-    bias = rng.uniform(-25, 25, 3)
-    for k in range(0, out.shape[2], 3):
-        flicker = rng.uniform(0.97, 1.03)
-        out[..., k : k + 3] = out[..., k : k + 3] * gain * flicker + bias
+    out *= gain.astype(np.float32)
+    out += bias.astype(np.float32)
     if rng.random() < 0.4:
         out = np.asarray(cv2.GaussianBlur(out, (0, 0), rng.uniform(0.3, 1.2)), np.float32)
-    out += rng.normal(0, rng.uniform(0, 6), out.shape).astype(np.float32)
+    noise = rng.standard_normal(out.shape, dtype=np.float32)
+    noise *= np.float32(rng.uniform(0, 6))
+    out += noise
     xy = sample.centres_px
     xy = xy @ M[:, :2].T + M[:, 2] if len(xy) else xy
     return np.clip(out, 0, 255).astype(np.uint8), xy
@@ -351,7 +356,7 @@ def train(
     """
     import torch
 
-    from skyquery.detect.infer import Detector, PeakParams, TorchBackend
+    from skyquery.detect.infer import Detector, PeakParams, TorchBackend, net_backend
     from skyquery.detect.model import ChangeAwareNet, focal_loss
 
     if val_samples is None:
@@ -422,6 +427,8 @@ def train(
             losses.append(float(loss.detach()))
         if not losses and best_state is not None:  # the time limit ended training
             break
+        # Validate as inference runs: through ONNX Runtime when the network exports.
+        det.backend = net_backend(net.eval(), params.threads, "auto")
         ap = validation_ap(det, va, params.m_per_px)
         res.val_ap.append(ap)
         if best_state is None or ap > res.val_ap[res.best_epoch]:
@@ -456,31 +463,42 @@ def train(
 POSE_SOURCES = ("fast", "direct", "truth")
 
 
-def flight_samples(
-    flight_dir: str | Path,
-    params: TrainParams,
-    *,
-    poses: str = "fast",
-    annotations: Annotations | None = None,
-) -> list[Sample]:
-    """The training samples of one flight directory.
-
-    ``annotations`` default to the simulator's ground truth (``groundtruth/objects.csv``);
-    then every frame is annotated (a frame with no row has no object). With a user's
-    annotations only the frames they name are.
-    """
-    from skyquery.detect.data import flight_frames, from_groundtruth, homographies
+def flight_poses(flight_dir: str | Path, poses: str = "fast") -> dict[int, FloatArray]:
+    """``H_img_to_world`` per frame of a flight: aligned (``"fast"``, ``"direct"``) or true."""
+    from skyquery.detect.data import homographies
     from skyquery.flight.io import read_flight_dir
 
     if poses not in POSE_SOURCES:
         raise ParamError(f"expected poses among {', '.join(POSE_SOURCES)}, got {poses!r}")
     fd = read_flight_dir(flight_dir)
     if poses == "truth":
-        H_of = homographies(fd, None)
-    else:
-        from skyquery.align.run import align_flight, align_params
+        return homographies(fd, None)
+    from skyquery.align.run import align_flight, align_params
 
-        H_of = homographies(fd, align_flight(fd, poses, align_params(poses, 0.5)).table)
+    return homographies(fd, align_flight(fd, poses, align_params(poses, 0.5)).table)
+
+
+def flight_samples(
+    flight_dir: str | Path,
+    params: TrainParams,
+    *,
+    poses: str = "fast",
+    annotations: Annotations | None = None,
+    H_of: dict[int, FloatArray] | None = None,
+) -> list[Sample]:
+    """The training samples of one flight directory.
+
+    ``annotations`` default to the simulator's ground truth (``groundtruth/objects.csv``);
+    then every frame is annotated (a frame with no row has no object). With a user's
+    annotations only the frames they name are. ``H_of`` (from :func:`flight_poses`) saves
+    aligning the flight again when it is already aligned.
+    """
+    from skyquery.detect.data import flight_frames, from_groundtruth
+    from skyquery.flight.io import read_flight_dir
+
+    fd = read_flight_dir(flight_dir)
+    if H_of is None:
+        H_of = flight_poses(flight_dir, poses)
     if annotations is None:
         ann = from_groundtruth(fd.root, fd.flight.camera)
         annotated = set(H_of)
