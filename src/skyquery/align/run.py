@@ -20,10 +20,12 @@ import numpy as np
 from skyquery.align.baselines import DirectGeoRef, OrthoimageSIFT
 from skyquery.align.fast import FastAligner
 from skyquery.align.frames_table import FramesTable
+from skyquery.align.gcp_file import GcpList
 from skyquery.align.global_ import GlobalGroups
 from skyquery.align.ortho import orthoimage
 from skyquery.align.params import AlignParams
 from skyquery.align.reference import ReferenceFeatures, ReferenceMatcher, ReferenceParams
+from skyquery.align.reference_gcp import GcpResidual, VideoGcps, gcp_residuals
 from skyquery.align.types import Aligner, FramePose, fixes_for_frames
 from skyquery.errors import ParamError
 from skyquery.flight.io import FlightDir
@@ -45,13 +47,15 @@ class FlightAlignment:
     ``groups`` are the fast methods' global groups after the flight (None for the others),
     for the caller to keep. ``reference`` counts, with a reference, the key frames
     matched to it (``matched``) of those tried (``tried``), and the seconds spent
-    matching (``match_s``).
+    matching (``match_s``). ``gcps`` are, with ground control points, each point's
+    residual under the final poses (control and check points).
     """
 
     frames: list[FramePose]
     table: FramesTable
     groups: GlobalGroups | None
     reference: dict[str, float] | None = None
+    gcps: list[GcpResidual] | None = None
 
 
 def align_params(method: str, scale: float) -> AlignParams:
@@ -70,6 +74,7 @@ def align_flight(
     world_of_seed: Callable[[int], Any] | None = None,
     reference: Callable[[], ReferenceFeatures | None] | None = None,
     reference_params: ReferenceParams | None = None,
+    gcps: GcpList | None = None,
     sample_fps: float | None = None,
     on_start: Callable[[int], None] | None = None,
     on_frame: Callable[[FramePose], None] | None = None,
@@ -94,6 +99,10 @@ def align_flight(
         anchor to it (:mod:`skyquery.align.reference`). Other methods refuse one.
     reference_params : ReferenceParams, optional
         How the reference is matched.
+    gcps : GcpList, optional
+        Ground control points (rows on frames of the flight: ``video.mp4:FRAME`` or
+        ``frames/NNNNNN.jpg``); the fast methods anchor to them
+        (:mod:`skyquery.align.reference_gcp`).
     sample_fps : float, optional
         Align only this many frames per second.
     on_start, on_frame : callable, optional
@@ -105,14 +114,19 @@ def align_flight(
         raise ParamError(f"flight {fd.root} has no video or frames/ to align")
     tel = fd.telemetry.shifted(flight.telemetry_offset_s)
     matcher = None
+    if (reference is not None or gcps is not None) and not method.startswith("fast"):
+        raise ParamError(
+            "a reference or ground control points anchor the fast methods, got --method "
+            f"{method}"
+        )
+    video_gcps = None
+    if gcps is not None:
+        gcps = gcps.in_region(flight.region)
+        video_gcps = VideoGcps.from_gcp_list(gcps)
     if reference is not None:
-        if not method.startswith("fast"):
-            raise ParamError(
-                f"a reference orthophoto anchors the fast methods, got --method {method}"
-            )
         feats = reference()
         matcher = ReferenceMatcher(feats, reference_params) if feats is not None else None
-    aligner = _make(method, fd, params, global_groups, world_of_seed, matcher)
+    aligner = _make(method, fd, params, global_groups, world_of_seed, matcher, video_gcps)
     frames: list[FramePose] = []
     with open_frames(media, fps=flight.fps or None) as src:
         info = src.info
@@ -136,7 +150,8 @@ def align_flight(
             "match_s": float(aligner.timings.get("reference", 0.0)),
         }
     table = FramesTable.from_frames(frames, flight.camera)
-    return FlightAlignment(frames, table, groups, stats)
+    resid = gcp_residuals(frames, flight.camera, gcps) if gcps is not None else None
+    return FlightAlignment(frames, table, groups, stats, resid)
 
 
 def _make(
@@ -146,6 +161,7 @@ def _make(
     global_groups: Callable[[], GlobalGroups | None] | None,
     world_of_seed: Callable[[int], Any] | None,
     matcher: ReferenceMatcher | None = None,
+    gcps: VideoGcps | None = None,
 ) -> Aligner:
     flight = fd.flight
     if method == "direct":
@@ -153,7 +169,7 @@ def _make(
     if method == "ortho-sift":
         return _ortho(flight, fd, params, world_of_seed)
     groups = global_groups() if global_groups is not None else None
-    return FastAligner(flight.camera, params, groups, matcher)
+    return FastAligner(flight.camera, params, groups, matcher, gcps)
 
 
 def _ortho(

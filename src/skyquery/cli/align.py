@@ -6,7 +6,7 @@ import math
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import typer
 
@@ -15,6 +15,9 @@ from skyquery.errors import ParamError
 
 if TYPE_CHECKING:
     from skyquery.align import GlobalGroups
+    from skyquery.align.gcp_file import GcpList
+    from skyquery.align.reference import ReferenceFeatures
+    from skyquery.geo.crs import Region
     from skyquery.sim import World
     from skyquery.store import Catalog
 
@@ -52,6 +55,22 @@ def register(app: typer.Typer) -> None:
         sample_fps: float | None = typer.Option(
             None, "--sample-fps", help="Align only this many frames per second."
         ),
+        reference: Path | None = typer.Option(
+            None,
+            "--reference",
+            help="A reference orthophoto (any GeoTIFF with a CRS): key frames are matched "
+            "to it and the fast method anchored to it. Default: the region's reference in "
+            "--store (skyquery region set-reference), if any.",
+        ),
+        gcp: Path | None = typer.Option(
+            None,
+            "--gcp",
+            help="Ground control points in OpenDroneMap's gcp_list.txt format (images "
+            "video.mp4:FRAME or frames/NNNNNN.jpg; photo names with --photos).",
+        ),
+        checkpoints: int = typer.Option(
+            0, "--checkpoints", help="With --photos --gcp: hold out this many points as checks."
+        ),
     ) -> None:
         """Align every frame of a flight: pose, H_img_to_world, footprint, quality, reason.
 
@@ -66,9 +85,19 @@ def register(app: typer.Typer) -> None:
         With --photos DIR, a photo set with EXIF GPS and no heading is aligned: headings
         from the track and the image matches, then a joint refinement of all poses.
 
+        With --reference ORTHO.tif (or a region reference in the store) the fast method
+        matches its key frames to the orthophoto and takes its coordinates; the features
+        are extracted once per region and cached in --store (that one-time cost is
+        printed apart). With --gcp gcp_list.txt the frames that show control points are
+        moved onto them; each point's residual is printed, far-off ones flagged.
+
         Example:
 
           skyquery align flights/f001 --method fast --scale 0.25 --out out/f001-align
+
+          skyquery align flights/f001 --reference odm_orthophoto.tif --store city.duckdb
+
+          skyquery align flights/f001 --gcp flights/f001/gcp_list.txt
 
           skyquery align --photos data/toledo_photos --out out/toledo-align
         """
@@ -76,8 +105,12 @@ def register(app: typer.Typer) -> None:
             raise ParamError(f"expected --scale in (0, 2], got {scale:g}")
         if sample_fps is not None and not (math.isfinite(sample_fps) and sample_fps > 0):
             raise ParamError(f"expected --sample-fps > 0 (frames per second), got {sample_fps:g}")
+        if checkpoints < 0:
+            raise ParamError(f"expected --checkpoints >= 0, got {checkpoints}")
         if photos is not None:
-            _align_photos(photos, out, scale)
+            if reference is not None:
+                raise ParamError("--reference anchors video flights, got it with --photos")
+            _align_photos(photos, out, scale, gcp, checkpoints)
             return
         if flight_dir is None:
             raise ParamError("align expects a FLIGHT_DIR or --photos DIR, got neither")
@@ -92,6 +125,7 @@ def register(app: typer.Typer) -> None:
         flight = fd.flight
         gt = fd.groundtruth_dir
         truth = read_true_poses(gt) if gt is not None else None
+        gcps = _read_gcps(gcp, flight.region) if gcp is not None else None
         cat = None
         if store is not None:
             from skyquery.store import Catalog, ingest_flight_dir
@@ -100,6 +134,7 @@ def register(app: typer.Typer) -> None:
             if not cat.has_flight(flight.id):
                 ingest_flight_dir(cat, flight_dir)
         try:
+            ref_feats = _reference_from(cat, flight.region, reference, method)
             with progress_bar() as bar:
                 task = bar.add_task(f"align ({method})", total=None)
                 res = align_flight(
@@ -108,6 +143,8 @@ def register(app: typer.Typer) -> None:
                     params,
                     global_groups=_groups_from(cat, flight.region.name),
                     world_of_seed=_sim_world,
+                    reference=(lambda: ref_feats) if ref_feats is not None else None,
+                    gcps=gcps,
                     sample_fps=sample_fps,
                     on_start=lambda n: bar.update(task, total=n),
                     on_frame=lambda _: bar.advance(task),
@@ -129,6 +166,14 @@ def register(app: typer.Typer) -> None:
         typer.echo(f"{len(frames)} frames aligned with {method}; {ok} ok; wrote {dest}")
         for r, n in reasons.most_common(5):
             typer.echo(f"  {n:6d}  {r}")
+        if res.reference is not None:
+            rs = res.reference
+            typer.echo(
+                f"reference: {int(rs['matched'])} of {int(rs['tried'])} key frames matched "
+                f"({rs['match_s']:.2f} s matching)"
+            )
+        if res.gcps is not None:
+            _print_gcps(res.gcps)
         if truth is not None:
             typer.echo(str(truth_error(flight.camera, frames, truth)))
 
@@ -164,6 +209,48 @@ def _groups_from(cat: Catalog | None, region: str) -> Callable[[], GlobalGroups 
     return load
 
 
+def _read_gcps(path: Path, region: Region) -> GcpList:
+    """The GCP list in the flight's frame; skipped rows are printed with their lines."""
+    from skyquery.align.gcp_file import read_gcp_list
+
+    gl = read_gcp_list(path, region)
+    for row in gl.skipped:
+        typer.echo(f"{path}: skipped {row}", err=True)
+    return gl
+
+
+def _reference_from(
+    cat: Catalog | None, region: Region, path: Path | None, method: str
+) -> ReferenceFeatures | None:
+    """The reference's features (explicit, or the region's default when the method is fast)."""
+    if path is None and (cat is None or not method.startswith("fast")):
+        return None
+    from skyquery.store.references import reference_features
+
+    with progress_bar() as bar:
+        bar.add_task("reference features", total=None)
+        got = reference_features(cat, region, path)
+    if got is None:
+        return None
+    f = got.features
+    how = "cached in the store" if got.cached else "extracted once"
+    typer.echo(
+        f"reference {got.path}: {len(f)} features at {f.resolution_m:.3g} m/px "
+        f"({how}; one-time cost {f.extract_s:.1f} s, not in the alignment's time)"
+    )
+    return f
+
+
+def _print_gcps(resid: list[Any]) -> None:
+    """Each point's residual under the final poses (metres on the ground)."""
+    typer.echo("ground control points (residual under the final poses):")
+    typer.echo(f"  {'point':<10} {'kind':<8} {'frames':>6} {'mean_m':>8} {'max_m':>8}")
+    for r in resid:
+        kind = "check" if r.is_check else "control"
+        flag = "  FLAGGED: far off the others" if r.flagged else ""
+        typer.echo(f"  {r.label:<10} {kind:<8} {r.n_obs:6d} {r.mean_m:8.3f} {r.max_m:8.3f}{flag}")
+
+
 def _sim_world(seed: int) -> World:
     """The simulator's world of a seed (ortho-sift's basemap)."""
     from skyquery.sim import World, WorldParams
@@ -171,7 +258,10 @@ def _sim_world(seed: int) -> World:
     return World(WorldParams(seed=seed))
 
 
-def _align_photos(photos: Path, out: Path | None, scale: float) -> None:
+def _align_photos(
+    photos: Path, out: Path | None, scale: float, gcp_path: Path | None, checkpoints: int
+) -> None:
+    from skyquery.align.gcp_report import GCP_REPORT_JSON, read_photo_gcps, write_gcp_report
     from skyquery.align.mosaic import write_photo_outputs
     from skyquery.align.photo_types import PhotoAlignParams
     from skyquery.align.photos import align_loaded, load_photos, match_pairs
@@ -180,6 +270,9 @@ def _align_photos(photos: Path, out: Path | None, scale: float) -> None:
     dest = out or Path(f"{photos.resolve().name.removesuffix('_photos')}-align")
     _check_out_dir(dest, None)
     ps = load_photos(photos, params)  # before the bar: a bad folder is one error line
+    if gcp_path is None and checkpoints:
+        raise ParamError(f"--checkpoints needs --gcp, got --checkpoints {checkpoints} alone")
+    gcp = read_photo_gcps(gcp_path, ps, checkpoints) if gcp_path is not None else None
     with progress_bar() as bar:
         task = bar.add_task("align photos", total=3)
         pairs = match_pairs(ps, params)
@@ -189,7 +282,7 @@ def _align_photos(photos: Path, out: Path | None, scale: float) -> None:
                 f"{len(ps)} photos"
             )
         bar.advance(task)
-        al = align_loaded(ps, pairs, params)
+        al = align_loaded(ps, pairs, params, gcp=gcp)
         bar.advance(task)
         rep = write_photo_outputs(al, dest)
         bar.advance(task)
@@ -198,3 +291,8 @@ def _align_photos(photos: Path, out: Path | None, scale: float) -> None:
     typer.echo(f"  {'method':<18} {'median_m':>9} {'p90_m':>9} {'matches':>8}")
     for name, c in rep["consistency"].items():
         typer.echo(f"  {name:<18} {c['median_m']:9.2f} {c['p90_m']:9.2f} {c['n']:8d}")
+    if gcp is not None:
+        gr = write_gcp_report(al, dest)
+        typer.echo(f"ground control points ({dest / GCP_REPORT_JSON}):")
+        for line in gr.table_lines():
+            typer.echo(line)

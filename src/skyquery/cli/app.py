@@ -44,6 +44,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "simulate",
     "track",
     "align",
+    "region",
     "process",
     "schedule_sim",
     "detect",

@@ -166,6 +166,16 @@ def reference_features(
                 "file there (set another with skyquery region set-reference)"
             )
         path = default.path
+    return file_features(cat, region, path, params)
+
+
+def file_features(
+    cat: Catalog | None,
+    region: Region,
+    path: str | Path,
+    params: ReferenceParams | None = None,
+) -> LoadedReference:
+    """The features of the reference file ``path``: cached by its hash, else extracted."""
     file = Path(path)
     if cat is not None and file.is_file():
         cached = load_features(cat, region.name, file_sha256(file))
