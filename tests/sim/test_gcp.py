@@ -15,7 +15,13 @@ from skyquery.errors import ParamError
 from skyquery.flight.groundtruth import read_poses
 from skyquery.flight.io import read_flight_dir
 from skyquery.geo.camera import Camera, Intrinsics, Pose
-from skyquery.sim.gcp import GCP_LIST_TXT, GcpSimParams, observe_gcps, place_gcps
+from skyquery.sim.gcp import (
+    GCP_LIST_TXT,
+    GcpSimParams,
+    observe_gcps,
+    place_gcps,
+    write_flight_gcps,
+)
 from skyquery.sim.render import paper_camera
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -146,6 +152,14 @@ def test_flight_gcp_list_is_the_true_projection(flight: Path) -> None:
         assert (g.u_px, g.v_px) == pytest.approx(tuple(uv), abs=0.01)
     per_point = {lb: sum(g.label == lb for g in gcp.gcps) for lb in gcp.labels}
     assert min(per_point.values()) >= 5
+
+
+def test_too_many_points_for_the_flight_is_one_line_error(flight: Path) -> None:
+    """A survey that does not fit the ground seen says so, and leaves the flight as it was."""
+    before = (flight / GCP_LIST_TXT).read_bytes()
+    with pytest.raises(ParamError, match=r"room for 100 ground control points.*without gcp_list"):
+        write_flight_gcps(flight, GcpSimParams(n_gcps=100, spacing_m=40.0))
+    assert (flight / GCP_LIST_TXT).read_bytes() == before
 
 
 def test_force_replaces_a_flight_with_gcps(flight: Path, cli) -> None:  # type: ignore[no-untyped-def]

@@ -231,7 +231,10 @@ def write_flight_gcps(flight_dir: str | Path, params: GcpSimParams | None = None
     intr = flight.camera
     step = max(1, math.ceil(len(poses) / _MAX_PLACE_FRAMES))
     n_all = p.n_gcps + p.n_checks
-    pts = place_gcps(poses[::step], intr, n_all, p.seed, p.margin_px, p.min_views, p.spacing_m)
+    try:
+        pts = place_gcps(poses[::step], intr, n_all, p.seed, p.margin_px, p.min_views, p.spacing_m)
+    except ParamError as e:
+        raise ParamError(f"{root}: {e}; the flight is written, without {GCP_LIST_TXT}") from e
     labels = [f"gcp{k + 1}" for k in range(p.n_gcps)] + [
         f"{CHECK_PREFIX}{k + 1}" for k in range(p.n_checks)
     ]
