@@ -116,6 +116,14 @@ class Ui:
         area.press_sequentially(source)
 
 
+def marker_centre(ui: Ui, drone_id: str) -> tuple[float, float]:
+    """The screen position (px) of the drone's arrow on the map."""
+    box = ui.page.locator(f".leaflet-marker-icon[data-drone='{drone_id}']").bounding_box()
+    if box is None:
+        raise AssertionError(f"drone {drone_id}'s marker is not on the page")
+    return box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+
+
 def utc_label(t_s: float) -> str:
     """How the page writes a time (layers.js ``utcTime``): ``2024-05-14 14:00:01 UTC``."""
     return datetime.fromtimestamp(math.floor(t_s), UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
@@ -157,15 +165,10 @@ def _free_port() -> int:
 
 
 @contextlib.contextmanager
-def serve(store: Path, flight_dir: Path) -> Iterator[LiveServer]:
-    """The real app (:func:`skyquery.server.app.create_app`) on uvicorn, in a thread, on a
-    free port of 127.0.0.1, with a fresh token; stopped on exit."""
+def on_uvicorn(app: Any) -> Iterator[str]:
+    """``app`` on uvicorn in a thread on a free port of 127.0.0.1; its base URL."""
     import uvicorn
 
-    from skyquery.server.app import create_app
-
-    token = secrets.token_hex(16)
-    app = create_app(store, token=token)
     port = _free_port()
     srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error"))
     thread = threading.Thread(target=srv.run, name="skyquery-ui-server", daemon=True)
@@ -176,14 +179,26 @@ def serve(store: Path, flight_dir: Path) -> Iterator[LiveServer]:
             raise RuntimeError(f"the server did not start on 127.0.0.1:{port}")
         time.sleep(0.05)
     try:
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        srv.should_exit = True
+        thread.join(timeout=WAIT_S)
+
+
+@contextlib.contextmanager
+def serve(store: Path, flight_dir: Path) -> Iterator[LiveServer]:
+    """The real app (:func:`skyquery.server.app.create_app`) on uvicorn, in a thread, on a
+    free port of 127.0.0.1, with a fresh token; stopped on exit."""
+    from skyquery.server.app import create_app
+
+    token = secrets.token_hex(16)
+    app = create_app(store, token=token)
+    with on_uvicorn(app) as url:
         yield LiveServer(
-            url=f"http://127.0.0.1:{port}",
+            url=url,
             token=token,
             hub=app.state.server.hub,
             store=store,
             flight_id=FLIGHT_ID,
             flight_dir=flight_dir,
         )
-    finally:
-        srv.should_exit = True
-        thread.join(timeout=WAIT_S)

@@ -12,6 +12,7 @@ Set ``SKYQUERY_SCREENSHOTS=DIR`` to save the tests' screenshots under ``DIR``.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import sys
@@ -23,7 +24,19 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _ui import CHROMIUM, CHROMIUM_ARGS, WAIT_S, LiveServer, Ui, capture_flight, serve
+from _ui import (
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    WAIT_S,
+    LiveServer,
+    Ui,
+    capture_flight,
+    on_uvicorn,
+    serve,
+)
+
+#: The browser's loop: one drone, two rounds of a 30 s route, no hover, video off, 12x.
+LOOP = {"drones": 1, "rounds": 2, "speedup": 12.0, "max_route_s": 30.0, "dwell_s": 0.0}
 
 
 @pytest.fixture(scope="session")
@@ -66,9 +79,39 @@ def browser(chromium_path: Path) -> Iterator[Any]:
             b.close()
 
 
-@pytest.fixture()
-def ui(browser: Any, server: LiveServer) -> Iterator[Ui]:
-    """A fresh browser context and page on the server, recording errors and requests."""
+@pytest.fixture(scope="module")
+def loop_server(
+    chromium_path: Path, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[tuple[LiveServer, Any]]:
+    """The real app on uvicorn with the closed loop hosted behind it (:data:`LOOP`), the
+    city shown but the loop not started: ``(server, host)``; the test calls
+    ``host.start()``."""
+    import secrets
+
+    from skyquery.pipeline.loop import LoopParams
+    from skyquery.server.app import create_app
+    from skyquery.server.loop_host import LoopHost, LoopHostParams
+
+    d = tmp_path_factory.mktemp("looped-ui")
+    token = secrets.token_hex(16)
+    app = create_app(d / "s.duckdb", token=token)
+    ctx = app.state.server
+    host = LoopHost(ctx, app.state.tiles, d / "s.duckdb", d / "loop", LoopParams(**LOOP),
+                    host=LoopHostParams(position_hz=5.0))  # fmt: skip
+    host.prepare()
+    try:
+        with on_uvicorn(app) as url:
+            live = LiveServer(url=url, token=token, hub=ctx.hub, store=d / "s.duckdb",
+                              flight_id="", flight_dir=d / "loop")  # fmt: skip
+            yield live, host
+    finally:
+        host.stop(timeout_s=120.0)
+        ctx.close()
+
+
+@contextlib.contextmanager
+def _page(browser: Any, server: LiveServer) -> Iterator[Ui]:
+    """A fresh browser context and page on ``server``, recording errors and requests."""
     context = browser.new_context(viewport={"width": 1440, "height": 900})
     page = context.new_page()
     page.set_default_timeout(WAIT_S * 1000)
@@ -81,3 +124,17 @@ def ui(browser: Any, server: LiveServer) -> Iterator[Ui]:
         yield u
     finally:
         context.close()
+
+
+@pytest.fixture()
+def ui(browser: Any, server: LiveServer) -> Iterator[Ui]:
+    """A fresh browser context and page on the server, recording errors and requests."""
+    with _page(browser, server) as u:
+        yield u
+
+
+@pytest.fixture()
+def loop_ui(browser: Any, loop_server: tuple[LiveServer, Any]) -> Iterator[tuple[Ui, Any]]:
+    """A fresh page on the server with the loop behind it: ``(ui, loop host)``."""
+    with _page(browser, loop_server[0]) as u:
+        yield u, loop_server[1]

@@ -6,14 +6,7 @@ import math
 import time
 
 import httpx
-from _ui import Ui, ws_library
-
-
-def marker_centre(ui: Ui, drone_id: str) -> tuple[float, float]:
-    """The screen position (px) of the drone's arrow."""
-    box = ui.page.locator(f".leaflet-marker-icon[data-drone='{drone_id}']").bounding_box()
-    assert box is not None
-    return box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+from _ui import Ui, marker_centre, ws_library
 
 
 def test_drone_moves_east_and_changes_state(ui: Ui) -> None:

@@ -1,15 +1,23 @@
-"""``skyquery demo``: the closed loop over the procedural city, headless; a summary and PNGs.
+"""``skyquery demo``: the closed loop over the procedural city, with the web UI or headless.
 
-Three simulated drones fly the parking program's priorities for a few rounds (the web UI
-joins with ``skyquery serve``; ``DEMO_HEADLESS=1`` keeps the demo headless).
+By default the web UI is served on http://127.0.0.1:8080 while three simulated drones fly
+the parking program's priorities, until Ctrl-C (:mod:`skyquery.server.demo`). With
+``--headless`` or ``DEMO_HEADLESS=1`` it runs a fixed number of rounds, prints a summary,
+draws PNGs and exits 0 (:mod:`skyquery.pipeline.demo`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.console import Console
+
+from skyquery.errors import ParamError
+
+if TYPE_CHECKING:
+    from skyquery.pipeline.demo import DemoParams
 
 
 def register(app: typer.Typer) -> None:
@@ -23,7 +31,19 @@ def register(app: typer.Typer) -> None:
             help="Folder to write: new, empty, or a previous demo output (its entries are "
             "replaced; other files stay).",
         ),
-        rounds: int = typer.Option(3, "--rounds", help="Rounds of the loop (1-100)."),
+        rounds: int | None = typer.Option(
+            None,
+            "--rounds",
+            help="Rounds of the loop (1-100; default: 3 headless, until stopped when served).",
+        ),
+        headless: bool = typer.Option(
+            False,
+            "--headless/--serve",
+            envvar="DEMO_HEADLESS",
+            help="No web UI: fixed rounds, a summary, PNGs, exit 0 (also DEMO_HEADLESS=1).",
+        ),
+        host: str = typer.Option("127.0.0.1", "--host", help="Address the UI is served on."),
+        port: int = typer.Option(8080, "--port", help="TCP port of the UI (1..65535)."),
         drones: int = typer.Option(3, "--drones", help="Simulated drones."),
         minutes: float = typer.Option(
             8.0, "--minutes", help="Longest route per drone per round, in minutes."
@@ -44,43 +64,90 @@ def register(app: typer.Typer) -> None:
         seed: int = typer.Option(0, "--seed", help="Seed of the city's agents and sensors."),
         altitude: float = typer.Option(40.0, "--altitude", help="Flight height in metres."),
     ) -> None:
-        """Run the closed loop headless: survey, priorities, routes, flights, repeat.
+        """Run the closed loop and serve the web UI on it, or run it headless.
 
         Three simulated drones over MAVLink fly the parking program
         (examples/programs/parking.sky) over the procedural city on an accelerated
         clock: the first round surveys the city, each later round flies where the
         priorities are, and every landed flight updates the store and the program's
-        dataframes. Then a summary (flights, frames, detections, spots F1 against the
-        simulator's truth, the top priorities, wall time) and PNGs of the matrices on
-        the map. Detections are the simulator's true objects with noise unless --video.
+        dataframes. Detections are the simulator's true objects with noise unless --video.
+
+        Served (the default): the UI on http://127.0.0.1:8080 shows the drones moving,
+        the flights as they land, the dataframes' new rows and each round as a job; the
+        address and the token are printed; it runs until Ctrl-C (the round in flight
+        finishes, the store is closed, exit 0). Headless (--headless or DEMO_HEADLESS=1):
+        a fixed number of rounds, then a summary (flights, frames, detections, spots F1
+        against the simulator's truth, the top priorities, wall time) and PNGs of the
+        matrices on the map, exit 0.
 
         Example:
 
-          skyquery demo --out demo-out --rounds 3
+          skyquery demo --out demo-out
+
+          DEMO_HEADLESS=1 skyquery demo --out demo-out --rounds 3
         """
-        from rich.progress import TaskID
-
         from skyquery.cli.loop import summary_table
-        from skyquery.cli.progress import progress_bar
-        from skyquery.pipeline.demo import DemoParams, check_out_dir, run_demo
+        from skyquery.pipeline.demo import DemoParams, check_out_dir
 
+        if rounds is None and headless:
+            rounds = 3
         params = DemoParams(minutes=minutes, fps=fps, camera_scale=scale, seed=seed,
                             altitude_m=altitude, rounds=rounds, drones=drones,
                             speedup=speedup, video=video, dwell_s=dwell)  # fmt: skip
         params.loop()  # the loop's own checks, before anything is written
         check_out_dir(out)  # before the bar: a refused --out is one error line
-        bar = progress_bar()
-        tasks: dict[str, TaskID] = {}
-
-        def tick(stage: str, done: int, total: int) -> None:
-            if stage not in tasks:
-                tasks[stage] = bar.add_task(stage, total=None)
-            bar.update(tasks[stage], completed=done, total=total or None)
-
-        with bar:
-            s = run_demo(out, params, on_progress=tick)
         console = Console()
-        console.print(summary_table(s.loop, title=f"SkyQuery demo: {s.loop.rounds} rounds"))
-        for name, path in s.maps.items():
+        if headless:
+            s = _headless(out, params)
+            console.print(summary_table(s.loop, title=f"SkyQuery demo: {s.loop.rounds} rounds"))
+            maps, wall = s.maps, f"wall time {s.wall_s:.0f} s; "
+        else:
+            served = _served(out, params, host, port)
+            if served.loop is not None:
+                console.print(summary_table(served.loop, title=f"SkyQuery demo: "
+                                            f"{served.loop.rounds} rounds"))  # fmt: skip
+            if served.error is not None:
+                console.print(f"the loop stopped early: {served.error}")
+            maps, wall = served.maps, ""
+        for name, path in maps.items():
             console.print(f"map of {name}: {path}")
-        console.print(f"wall time {s.wall_s:.0f} s; store {s.out_dir / 'skyquery.duckdb'}")
+        console.print(f"{wall}store {out / 'skyquery.duckdb'}")
+
+
+def _headless(out: Path, params: DemoParams) -> Any:
+    """The headless demo under a progress bar; its summary."""
+    from rich.progress import TaskID
+
+    from skyquery.cli.progress import progress_bar
+    from skyquery.pipeline.demo import run_demo
+
+    bar = progress_bar()
+    tasks: dict[str, TaskID] = {}
+
+    def tick(stage: str, done: int, total: int) -> None:
+        if stage not in tasks:
+            tasks[stage] = bar.add_task(stage, total=None)
+        bar.update(tasks[stage], completed=done, total=total or None)
+
+    with bar:
+        return run_demo(out, params, on_progress=tick)
+
+
+def _served(out: Path, params: DemoParams, host: str, port: int) -> Any:
+    """The served demo: prints the address and the token, runs until Ctrl-C."""
+    from skyquery.server.auth import resolve_token
+    from skyquery.server.demo import check_port_free, serve_demo
+
+    if not host.strip():
+        raise ParamError(f"expected --host to name an address, got {host!r}")
+    check_port_free(host, port)
+    token, generated = resolve_token()
+    url = f"http://{host}:{port}/"
+    typer.echo(f"SkyQuery demo: the web UI on {url}", err=True)
+    if generated:
+        typer.echo(f"token: {token}", err=True)
+        typer.echo(f"open {url}#token={token}", err=True)
+    else:
+        typer.echo("token: from $SKYQUERY_TOKEN", err=True)
+    return serve_demo(out, params, token=token, host=host, port=port,
+                      on_line=lambda line: typer.echo(line, err=True))  # fmt: skip

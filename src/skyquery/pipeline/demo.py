@@ -44,10 +44,13 @@ DEMO_ENTRIES: tuple[str, ...] = (
     "loop",
     "skyquery.duckdb",
     "skyquery.duckdb.wal",
+    "skyquery-server",
     "map_raw.png",
     "map_spots.png",
     "map_priorities.png",
 )
+#: The simulated hours of a demo with no ``rounds``: it runs until stopped.
+UNTIL_STOPPED_H = 100 * 365 * 24.0
 #: The matrices drawn on the map: (dataframe, PNG, title).
 MAPS: tuple[tuple[str, str, str], ...] = (
     ("raw", "map_raw.png", "parked cars per cell (latest observation)"),
@@ -60,6 +63,7 @@ MAPS: tuple[tuple[str, str, str], ...] = (
 class DemoParams:
     """Settings of the demo run; validated on construction.
 
+    ``rounds`` None runs the loop until it is stopped (the served demo).
     ``minutes`` is the longest route a drone flies per round, ``dwell_s`` its hover over
     each cell (the parking program counts a car as parked after 120 s stopped, and with
     video off no crops let Merge join sightings of different passes); ``fps`` and
@@ -72,7 +76,7 @@ class DemoParams:
     world_seed: int = 0
     seed: int = 0
     altitude_m: float = 40.0
-    rounds: int = 3
+    rounds: int | None = 3
     drones: int = 3
     speedup: float = 20.0
     video: bool = False
@@ -93,14 +97,19 @@ class DemoParams:
                 raise ParamError(f"demo {name} must be an integer in [0, 2**32), got {v!r}")
         if not (math.isfinite(self.dwell_s) and 0.0 <= self.dwell_s <= 600.0):
             raise ParamError(f"demo dwell_s must be in [0, 600] s, got {self.dwell_s}")
-        if not (isinstance(self.rounds, int) and 1 <= self.rounds <= 100):
+        if self.rounds is not None and not (
+            isinstance(self.rounds, int) and 1 <= self.rounds <= 100
+        ):
             raise ParamError(f"demo rounds must be an integer in [1, 100], got {self.rounds!r}")
 
     def loop(self) -> Any:
         """The loop's settings (:class:`~skyquery.pipeline.loop.LoopParams`)."""
         from skyquery.pipeline.loop import LoopParams
 
-        return LoopParams(drones=self.drones, rounds=self.rounds, speedup=self.speedup,
+        # No rounds: until stopped (the served demo), i.e. a century of simulated time.
+        hours = None if self.rounds is not None else UNTIL_STOPPED_H
+        return LoopParams(drones=self.drones, rounds=self.rounds, sim_hours=hours,
+                          speedup=self.speedup,
                           video=self.video, world_seed=self.world_seed, agents_seed=self.seed,
                           alt_m=self.altitude_m, max_route_s=max(self.minutes * 60.0, 30.0),
                           fps=self.fps, video_scale=self.camera_scale,
@@ -131,7 +140,7 @@ def run_demo(
     p = params or DemoParams()
     out = Path(out_dir)
     check_out_dir(out)
-    with _claimed(out):
+    with claimed(out):
         return _run(out, p, on_progress)
 
 
@@ -169,7 +178,7 @@ def _remove_entries(out: Path) -> None:
 
 
 @contextmanager
-def _claimed(out: Path) -> Iterator[None]:
+def claimed(out: Path) -> Iterator[None]:
     """Mark ``out`` as the demo's, clear its old entries; undo this run's writes on failure."""
     # The outermost folder this run creates (None: ``out`` exists), removed on failure.
     created = next((d for d in reversed([out, *out.parents]) if not d.exists()), None)

@@ -40,3 +40,8 @@ class LRUCache:
             while len(self._items) > self._size:
                 self._items.popitem(last=False)
         return value
+
+    def clear(self) -> None:
+        """Forget every value."""
+        with self._lock:
+            self._items.clear()

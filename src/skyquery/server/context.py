@@ -16,6 +16,7 @@ from pathlib import Path
 from skyquery.pipeline.context import StoreDetections
 from skyquery.server.dataframes import Dataframes
 from skyquery.server.events import EventHub
+from skyquery.server.flightdirs import FlightDirs
 from skyquery.server.jobs import JobQueue
 from skyquery.server.programs import ProgramStore
 from skyquery.store.catalog import Catalog
@@ -42,6 +43,8 @@ class ServerContext:
     programs: ProgramStore
     dataframes: Dataframes
     max_upload_bytes: int = DEFAULT_MAX_UPLOAD_BYTES
+    #: Flights shown from their directories (the demo's loop with video off).
+    flight_dirs: FlightDirs = field(default_factory=FlightDirs)
     generation: int = 0
     closed: bool = False
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)

@@ -37,6 +37,8 @@ MAX_PAGE_ROWS = 10_000
 MAX_TIMES = 1000
 #: Parsed files kept in memory.
 CACHE_FILES = 64
+#: Seconds to wait for a file a run is replacing before it counts as missing.
+RENAME_WAIT_S = 0.05
 
 T = TypeVar("T")
 
@@ -53,7 +55,13 @@ class _FileCache:
         try:
             st = path.stat()
         except FileNotFoundError:
-            raise NotFoundError(f"expected the file {path.name} of a run, found none") from None
+            # A run replacing its files moves the old one out just before the new one in:
+            # look once more after that instant before calling the file missing.
+            time.sleep(RENAME_WAIT_S)
+            try:
+                st = path.stat()
+            except FileNotFoundError:
+                raise NotFoundError(f"expected the file {path.name} of a run, found none") from None
         key = (str(path), st.st_mtime_ns, st.st_size)
         with self._lock:
             if key in self._items:
@@ -108,11 +116,24 @@ class Dataframes:
         self.folder = folder
         folder.mkdir(parents=True, exist_ok=True)
         self._cache = _FileCache()
+        self._attached: dict[str, Path] = {}
 
     # ----- the index ------------------------------------------------------------------
+    def attach(self, program: str, folder: Path) -> None:
+        """Serve ``program``'s outputs from ``folder`` (the demo's loop writes them there)
+        instead of ``outputs/<program>/``; its index stays beside the others."""
+        self._attached[check_name(program, "program")] = Path(folder).resolve()
+
+    def attached(self, program: str) -> bool:
+        """Whether ``program``'s outputs are served from an attached folder."""
+        return program in self._attached
+
     def out_dir(self, program: str) -> Path:
         """The output folder of ``program``'s runs."""
-        return child(self.folder, check_name(program, "program"))
+        check_name(program, "program")
+        if program in self._attached:
+            return self._attached[program]
+        return child(self.folder, program)
 
     def _index_path(self, program: str) -> Path:
         return child(self.folder, check_name(program, "program") + INDEX_SUFFIX)

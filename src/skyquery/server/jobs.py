@@ -52,6 +52,10 @@ class Job:
     error: str | None = None
     result: dict[str, Any] | None = None
     cancel_requested: bool = False
+    #: What the job is doing now (a loop round's ``fly``, ``engine``, ...), or None.
+    stage: str | None = None
+    #: Whether its work runs elsewhere (:meth:`JobQueue.track`), not on the worker.
+    external: bool = False
 
     def to_json(self) -> dict[str, Any]:
         """The job as the API shows it."""
@@ -70,6 +74,7 @@ class Job:
             "finished_t": self.finished_t,
             "error": self.error,
             "result": self.result,
+            "stage": self.stage,
         }
 
 
@@ -106,6 +111,40 @@ class JobQueue:
         self.hub.publish_job(job.to_json())
         return job
 
+    def track(self, kind: str, program: str | None) -> Job:
+        """A job whose work runs on another thread (a round of the demo's loop): it is
+        ``running`` at once; report with :meth:`progress` and end it with :meth:`finish`.
+        It cannot be cancelled through the API (409)."""
+
+        def elsewhere(report: Report) -> dict[str, Any]:  # never called: not queued
+            raise ConflictError(f"expected the {kind} job to run elsewhere, got it queued")
+
+        with self._lock:
+            job = Job(id=f"j{next(self._ids)}", kind=kind, program=program, work=elsewhere,
+                      state="running", started_t=time.time(), external=True)  # fmt: skip
+            self._jobs[job.id] = job
+        self.hub.publish_job(job.to_json())
+        return job
+
+    def progress(self, job: Job, done: int, total: int, stage: str | None = None) -> None:
+        """Report a tracked job's progress (published to the hub)."""
+        with self._lock:
+            if job.state in FINAL:
+                return
+            job.done, job.total, job.stage = int(done), int(total), stage
+        self.hub.publish_job(job.to_json())
+
+    def finish(
+        self, job: Job, result: dict[str, Any] | None = None, error: str | None = None
+    ) -> None:
+        """End a tracked job: ``done`` with ``result``, or ``failed`` with ``error``."""
+        with self._lock:
+            if job.state in FINAL:
+                return
+            job.result = result
+            self._finish(job, "failed" if error is not None else "done", error=error)
+        self.hub.publish_job(job.to_json())
+
     def get(self, job_id: str) -> Job:
         """The job ``job_id``; NotFoundError when there is none."""
         with self._lock:
@@ -131,6 +170,11 @@ class JobQueue:
             if job.state in FINAL:
                 raise ConflictError(
                     f"expected a queued or running job to cancel, got job {job_id} {job.state}"
+                )
+            if job.external:
+                raise ConflictError(
+                    f"expected a job the server runs, got job {job_id}, a {job.kind} that runs "
+                    "on its own (stop the demo with Ctrl-C to stop the loop)"
                 )
             job.cancel_requested = True
             if job.state == "queued":

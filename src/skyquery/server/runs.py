@@ -22,6 +22,7 @@ from skyquery.errors import NotFoundError
 from skyquery.pipeline.context import run_store
 from skyquery.server.context import ServerContext
 from skyquery.server.dataframes import t_range
+from skyquery.server.errors import ConflictError
 from skyquery.server.jobs import Report, Work
 from skyquery.server.programs import SUFFIX, plan_source
 
@@ -39,6 +40,11 @@ def priority_names(plan: Plan) -> set[str]:
 def run_work(ctx: ServerContext, program: str, models: Mapping[str, str], cell_m: float) -> Work:
     """Check ``program`` now (ProgramError: refused before queuing) and return its job's work."""
     prog = ctx.programs.get(program)
+    if ctx.dataframes.attached(program):
+        raise ConflictError(
+            f"expected a program that the demo's loop does not run, got {program!r}, whose "
+            "outputs the loop updates after every round; save it under another name to run it"
+        )
     _, plan = plan_source(ctx.catalog, prog.source, f"{program}{SUFFIX}", models)
     priorities = priority_names(plan)
     params = RunParams(cell_m=cell_m, formats=OUTPUT_FORMATS, models=dict(models))

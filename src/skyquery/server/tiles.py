@@ -121,10 +121,50 @@ class TileRenderer:
         self._data = LRUCache(256)
         self._images = LRUCache(FRAME_CACHE)
         self._transformers = LRUCache(64)
+        # Regions with their layers on disk, not in the store (the demo's simulated city,
+        # whose flights carry no video to ingest): name -> (region, layers folder).
+        self._attached: dict[str, tuple[Region, Path]] = {}
 
     # ----- data from the store ----------------------------------------------------------
+    def attach_region(self, region: Region, layers_dir: Path) -> None:
+        """Serve ``region`` with the layers in ``layers_dir`` (``<name>.png`` + ``.pgw``,
+        what :func:`skyquery.sim.layers.write_layers` writes) beside the store's regions;
+        a stored region of that name keeps its own layers."""
+        self._attached[region.name] = (region, Path(layers_dir))
+        self._data.clear()
+
     def regions(self) -> list[Region]:
-        return self._data.get(("regions", self.generation()), self.catalog.list_regions)
+        """The store's regions and the attached ones, by name."""
+
+        def load() -> list[Region]:
+            stored = {r.name: r for r in self.catalog.list_regions()}
+            extra = {n: r for n, (r, _) in self._attached.items() if n not in stored}
+            return [v for _, v in sorted({**stored, **extra}.items())]
+
+        return self._data.get(("regions", self.generation()), load)
+
+    def region(self, name: str) -> Region:
+        """One region (stored or attached); NotFoundError when there is none."""
+        for r in self.regions():
+            if r.name == name:
+                return r
+        raise NotFoundError(f"expected a region {name!r}, found none")
+
+    def layer_files(self, region: Region) -> list[Path]:
+        """The region's layer PNGs (each with its ``.pgw``), by name, from the store or,
+        for an attached region, from its folder."""
+        return self._data.get(
+            ("layer-files", region.name, self.generation()), lambda: self._layer_files(region)
+        )
+
+    def _layer_files(self, region: Region) -> list[Path]:
+        stored = {r.name for r in self.catalog.list_regions()}
+        if region.name in self._attached and region.name not in stored:
+            folder = self._attached[region.name][1]
+            return sorted(p for p in folder.glob("*.png") if p.with_suffix(".pgw").is_file())
+        dest = self.cache_dir / "layers" / f"{region.name}-{self.generation()}"
+        files = export_region_layers(self.catalog, region.name, dest, overwrite=True)
+        return [p for p in files if p.suffix == ".png"]
 
     def layers(self, region: Region) -> list[_Layer]:
         """The region's layers as masks (exported once per generation)."""
@@ -133,10 +173,8 @@ class TileRenderer:
         )
 
     def _load_layers(self, region: Region) -> list[_Layer]:
-        dest = self.cache_dir / "layers" / f"{region.name}-{self.generation()}"
-        files = export_region_layers(self.catalog, region.name, dest, overwrite=True)
         out = []
-        for png in (p for p in files if p.suffix == ".png"):
+        for png in self.layer_files(region):
             with Image.open(png) as im:
                 arr = np.asarray(im.convert("L"))
             aff = read_world_file(png.with_suffix(".pgw"))

@@ -66,14 +66,26 @@ def _record(ctx: ServerContext, flight_id: str) -> FlightRecord:
 def list_flights(request: Request) -> dict[str, Any]:
     """Every complete flight, by start time."""
     ctx = server(request)
-    return {"ok": True, "flights": [flight_json(ctx, r) for r in ctx.catalog.list_flights()]}
+    stored = [flight_json(ctx, r) for r in ctx.catalog.list_flights()]
+    ids = {f["id"] for f in stored}
+    extra = [f for f in ctx.flight_dirs.list() if f["id"] not in ids]
+    flights = sorted(stored + extra, key=lambda f: (f["start_t"], f["id"]))
+    return {"ok": True, "flights": flights}
 
 
 @router.get("/api/flights/{flight_id}")
 def get_flight(flight_id: str, request: Request) -> dict[str, Any]:
     """One flight."""
     ctx = server(request)
+    if _from_dir(ctx, flight_id):
+        return {"ok": True, "flight": ctx.flight_dirs.get(flight_id).json}
     return {"ok": True, "flight": flight_json(ctx, _record(ctx, flight_id))}
+
+
+def _from_dir(ctx: ServerContext, flight_id: str) -> bool:
+    """Whether the flight is shown from its directory (not in the store)."""
+    check_name(flight_id, "flight")
+    return flight_id in ctx.flight_dirs and not ctx.catalog.has_flight(flight_id)
 
 
 def _thumbnail(rec: FlightRecord) -> bytes:
@@ -98,7 +110,10 @@ def _thumbnail(rec: FlightRecord) -> bytes:
 @router.get("/api/flights/{flight_id}/thumbnail.png", response_class=Response)
 def thumbnail(flight_id: str, request: Request) -> Response:
     """The middle frame of the flight's video, at most 320 px wide."""
-    rec = _record(server(request), flight_id)
+    ctx = server(request)
+    if _from_dir(ctx, flight_id):
+        raise NotFoundError(f"expected a video for flight {flight_id!r}, found none")
+    rec = _record(ctx, flight_id)
     png = _thumbnails.get((rec.id, rec.content_hash), lambda: _thumbnail(rec))
     return Response(png, media_type="image/png", headers={"Cache-Control": "max-age=3600"})
 
@@ -107,6 +122,8 @@ def thumbnail(flight_id: str, request: Request) -> Response:
 def track(flight_id: str, request: Request) -> dict[str, Any]:
     """The telemetry track as one LineString (lon/lat)."""
     ctx = server(request)
+    if _from_dir(ctx, flight_id):
+        return ctx.flight_dirs.get(flight_id).track
     rec = _record(ctx, flight_id)
     return telemetry_track_rows(ctx.catalog, rec.id).to_geojson()
 
@@ -115,6 +132,8 @@ def track(flight_id: str, request: Request) -> dict[str, Any]:
 def footprints(flight_id: str, request: Request) -> dict[str, Any]:
     """The aligned frames' footprints (lon/lat Polygons)."""
     ctx = server(request)
+    if _from_dir(ctx, flight_id):
+        return ctx.flight_dirs.get(flight_id).footprints
     rec = _record(ctx, flight_id)
     return frames_rows(ctx.catalog, rec.id).to_geojson()
 

@@ -68,6 +68,7 @@ class App {
     this.editor.onChecked(() => this.updateButtons());
     this.dataframes = [];
     this.rowsTimer = null;
+    this.flightsTimer = null;
     this.pendingRun = null; // the job id of the run this page started
     this.liveState = "connecting";
     this.polling = false;
@@ -277,6 +278,7 @@ class App {
     if (e.type === "drone" && e.drone) this.onDrone(e.drone);
     else if (e.type === "job" && e.job) this.onJob(e.job);
     else if (e.type === "rows") this.onRows();
+    else if (e.type === "flight") this.onFlight();
   }
 
   onDrone(drone) {
@@ -317,6 +319,14 @@ class App {
       const n = job.result?.new_flights ?? 0;
       this.say(`${job.program}: ran on ${n} new flight${n === 1 ? "" : "s"}`, "info");
     }
+  }
+
+  /** A flight landed (the demo's loop): list it and draw it, gathering a round's landings. */
+  onFlight() {
+    clearTimeout(this.flightsTimer);
+    this.flightsTimer = setTimeout(() => {
+      this.refreshFlights().catch((err) => this.say(err.message));
+    }, ROWS_DEBOUNCE_MS);
   }
 
   onRows() {

@@ -20,6 +20,13 @@ function duration(s) {
   return `${Math.floor(s / 60)} min ${Math.round(s % 60)} s`;
 }
 
+/** What a job's done/total counts: a run's flights, or the stage a loop round is in. */
+export function jobUnit(job) {
+  const stages = { fly: "drones landed", engine: "flights processed" };
+  if (job.kind !== "loop") return "flights";
+  return stages[job.stage] || job.stage || "steps";
+}
+
 export class StatusPanel {
   /**
    * @param {{flights: HTMLElement, jobs: HTMLElement, drones: HTMLElement}} lists the <ul>s
@@ -38,23 +45,31 @@ export class StatusPanel {
     ul.replaceChildren();
     if (!flights.length) ul.append(el('<li class="empty">no flights captured yet</li>'));
     for (const f of flights) {
+      // A flight flown with the video off (the demo's loop) has no thumbnail and shows the
+      // simulator's true footprints.
+      const video = f.media_kind !== "none" && f.thumbnail_url;
+      const frames = video
+        ? `${f.frame_count} frames · ${f.aligned_frames} aligned`
+        : `no video · ${f.frame_count} true footprints`;
       const li = el(
         `<li class="flight" data-flight="${escapeHtml(f.id)}">` +
-          `<img alt="" loading="lazy" width="64" src="${escapeHtml(f.thumbnail_url)}">` +
+          (video
+            ? `<img alt="" loading="lazy" width="64" src="${escapeHtml(f.thumbnail_url)}">`
+            : "") +
           `<div><button type="button" class="link">${escapeHtml(f.id)}</button>` +
           `<div class="muted">${escapeHtml(f.drone || "")} · ${escapeHtml(utcTime(f.start_t))}</div>` +
-          `<div class="muted">${duration(f.duration_s)} · ${f.frame_count} frames · ` +
-          `${f.aligned_frames} aligned</div></div></li>`,
+          `<div class="muted">${duration(f.duration_s)} · ${frames}</div></div></li>`,
       );
-      // A flight without a video has no thumbnail: drop the broken image, keep the row.
-      li.querySelector("img").addEventListener("error", (e) => e.target.remove());
+      // A video that cannot be read has no thumbnail: drop the broken image, keep the row.
+      li.querySelector("img")?.addEventListener("error", (e) => e.target.remove());
       li.querySelector("button").addEventListener("click", () => this.actions.zoomToFlight(f.id));
       ul.append(li);
     }
     this.lists.flights.dataset.count = String(flights.length);
   }
 
-  /** Show one job's state (from the REST list or a `job` event). */
+  /** Show one job's state (from the REST list or a `job` event; a `loop` job is a round of
+   * the demo's closed loop, which runs on its own and has no cancel button). */
   updateJob(job) {
     this.jobs.set(job.id, job);
     this.renderJobs();
@@ -72,9 +87,11 @@ export class StatusPanel {
           `<div><b>${escapeHtml(j.kind)}</b> ${escapeHtml(j.program || "")} ` +
           `<span class="badge state-${escapeHtml(j.state)}">${escapeHtml(j.state)}</span></div>` +
           `<progress max="100" value="${pct}"></progress> ` +
-          `<span class="muted">${j.done}/${j.total} flights</span>` +
+          `<span class="muted">${j.done}/${j.total} ${escapeHtml(jobUnit(j))}</span>` +
           (j.error ? `<div class="error-text">${escapeHtml(j.error)}</div>` : "") +
-          (FINISHED.has(j.state) ? "" : '<button type="button" class="cancel">cancel</button>') +
+          (FINISHED.has(j.state) || j.kind === "loop"
+            ? ""
+            : '<button type="button" class="cancel">cancel</button>') +
           `</li>`,
       );
       li.querySelector(".cancel")?.addEventListener("click", () => this.actions.cancelJob(j.id));
