@@ -22,7 +22,7 @@ import os
 import resource
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,9 +33,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "align"))
 
 from _timing import Lane, LaneTiming, time_interleaved
+from _timing import chunk_ratio as chunk_ratio  # for the scripts
 from rich.console import Console
 from rich.table import Table
 
+from _common import results_path, write_results
 from skyquery.align import (
     AlignParams,
     DirectGeoRef,
@@ -222,7 +224,8 @@ def run(
     }
 
 
-def _summary(r: dict[str, Any]) -> dict[str, Any]:
+def summary(r: dict[str, Any]) -> dict[str, Any]:
+    """A run's result without its per-frame arrays (``err``, ``t``)."""
     return {k: v for k, v in r.items() if k not in ("err", "t")}
 
 
@@ -256,7 +259,7 @@ def interleaved(
     return out, res
 
 
-def _pool(ts: list[LaneTiming]) -> LaneTiming:
+def pool_timings(ts: list[LaneTiming]) -> LaneTiming:
     """One lane's chunks over several flights, as one timing."""
     return LaneTiming(
         ts[0].name,
@@ -265,21 +268,89 @@ def _pool(ts: list[LaneTiming]) -> LaneTiming:
     )
 
 
-def _per_minute(r: dict[str, Any], t0: float) -> list[float]:
+def per_minute(r: dict[str, Any], t0: float) -> list[float]:
+    """The median error of each minute of a run, from ``t0``."""
     minute = ((r["t"] - t0) // 60.0).astype(int)
     return [float(np.nanmedian(r["err"][minute == m])) for m in range(int(minute.max()) + 1)]
 
 
-def _quarters(err: np.ndarray) -> tuple[float, float]:
+def quarters(err: np.ndarray) -> tuple[float, float]:
+    """The median error of the first and of the last quarter of the frames."""
     q = max(len(err) // 4, 1)
     return float(np.nanmedian(err[:q])), float(np.nanmedian(err[-q:]))
 
 
+def print_table(title: str, columns: Sequence[str], rows: Iterable[Sequence[str]]) -> None:
+    """One table on the console (rich), a row of strings per entry."""
+    t = Table(title=title)
+    for col in columns:
+        t.add_column(col)
+    for row in rows:
+        t.add_row(*row)
+    Console().print(t)
+
+
 def print_targets(targets: list[dict[str, Any]]) -> None:
     """The targets as a table on the console."""
-    t = Table(title="targets")
-    for col in ("target", "value", "goal", "met"):
-        t.add_column(col)
-    for g in targets:
-        t.add_row(g["name"], f"{g['value']:.3g}", f"{g['compare']} {g['goal']:g}", str(g["met"]))
-    Console().print(t)
+    print_table(
+        "targets",
+        ("target", "value", "goal", "met"),
+        ((g["name"], f"{g['value']:.3g}", f"{g['compare']} {g['goal']:g}", str(g["met"]))
+         for g in targets),
+    )  # fmt: skip
+
+
+def save_figure(fig: Any, path: Path, dpi: int = 100) -> None:
+    """Lay out, write and close a matplotlib figure."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
+def subplots(ncols: int, figsize: tuple[float, float]) -> tuple[Any, Any]:
+    """A figure of ``ncols`` panels on the Agg backend (no display)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(1, ncols, figsize=figsize)
+
+
+def speed_accuracy_panel(
+    a: Any, rows: list[dict[str, Any]], label: Callable[[dict[str, Any]], str], xlabel: str,
+    title: str,
+) -> None:  # fmt: skip
+    """Frames/s against median error of every method (log-log), one line per method over
+    its settings (by scale), each point labelled ``label(row)``."""
+    for m in METHODS:
+        pts = sorted((r for r in rows if r["method"] == m), key=lambda r: r["scale_1080p"])
+        a.plot([r["fps"] for r in pts], [r["median_m"] for r in pts], "o-", label=m)
+        for r in pts:
+            a.annotate(label(r), (r["fps"], r["median_m"]), fontsize=7)
+    a.set_xscale("log")
+    a.set_yscale("log")
+    a.set_xlabel(xlabel)
+    a.set_ylabel("median ground error (m)")
+    a.set_title(title)
+    a.legend(fontsize=8)
+
+
+def finish(
+    name: str,
+    quick: bool,
+    targets: list[dict[str, Any]],
+    doc: dict[str, Any],
+    plot: Callable[[dict[str, Any], Path], None],
+    started_s: float,
+) -> Path:
+    """Print the targets, write ``bench/results/<name>.json`` (with the command that ran,
+    its time and the run's wall seconds) and its PNG (``plot(doc, path)``)."""
+    print_targets(targets)
+    out = write_results(name, quick=quick, targets=targets, **doc,
+                        wall_s=time.perf_counter() - started_s)  # fmt: skip
+    plot(doc, results_path(name, ".png"))
+    Console().print(f"wrote {out} in {time.perf_counter() - started_s:.0f} s")
+    return out

@@ -31,26 +31,11 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "align"))
 
 import numpy as np
-from rich.console import Console
-from rich.table import Table
 
-from _align import (
-    AREA_R,
-    GPS_SIGMA_M,
-    GPS_TAU_S,
-    START_T,
-    gps_floor_exact_m,
-    gps_floor_m,
-    make_aligner,
-    make_flight,
-    mean_gps_bias_m,
-    print_targets,
-    run,
-)
-from _common import results_path, target, write_results
+import _align as al
+from _common import target
 from skyquery.align import GlobalGroups
 from skyquery.sim.render import paper_camera
 
@@ -84,30 +69,30 @@ def coregistration(
         "frame_rate_fps": fps,
         "render": f"{intr.width_px}x{intr.height_px} rendered directly, processed at scale 1 "
         "(= 1080p at scale 0.25)",
-        "area_m": AREA_R,
+        "area_m": al.AREA_R,
         "realign_seconds": realign_s,
-        "gps_sigma_m": GPS_SIGMA_M,
-        "gps_tau_s": GPS_TAU_S,
+        "gps_sigma_m": al.GPS_SIGMA_M,
+        "gps_tau_s": al.GPS_TAU_S,
         "per_flight": [],
         "realigned": [],
     }
     flights = []
     biases: list[tuple[float, float]] = []
     for k in range(n_flights):
-        fl = make_flight(
-            f"F{k + 1}", AREA_R, durations[k], fps, 401 + k, intr, START_T + k * 86400.0
+        fl = al.make_flight(
+            f"F{k + 1}", al.AREA_R, durations[k], fps, 401 + k, intr, al.START_T + k * 86400.0
         )
         flights.append(fl)
-        d = run(make_aligner("direct", fl, 1.0), fl, fl.no_images())
-        a = make_aligner("fast", fl, 1.0, groups)
-        f = run(a, fl)
+        d = al.run(al.make_aligner("direct", fl, 1.0), fl, fl.no_images())
+        a = al.make_aligner("fast", fl, 1.0, groups)
+        f = al.run(a, fl)
         est = math.degrees(a.compass.value_rad)
         yaw_err = [
             math.remainder(x.yaw_rad - p.yaw_rad, 2 * math.pi)
             for x, p in zip(fl.fixes, fl.truth, strict=True)
         ]
         true = -math.degrees(float(np.median(yaw_err)))
-        biases.append(mean_gps_bias_m(fl))
+        biases.append(al.mean_gps_bias_m(fl))
         w = np.asarray(durations[: max(k, 1)])
         map_bias = np.average(np.asarray(biases[: max(k, 1)]), axis=0, weights=w)
         row = {
@@ -115,8 +100,8 @@ def coregistration(
             "earlier_flights": k,
             "seconds": durations[k],
             "map_seconds": sum(durations[:k]),
-            "floor_m": gps_floor_m(sum(durations[:k])) if k else None,
-            "floor_exact_m": gps_floor_exact_m(durations[:k]) if k else None,
+            "floor_m": al.gps_floor_m(sum(durations[:k])) if k else None,
+            "floor_exact_m": al.gps_floor_exact_m(durations[:k]) if k else None,
             "gps_mean_bias_m": list(biases[-1]),
             # This draw's floor: how far the mean bias of the map's flights is from 0.
             "map_mean_bias_norm_m": float(np.hypot(*map_bias)),
@@ -135,15 +120,15 @@ def coregistration(
     final = groups
     n_re = int(realign_s * fps)
     for fl in flights:
-        a = make_aligner("fast", fl, 1.0, copy.deepcopy(final))
-        f = run(a, fl, fl.frames(n_re))
+        a = al.make_aligner("fast", fl, 1.0, copy.deepcopy(final))
+        f = al.run(a, fl, fl.frames(n_re))
         res["realigned"].append(
             {"flight": fl.name, "median_m": f["median_m"], "p90_m": f["p90_m"], "n": f["n"]}
         )
     errs = [r["median_m"] for r in res["realigned"]]
     res["realigned_median_m"] = float(np.median(errs))
-    res["realigned_floor_m"] = gps_floor_m(sum(durations))
-    res["realigned_floor_exact_m"] = gps_floor_exact_m(durations)
+    res["realigned_floor_m"] = al.gps_floor_m(sum(durations))
+    res["realigned_floor_exact_m"] = al.gps_floor_exact_m(durations)
     res["realigned_map_mean_bias_norm_m"] = float(
         np.hypot(*np.average(np.asarray(biases), axis=0, weights=durations))
     )
@@ -186,23 +171,17 @@ def coreg_panel(a: Any, co: dict[str, Any]) -> None:
     a.legend(fontsize=7)
 
 
-def plot_coreg(co: dict[str, Any], path: Path) -> None:
+def plot_coreg(doc: dict[str, Any], path: Path) -> None:
     """Fast's median and p90 per flight against the map's mean GPS bias and its floor."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, a = plt.subplots(figsize=(8, 4.8))
+    co = doc["coregistration"]
+    fig, a = al.subplots(1, (8, 4.8))
     coreg_panel(a, co)
     a.set_yscale("log")
     a.set_title(
         f"co-registration, {co['flights']} x {co['seconds_per_flight'] / 60:.0f} min "
         f"at {co['frame_rate_fps']:g} fps"
     )
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    al.save_figure(fig, path, dpi=110)
 
 
 def coreg_targets(co: dict[str, Any]) -> list[dict[str, Any]]:
@@ -235,24 +214,24 @@ def main() -> None:
     args = ap.parse_args()
     c0 = time.perf_counter()
     co = coregistration(args.quick, args.flights, args.flight_min, args.first_min, args.fps)
-    t = Table(title="co-registration: flight k against the map of flights 1..k-1")
-    cols = ("k", "direct med", "fast med", "fast p90", "floor", "exact", "|map bias|", "compass")
-    for col in cols:
-        t.add_column(col)
-    for f in co["per_flight"]:
-        t.add_row(
-            str(f["flight"]),
-            f"{f['direct_median_m']:.2f}",
-            f"{f['fast_median_m']:.2f}",
-            f"{f['fast_p90_m']:.2f}",
-            "-" if f["floor_m"] is None else f"{f['floor_m']:.2f}",
-            "-" if f["floor_exact_m"] is None else f"{f['floor_exact_m']:.2f}",
-            f"{f['map_mean_bias_norm_m']:.2f}",
-            f"{f['compass_bias_est_deg']:+.2f} / {f['compass_bias_true_deg']:+.2f}",
-        )
-    con = Console()
-    con.print(t)
-    con.print(
+    al.print_table(
+        "co-registration: flight k against the map of flights 1..k-1",
+        ("k", "direct med", "fast med", "fast p90", "floor", "exact", "|map bias|", "compass"),
+        (
+            (
+                str(f["flight"]),
+                f"{f['direct_median_m']:.2f}",
+                f"{f['fast_median_m']:.2f}",
+                f"{f['fast_p90_m']:.2f}",
+                "-" if f["floor_m"] is None else f"{f['floor_m']:.2f}",
+                "-" if f["floor_exact_m"] is None else f"{f['floor_exact_m']:.2f}",
+                f"{f['map_mean_bias_norm_m']:.2f}",
+                f"{f['compass_bias_est_deg']:+.2f} / {f['compass_bias_true_deg']:+.2f}",
+            )
+            for f in co["per_flight"]
+        ),
+    )
+    print(
         "re-aligned against the final map: "
         + ", ".join(f"{r['median_m']:.2f}" for r in co["realigned"])
         + f" (floor {co['realigned_floor_m']:.2f})"
@@ -264,23 +243,16 @@ def main() -> None:
         if args.quick or full
         else f"align_coreg_{co['flights']}x{co['seconds_per_flight'] / 60:g}"
     )
-    targets = coreg_targets(co)
-    print_targets(targets)
-    out = write_results(
-        name,
-        quick=args.quick,
-        targets=targets,
-        settings={
+    doc = {
+        "settings": {
             "flights": co["flights"],
             "flight_min": co["seconds_per_flight"] / 60.0,
             "first_min": co["seconds_first_flight"] / 60.0,
             "fps": args.fps,
         },
-        coregistration=co,
-        wall_s=time.perf_counter() - c0,
-    )
-    plot_coreg(co, results_path(name, ".png"))
-    con.print(f"wrote {out} in {time.perf_counter() - c0:.0f} s")
+        "coregistration": co,
+    }
+    al.finish(name, args.quick, coreg_targets(co), doc, plot_coreg, c0)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ All four methods (``direct``, ``fast``, ``fast-no-flow``, ``ortho-sift``; see
 ``bench/_align.py`` for the set-up and the error metric) on three flights -- a survey of
 area A, the same survey of A again by another flight (aligned against A's global groups)
 and a survey of area B -- with frames rendered directly at several resolutions (quoted as a
-scale of 1920 x 1080) and processed at scale 1. The methods run interleaved on each flight
+scale of 1920 x 1080) and processed at scale 1. The methods run al.interleaved on each flight
 (chunks of 15 frames, the order rotating: ``time_interleaved`` of ``tests/align/_timing.py``),
 so each frame is rendered once and all methods see the same machine load.
 
@@ -27,26 +27,11 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "align"))
 
 import numpy as np
-from _timing import LaneTiming, chunk_ratio
-from rich.console import Console
-from rich.table import Table
 
-from _align import (
-    AREA_A,
-    AREA_B,
-    METHODS,
-    START_T,
-    _pool,
-    _summary,
-    interleaved,
-    make_aligner,
-    make_flight,
-    print_targets,
-)
-from _common import results_path, target, write_results
+import _align as al
+from _common import target
 from skyquery.align import GlobalGroups
 from skyquery.sim.render import paper_camera
 
@@ -54,7 +39,7 @@ from skyquery.sim.render import paper_camera
 def curves(quick: bool) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """All methods, three flights, frames rendered at several resolutions.
 
-    The four methods run interleaved (chunks of 15 frames, the order rotating), so each
+    The four methods run al.interleaved (chunks of 15 frames, the order rotating), so each
     frame is rendered once and all methods see the same machine load.
     """
     secs = 6.0 if quick else 12.0
@@ -63,19 +48,19 @@ def curves(quick: bool) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     ratios = []
     for r1080 in res:
         intr = paper_camera(r1080)
-        fa1 = make_flight("A", AREA_A, secs, 5.0, 201, intr, START_T)
-        fa2 = make_flight("A again", AREA_A, secs, 5.0, 202, intr, START_T + 86400.0)
-        fb = make_flight("B", AREA_B, secs, 5.0, 203, intr, START_T + 2 * 86400.0)
-        maps = {m: GlobalGroups() for m in METHODS if m.startswith("fast")}
-        timings: dict[str, list[LaneTiming]] = {m: [] for m in METHODS}
+        fa1 = al.make_flight("A", al.AREA_A, secs, 5.0, 201, intr, al.START_T)
+        fa2 = al.make_flight("A again", al.AREA_A, secs, 5.0, 202, intr, al.START_T + 86400.0)
+        fb = al.make_flight("B", al.AREA_B, secs, 5.0, 203, intr, al.START_T + 2 * 86400.0)
+        maps = {m: GlobalGroups() for m in al.METHODS if m.startswith("fast")}
+        timings: dict[str, list[al.LaneTiming]] = {m: [] for m in al.METHODS}
         for fl in (fa1, fa2, fb):
             if fl is fb:
                 maps = {m: GlobalGroups() for m in maps}
-            aligners = {m: make_aligner(m, fl, 1.0, maps.get(m)) for m in METHODS}
+            aligners = {m: al.make_aligner(m, fl, 1.0, maps.get(m)) for m in al.METHODS}
             # A chunk is held while its lanes run; the renderer reuses its buffer.
             frames = ((k, t, img.copy(), fix) for k, t, img, fix in fl.frames())
-            out, raw = interleaved(fl, aligners, frames, 15)
-            for m in METHODS:
+            out, raw = al.interleaved(fl, aligners, frames, 15)
+            for m in al.METHODS:
                 timings[m].append(raw[m])
                 rows.append(
                     {
@@ -83,48 +68,38 @@ def curves(quick: bool) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
                         "flight": fl.name,
                         "width_px": intr.width_px,
                         "scale_1080p": r1080,
-                        **_summary(out[m]),
+                        **al.summary(out[m]),
                     }
                 )
-        pooled = {m: _pool(timings[m]) for m in METHODS}
+        pooled = {m: al.pool_timings(timings[m]) for m in al.METHODS}
         sel = [r for r in rows if r["scale_1080p"] == r1080]
         ratios.append(
             {
                 "scale_1080p": r1080,
-                "fps": {m: 1000.0 / pooled[m].ms_per_frame() for m in METHODS},
+                "fps": {m: 1000.0 / pooled[m].ms_per_frame() for m in al.METHODS},
                 "median_m": {
                     m: float(np.median([r["median_m"] for r in sel if r["method"] == m]))
-                    for m in METHODS
+                    for m in al.METHODS
                 },
-                "fast_over_ortho": chunk_ratio(pooled["ortho-sift"], pooled["fast"]),
-                "fast_over_no_flow": chunk_ratio(pooled["fast-no-flow"], pooled["fast"]),
-                "no_flow_over_ortho": chunk_ratio(pooled["ortho-sift"], pooled["fast-no-flow"]),
+                "fast_over_ortho": al.chunk_ratio(pooled["ortho-sift"], pooled["fast"]),
+                "fast_over_no_flow": al.chunk_ratio(pooled["fast-no-flow"], pooled["fast"]),
+                "no_flow_over_ortho": al.chunk_ratio(pooled["ortho-sift"], pooled["fast-no-flow"]),
             }
         )
     return rows, ratios
 
 
-def plot(rows: list[dict[str, Any]], ratios: list[dict[str, Any]], path: Path) -> None:
+def plot(doc: dict[str, Any], path: Path) -> None:
     """Speed against error per method (flight 'A again'), and the speed ratios."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.8))
-    a = ax[0]
-    for m in METHODS:
-        pts = [r for r in rows if r["method"] == m and r["flight"] == "A again"]
-        pts.sort(key=lambda r: r["scale_1080p"])
-        a.plot([r["fps"] for r in pts], [r["median_m"] for r in pts], "o-", label=m)
-        for r in pts:
-            a.annotate(f"{r['width_px']}px", (r["fps"], r["median_m"]), fontsize=7)
-    a.set_xscale("log")
-    a.set_yscale("log")
-    a.set_xlabel("frames/s (label: rendered width)")
-    a.set_ylabel("median ground error (m)")
-    a.set_title("speed-accuracy, flight 'A again' (ortho-sift: error-free orthoimage)")
-    a.legend(fontsize=8)
+    rows, ratios = doc["curves"], doc["curve_ratios"]
+    fig, ax = al.subplots(2, (12, 4.8))
+    al.speed_accuracy_panel(
+        ax[0],
+        [r for r in rows if r["flight"] == "A again"],
+        lambda r: f"{r['width_px']}px",
+        "frames/s (label: rendered width)",
+        "speed-accuracy, flight 'A again' (ortho-sift: error-free orthoimage)",
+    )
     a = ax[1]
     sc = [r["scale_1080p"] for r in ratios]
     for key, style, label in (
@@ -138,9 +113,7 @@ def plot(rows: list[dict[str, Any]], ratios: list[dict[str, Any]], path: Path) -
     a.set_ylabel("speed ratio (per-chunk median)")
     a.set_title("speed ratios on rendered frames")
     a.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    al.save_figure(fig, path)
 
 
 def main() -> None:
@@ -149,20 +122,12 @@ def main() -> None:
     args = ap.parse_args()
     c0 = time.perf_counter()
     rows, ratios = curves(args.quick)
-    t = Table(title="speed-accuracy (rendered at each resolution, processed at scale 1)")
-    for col in ("method", "flight", "width", "median m", "p90 m", "fps", "ok"):
-        t.add_column(col)
-    for r in rows:
-        t.add_row(
-            r["method"],
-            r["flight"],
-            str(r["width_px"]),
-            f"{r['median_m']:.2f}",
-            f"{r['p90_m']:.2f}",
-            f"{r['fps']:.1f}",
-            f"{r['ok_frac']:.2f}",
-        )
-    Console().print(t)
+    al.print_table(
+        "speed-accuracy (rendered at each resolution, processed at scale 1)",
+        ("method", "flight", "width", "median m", "p90 m", "fps", "ok"),
+        ((r["method"], r["flight"], str(r["width_px"]), f"{r['median_m']:.2f}",
+          f"{r['p90_m']:.2f}", f"{r['fps']:.1f}", f"{r['ok_frac']:.2f}") for r in rows),
+    )  # fmt: skip
     targets = []
     for r in ratios:
         s = r["scale_1080p"]
@@ -182,17 +147,8 @@ def main() -> None:
                 ">=",
             ),
         ]
-    print_targets(targets)
-    out = write_results(
-        "align_curves",
-        quick=args.quick,
-        targets=targets,
-        curves=rows,
-        curve_ratios=ratios,
-        wall_s=time.perf_counter() - c0,
-    )
-    plot(rows, ratios, results_path("align_curves", ".png"))
-    Console().print(f"wrote {out} in {time.perf_counter() - c0:.0f} s")
+    doc = {"curves": rows, "curve_ratios": ratios}
+    al.finish("align_curves", args.quick, targets, doc, plot, c0)
 
 
 if __name__ == "__main__":

@@ -22,23 +22,9 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "align"))
 
-from rich.console import Console
-
-from _align import (
-    AREA_R,
-    START_T,
-    _per_minute,
-    _quarters,
-    make_aligner,
-    make_flight,
-    mean_gps_bias_m,
-    peak_rss_mb,
-    print_targets,
-    run,
-)
-from _common import results_path, target, write_results
+import _align as al
+from _common import target
 from skyquery.align import GlobalGroups
 from skyquery.sim.render import paper_camera
 
@@ -47,9 +33,9 @@ def long_flight(quick: bool, minutes: float | None = None, fps: float = 2.0) -> 
     """One long flight from an empty map: per-minute error and the peak RSS minute by minute."""
     secs = 60.0 * minutes if minutes else (60.0 if quick else 1200.0)
     intr = paper_camera(0.25)
-    fl = make_flight("L", AREA_R, secs, fps, 400, intr, START_T - 86400.0)
-    d = run(make_aligner("direct", fl, 1.0), fl, fl.no_images())
-    a = make_aligner("fast", fl, 1.0, GlobalGroups())
+    fl = al.make_flight("L", al.AREA_R, secs, fps, 400, intr, al.START_T - 86400.0)
+    d = al.run(al.make_aligner("direct", fl, 1.0), fl, fl.no_images())
+    a = al.make_aligner("fast", fl, 1.0, GlobalGroups())
     mon: list[dict[str, float]] = []
     per_min = int(60 * fps)
 
@@ -58,23 +44,23 @@ def long_flight(quick: bool, minutes: float | None = None, fps: float = 2.0) -> 
             mon.append(
                 {
                     "minute": (i + 1) / per_min,
-                    "peak_rss_mb": peak_rss_mb(),
+                    "peak_rss_mb": al.peak_rss_mb(),
                     "global_groups": float(len(a.groups)),
                     "stable_groups": float(len(a.stable)),
                 }
             )
             print(f"[long] {mon[-1]}", flush=True)
 
-    f = run(a, fl, tick=tick)
-    fq, lq = _quarters(f["err"])
-    dfq, dlq = _quarters(d["err"])
+    f = al.run(a, fl, tick=tick)
+    fq, lq = al.quarters(f["err"])
+    dfq, dlq = al.quarters(d["err"])
     return {
         "seconds": secs,
         "frame_rate_fps": fps,
         "render": f"{intr.width_px}x{intr.height_px}, processed at scale 1",
-        "gps_mean_bias_m": list(mean_gps_bias_m(fl)),
-        "fast_per_minute_median_m": _per_minute(f, fl.t[0]),
-        "direct_per_minute_median_m": _per_minute(d, fl.t[0]),
+        "gps_mean_bias_m": list(al.mean_gps_bias_m(fl)),
+        "fast_per_minute_median_m": al.per_minute(f, fl.t[0]),
+        "direct_per_minute_median_m": al.per_minute(d, fl.t[0]),
         "fast_first_quarter_median_m": fq,
         "fast_last_quarter_median_m": lq,
         "direct_first_quarter_median_m": dfq,
@@ -84,18 +70,14 @@ def long_flight(quick: bool, minutes: float | None = None, fps: float = 2.0) -> 
         "fast_ms_per_frame": f["ms_per_frame"],
         "direct_median_m": d["median_m"],
         "monitor": mon,
-        "peak_rss_mb": peak_rss_mb(),
+        "peak_rss_mb": al.peak_rss_mb(),
     }
 
 
-def plot(lf: dict[str, Any], path: Path) -> None:
+def plot(doc: dict[str, Any], path: Path) -> None:
     """Per-minute error of both methods; peak RSS and global groups by minute."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
+    lf = doc["long_flight"]
+    fig, ax = al.subplots(2, (12, 4.5))
     a = ax[0]
     a.plot(lf["fast_per_minute_median_m"], "o-", label="fast")
     a.plot(lf["direct_per_minute_median_m"], "s--", label="direct")
@@ -113,9 +95,7 @@ def plot(lf: dict[str, Any], path: Path) -> None:
         b.set_ylabel("global groups", color="C0")
     a.set_xlabel("minute of the long flight")
     a.set_title("memory over the long flight")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    al.save_figure(fig, path)
 
 
 def main() -> None:
@@ -126,8 +106,7 @@ def main() -> None:
     args = ap.parse_args()
     c0 = time.perf_counter()
     lf = long_flight(args.quick, args.minutes, args.fps)
-    con = Console()
-    con.print(
+    print(
         f"long flight ({lf['seconds']:.0f} s) per-minute median, fast: "
         + ", ".join(f"{v:.2f}" for v in lf["fast_per_minute_median_m"])
         + "; direct: "
@@ -146,17 +125,8 @@ def main() -> None:
         ),
         target("long flight: peak RSS growth after minute 5", rss_growth, 64.0, "MiB", "<="),
     ]
-    print_targets(targets)
-    out = write_results(
-        "align_long",
-        quick=args.quick,
-        targets=targets,
-        settings={"minutes": lf["seconds"] / 60.0, "fps": args.fps},
-        long_flight=lf,
-        wall_s=time.perf_counter() - c0,
-    )
-    plot(lf, results_path("align_long", ".png"))
-    con.print(f"wrote {out} in {time.perf_counter() - c0:.0f} s")
+    doc = {"settings": {"minutes": lf["seconds"] / 60.0, "fps": args.fps}, "long_flight": lf}
+    al.finish("align_long", args.quick, targets, doc, plot, c0)
 
 
 if __name__ == "__main__":

@@ -12,14 +12,20 @@ error-free basemap, so its error is only its matching error, and it is the more 
 method at every scale (the fast method's floor is the averaged GPS bias:
 ``bench/align_coreg.py``).
 
-Beside the equal-resolution ratio, from the same runs (every method at every scale):
+Beside the equal-resolution ratio, from the same runs (every method at every scale), each
+method's speed-accuracy curve is interpolated over its processing scales
+(:func:`pareto_front`, :func:`error_at_time`, :func:`time_at_error`): the settings that no
+other setting beats on both time and error, linear in log(ms per frame) against log(median
+error) between adjacent ones, never extrapolated. Against each setting of one method:
 
-* **equal speed**: for each OrthoimageSIFT setting, the most accurate fast setting that is
-  at least as fast, and the two errors;
-* **equal accuracy**: for each OrthoimageSIFT setting, the fastest fast setting whose
-  median error is at most OrthoimageSIFT's, and the speed ratio; "not reached" when no
-  setting is that accurate (then the target, >= 10x at OrthoimageSIFT's most accurate
-  setting, is not met: a value of 0).
+* **equal speed**: the other method's error in the same time per frame;
+* **equal accuracy**: the other method's time per frame at the same median error, and the
+  speed ratio; "not reached" when no setting of it is that accurate (then the target,
+  >= 10x at OrthoimageSIFT's most accurate setting, is not met: a value of 0).
+
+A time beyond a method's slowest setting takes that setting's error (a bound: it has more
+time than it needs), and an error above its fastest setting's takes the fastest time (the
+speed ratio is then a lower bound); each value says which (``how``).
 
 A cProfile of the fast method, in a separate untimed pass, goes to
 ``bench/results/align_profile.txt``.
@@ -33,6 +39,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
+import math
 import pstats
 import sys
 import tempfile
@@ -42,25 +49,12 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "align"))
 
 import cv2
 import numpy as np
-from _timing import chunk_ratio
-from rich.console import Console
-from rich.table import Table
 
-from _align import (
-    AREA_A,
-    METHODS,
-    START_T,
-    _summary,
-    interleaved,
-    make_aligner,
-    make_flight,
-    print_targets,
-)
-from _common import results_path, target, write_results
+import _align as al
+from _common import command_line, results_path, target
 from skyquery.flight.video import open_frames
 from skyquery.sim.render import VideoWriter, paper_camera
 
@@ -73,7 +67,7 @@ ORTHO_EVERY = 5
 def speed_1080p(
     quick: bool,
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]], str, dict[str, float]]:
-    """Encode a 1080p 30 fps clip, decode it, time the methods interleaved at several scales.
+    """Encode a 1080p 30 fps clip, decode it, time the methods al.interleaved at several scales.
 
     Per scale all methods push the same decoded chunks of 30 frames in turn (the order
     rotating); OrthoimageSIFT takes every 5th frame, fast-no-flow (temporal state, slow)
@@ -83,7 +77,7 @@ def speed_1080p(
     intr = paper_camera(1.0)
     secs = 3.0 if quick else 10.0
     scales = (0.25, 0.5) if quick else (0.25, 0.5, 1.0)
-    fl = make_flight("A 1080p", AREA_A, secs, 30.0, 211, intr, START_T)
+    fl = al.make_flight("A 1080p", al.AREA_A, secs, 30.0, 211, intr, al.START_T)
     rows: list[dict[str, Any]] = []
     ratios: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as d:
@@ -99,9 +93,9 @@ def speed_1080p(
                     yield k, float(fl.t[k]), fr.image, fl.fixes[k]
 
         for scale in scales:
-            methods = [m for m in METHODS if m != "direct" or scale == scales[0]]
-            aligners = {m: make_aligner(m, fl, scale) for m in methods}
-            out, raw = interleaved(
+            methods = [m for m in al.METHODS if m != "direct" or scale == scales[0]]
+            aligners = {m: al.make_aligner(m, fl, scale) for m in methods}
+            out, raw = al.interleaved(
                 fl,
                 aligners,
                 decoded(),
@@ -110,17 +104,17 @@ def speed_1080p(
                 limit={"fast-no-flow": 20 if quick else 60},
             )
             for m in methods:
-                rows.append({"method": m, "scale_1080p": scale, **_summary(out[m])})
+                rows.append({"method": m, "scale_1080p": scale, **al.summary(out[m])})
             ratios.append(
                 {
                     "scale_1080p": scale,
-                    "fast_over_ortho": chunk_ratio(raw["ortho-sift"], raw["fast"]),
-                    "fast_over_no_flow": chunk_ratio(raw["fast-no-flow"], raw["fast"]),
+                    "fast_over_ortho": al.chunk_ratio(raw["ortho-sift"], raw["fast"]),
+                    "fast_over_no_flow": al.chunk_ratio(raw["fast-no-flow"], raw["fast"]),
                     "load_avg": out["fast"]["load_avg"],
                 }
             )
             print(f"[speed] scale {scale}: {ratios[-1]}", flush=True)
-        a = make_aligner("fast", fl, 0.25)
+        a = al.make_aligner("fast", fl, 0.25)
         prof = cProfile.Profile()
         for k, t, img, fix in decoded():
             prof.enable()
@@ -134,68 +128,154 @@ def speed_1080p(
     return rows, ratios, s.getvalue(), timings
 
 
-def equal_speed_and_accuracy(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per OrthoimageSIFT setting, the fast method at equal speed and at equal accuracy.
+#: How the curves are compared (written into the results).
+INTERPOLATION = (
+    "each method's (ms per frame, median error) over its processing scales; settings beaten "
+    "on both by another dropped (Pareto front: sorted by time, a setting kept only when more "
+    "accurate than every faster one); between adjacent settings, linear in log(ms per frame) "
+    "against log(median error); never extrapolated: a time beyond the slowest setting takes "
+    "its error (a bound), an error above the fastest setting's takes its time (the speed "
+    "ratio is then a lower bound), a time below the fastest or an error below the most "
+    "accurate setting's is 'not reached'; 'measured' where the value is a setting's own"
+)
 
-    Equal speed: the most accurate fast setting with fps >= OrthoimageSIFT's. Equal
-    accuracy: the fastest fast setting with median error <= OrthoimageSIFT's (None when no
-    setting reaches it).
+Point = tuple[float, float]
+
+
+def pareto_front(points: list[Point]) -> list[Point]:
+    """The ``(ms per frame, error)`` settings that no other beats on both, fastest first.
+
+    Examples
+    --------
+    >>> pareto_front([(4.0, 1.0), (1.0, 3.0), (2.0, 3.5), (8.0, 1.0)])
+    [(1.0, 3.0), (4.0, 1.0)]
     """
-    fast = [r for r in rows if r["method"] == "fast"]
-    out = []
-    for o in sorted((r for r in rows if r["method"] == "ortho-sift"), key=lambda r: r["fps"]):
-        quick_enough = [f for f in fast if f["fps"] >= o["fps"]]
-        accurate = [f for f in fast if f["median_m"] <= o["median_m"]]
-        at_speed = min(quick_enough, key=lambda f: f["median_m"]) if quick_enough else None
-        at_acc = max(accurate, key=lambda f: f["fps"]) if accurate else None
-        out.append(
-            {
-                "ortho_scale_1080p": o["scale_1080p"],
-                "ortho_fps": o["fps"],
-                "ortho_median_m": o["median_m"],
-                "equal_speed": None
-                if at_speed is None
-                else {
-                    "fast_scale_1080p": at_speed["scale_1080p"],
-                    "fast_fps": at_speed["fps"],
-                    "fast_median_m": at_speed["median_m"],
-                    "error_ratio_fast_over_ortho": at_speed["median_m"] / o["median_m"],
-                },
-                "equal_accuracy": None
-                if at_acc is None
-                else {
-                    "fast_scale_1080p": at_acc["scale_1080p"],
-                    "fast_fps": at_acc["fps"],
-                    "fast_median_m": at_acc["median_m"],
-                    "speed_ratio_fast_over_ortho": at_acc["fps"] / o["fps"],
-                },
-                "fast_best_median_m": min(f["median_m"] for f in fast),
-            }
-        )
+    out: list[Point] = []
+    for ms, err in sorted(points):
+        if not out or err < out[-1][1]:
+            out.append((ms, err))
     return out
+
+
+def _log_interp(x: float, x0: float, x1: float, y0: float, y1: float) -> float:
+    """``y`` at ``x`` on the straight line through ``(x0, y0)``, ``(x1, y1)`` in log-log."""
+    u = (math.log(x) - math.log(x0)) / (math.log(x1) - math.log(x0))
+    return math.exp(math.log(y0) + u * (math.log(y1) - math.log(y0)))
+
+
+def _read_front(front: list[Point], value: float, given: int) -> tuple[float | None, str]:
+    """The other coordinate of the front where coordinate ``given`` (0: ms per frame, 1:
+    error) is ``value``, and how it was found (see :data:`INTERPOLATION`)."""
+    pts = [(p[given], p[1 - given]) for p in front]
+    if given == 1:
+        pts.reverse()  # by error, ascending
+    if value < pts[0][0]:
+        return None, "not reached"
+    if value > pts[-1][0]:
+        return pts[-1][1], ("slowest" if given == 0 else "fastest") + " setting (at most)"
+    for x, y in pts:
+        if x == value:
+            return y, "measured"
+    k = max(i for i in range(len(pts)) if pts[i][0] < value)
+    (x0, y0), (x1, y1) = pts[k], pts[k + 1]
+    return _log_interp(value, x0, x1, y0, y1), "interpolated"
+
+
+def error_at_time(front: list[Point], ms: float) -> tuple[float | None, str]:
+    """The error a method reaches in ``ms`` per frame, and how it was found.
+
+    Examples
+    --------
+    >>> front = [(1.0, 4.0), (4.0, 1.0)]
+    >>> error_at_time(front, 2.0)
+    (2.0, 'interpolated')
+    >>> error_at_time(front, 9.0)
+    (1.0, 'slowest setting (at most)')
+    >>> error_at_time(front, 0.5)
+    (None, 'not reached')
+    """
+    return _read_front(front, ms, 0)
+
+
+def time_at_error(front: list[Point], err: float) -> tuple[float | None, str]:
+    """The time per frame a method needs for a median error of ``err``, and how.
+
+    Examples
+    --------
+    >>> front = [(1.0, 4.0), (4.0, 1.0)]
+    >>> time_at_error(front, 2.0)
+    (2.0, 'interpolated')
+    >>> time_at_error(front, 5.0)
+    (1.0, 'fastest setting (at most)')
+    >>> time_at_error(front, 0.5)
+    (None, 'not reached')
+    """
+    return _read_front(front, err, 1)
+
+
+def compare_at(front: list[Point], ms: float, err: float) -> dict[str, Any]:
+    """A curve (``front``) against one setting of another method (``ms``, ``err``)."""
+    e, e_how = error_at_time(front, ms)
+    t, t_how = time_at_error(front, err)
+    return {
+        "equal_speed": {
+            "median_m": e,
+            "how": e_how,
+            "error_ratio": None if e is None else e / err,
+        },
+        "equal_accuracy": {
+            "ms_per_frame": t,
+            "how": t_how,
+            "speed_ratio": None if t is None else ms / t,
+        },
+    }
+
+
+def equal_speed_and_accuracy(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Fast against every OrthoimageSIFT setting, and OrthoimageSIFT against every fast
+    setting, at equal speed and at equal accuracy (see :data:`INTERPOLATION`).
+
+    In each entry, ``error_ratio`` is the curve's error over the setting's, and
+    ``speed_ratio`` the setting's time over the curve's (above 1: the curve is faster).
+    """
+
+    def setting(r: dict[str, Any]) -> dict[str, Any]:
+        keys = ("scale_1080p", "ms_per_frame", "fps", "median_m")
+        return {k: r[k] for k in keys}
+
+    by = {m: sorted((r for r in rows if r["method"] == m), key=lambda r: r["scale_1080p"])
+          for m in ("fast", "ortho-sift")}  # fmt: skip
+    fronts = {m: pareto_front([(r["ms_per_frame"], r["median_m"]) for r in v])
+              for m, v in by.items()}  # fmt: skip
+    return {
+        "interpolation": INTERPOLATION,
+        "fronts": {
+            m: [{"ms_per_frame": t, "median_m": e} for t, e in f] for m, f in fronts.items()
+        },
+        "fast_against_ortho": [
+            {"ortho": setting(o), **compare_at(fronts["fast"], o["ms_per_frame"], o["median_m"])}
+            for o in by["ortho-sift"]
+        ],
+        "ortho_against_fast": [
+            {
+                "fast": setting(f),
+                **compare_at(fronts["ortho-sift"], f["ms_per_frame"], f["median_m"]),
+            }
+            for f in by["fast"]
+        ],
+    }
 
 
 def plot(doc: dict[str, Any], path: Path) -> None:
     """Speed-accuracy of every method at 1080p, the ratios by scale, the time breakdown."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(1, 3, figsize=(17, 4.8))
-    a = ax[0]
-    for m in METHODS:
-        pts = sorted((r for r in doc["speed_1080p"] if r["method"] == m),
-                     key=lambda r: r["scale_1080p"])  # fmt: skip
-        a.plot([r["fps"] for r in pts], [r["median_m"] for r in pts], "o-", label=m)
-        for r in pts:
-            a.annotate(f"x{r['scale_1080p']:g}", (r["fps"], r["median_m"]), fontsize=7)
-    a.set_xscale("log")
-    a.set_yscale("log")
-    a.set_xlabel("frames/s on decoded 1080p (label: processing scale)")
-    a.set_ylabel("median ground error (m)")
-    a.set_title("1080p: speed against accuracy")
-    a.legend(fontsize=8)
+    fig, ax = al.subplots(3, (17, 4.8))
+    al.speed_accuracy_panel(
+        ax[0],
+        doc["speed_1080p"],
+        lambda r: f"x{r['scale_1080p']:g}",
+        "frames/s on decoded 1080p (label: processing scale)",
+        "1080p: speed against accuracy",
+    )
     a = ax[1]
     sr = doc["speed_1080p_ratios"]
     sc = [r["scale_1080p"] for r in sr]
@@ -223,9 +303,48 @@ def plot(doc: dict[str, Any], path: Path) -> None:
     a.barh(list(st), [1000 * v / max(doc["fast_timings_s"]["frames"], 1) for v in st.values()])
     a.set_xlabel("ms per frame (1080p decoded, scale 0.25)")
     a.set_title("where the fast method's time goes")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    al.save_figure(fig, path)
+
+
+def _tables(speed: list[dict[str, Any]], ratios: list[dict[str, Any]],
+            equal: dict[str, Any]) -> None:  # fmt: skip
+    """The run's three tables on the console."""
+    al.print_table(
+        "1920x1080 decoded frames, methods interleaved per 30-frame chunk",
+        ("method", "scale", "frames", "ms/frame (q25-q75)", "fps", "median m", "p90 m"),
+        ((r["method"], f"{r['scale_1080p']:g}", str(r["n"]),
+          f"{r['ms_per_frame']:.2f} ({r['ms_per_frame_q25']:.2f}-{r['ms_per_frame_q75']:.2f})",
+          f"{r['fps']:.1f}", f"{r['median_m']:.2f}", f"{r['p90_m']:.2f}") for r in speed),
+    )  # fmt: skip
+    al.print_table(
+        "fast / ortho-sift speed ratio per chunk at 1080p (equal resolution)",
+        ("scale", "median", "q25-q75", "min-max", "of medians", "load avg"),
+        ((f"{r['scale_1080p']:g}", f"{fo['median']:.1f}", f"{fo['q25']:.1f}-{fo['q75']:.1f}",
+          f"{fo['min']:.1f}-{fo['max']:.1f}", f"{fo['of_medians']:.1f}",
+          f"{r['load_avg'][0][0]:.1f} -> {r['load_avg'][1][0]:.1f}")
+         for r in ratios for fo in [r["fast_over_ortho"]]),
+    )  # fmt: skip
+
+    def cell(c: dict[str, Any]) -> tuple[str, str]:
+        s, a = c["equal_speed"], c["equal_accuracy"]
+        return (
+            "not reached" if s["median_m"] is None else
+            f"{s['median_m']:.3f} m ({s['error_ratio']:.2f}x the error; {s['how']})",
+            "not reached" if a["ms_per_frame"] is None else
+            f"{a['ms_per_frame']:.2f} ms ({a['speed_ratio']:.1f}x as fast; {a['how']})",
+        )  # fmt: skip
+
+    for key, other, title in (
+        ("fast_against_ortho", "ortho", "fast against ortho-sift"),
+        ("ortho_against_fast", "fast", "ortho-sift against fast"),
+    ):
+        al.print_table(
+            f"{title}: equal speed, equal accuracy (interpolated curve)",
+            (f"{other} scale", f"{other} ms / m", "in the same time", "at the same error"),
+            ((f"{e[other]['scale_1080p']:g}",
+              f"{e[other]['ms_per_frame']:.2f} / {e[other]['median_m']:.3f}", *cell(e))
+             for e in equal[key]),
+        )  # fmt: skip
 
 
 def main() -> None:
@@ -235,52 +354,9 @@ def main() -> None:
     c0 = time.perf_counter()
     speed, speed_ratios, prof_text, timings = speed_1080p(args.quick)
     equal = equal_speed_and_accuracy(speed)
-    con = Console()
-    t = Table(title="1920x1080 decoded frames, methods interleaved per 30-frame chunk")
-    for col in ("method", "scale", "frames", "ms/frame (q25-q75)", "fps", "median m", "p90 m"):
-        t.add_column(col)
-    for r in speed:
-        t.add_row(
-            r["method"],
-            f"{r['scale_1080p']:g}",
-            str(r["n"]),
-            f"{r['ms_per_frame']:.2f} ({r['ms_per_frame_q25']:.2f}-{r['ms_per_frame_q75']:.2f})",
-            f"{r['fps']:.1f}",
-            f"{r['median_m']:.2f}",
-            f"{r['p90_m']:.2f}",
-        )
-    con.print(t)
-    t = Table(title="fast / ortho-sift speed ratio per chunk at 1080p (equal resolution)")
-    for col in ("scale", "median", "q25-q75", "min-max", "of medians", "load avg"):
-        t.add_column(col)
-    for r in speed_ratios:
-        fo = r["fast_over_ortho"]
-        t.add_row(
-            f"{r['scale_1080p']:g}",
-            f"{fo['median']:.1f}",
-            f"{fo['q25']:.1f}-{fo['q75']:.1f}",
-            f"{fo['min']:.1f}-{fo['max']:.1f}",
-            f"{fo['of_medians']:.1f}",
-            f"{r['load_avg'][0][0]:.1f} -> {r['load_avg'][1][0]:.1f}",
-        )
-    con.print(t)
-    t = Table(title="fast against each ortho-sift setting: equal speed, equal accuracy")
-    for col in ("ortho scale", "ortho fps / m", "fast at >= its speed", "fast at <= its error"):
-        t.add_column(col)
-    for e in equal:
-        s, a = e["equal_speed"], e["equal_accuracy"]
-        t.add_row(
-            f"{e['ortho_scale_1080p']:g}",
-            f"{e['ortho_fps']:.1f} / {e['ortho_median_m']:.3f}",
-            "none as fast" if s is None else
-            f"x{s['fast_scale_1080p']:g}: {s['fast_fps']:.0f} fps, {s['fast_median_m']:.3f} m "
-            f"({s['error_ratio_fast_over_ortho']:.1f}x the error)",
-            f"not reached (fast's best {e['fast_best_median_m']:.3f} m)" if a is None else
-            f"x{a['fast_scale_1080p']:g}: {a['speed_ratio_fast_over_ortho']:.1f}x as fast",
-        )  # fmt: skip
-    con.print(t)
+    _tables(speed, speed_ratios, equal)
     sp = {(r["method"], r["scale_1080p"]): r for r in speed}
-    most_accurate = min(equal, key=lambda e: e["ortho_median_m"])
+    most_accurate = min(equal["fast_against_ortho"], key=lambda e: e["ortho"]["median_m"])
     acc = most_accurate["equal_accuracy"]
     targets = [
         target(
@@ -303,17 +379,18 @@ def main() -> None:
         ],
         target(
             "fast / ortho-sift speed at equal accuracy (ortho-sift's most accurate setting, "
-            f"{most_accurate['ortho_median_m']:.3f} m; 0 = no fast setting that accurate)",
-            0.0 if acc is None else acc["speed_ratio_fast_over_ortho"],
+            f"{most_accurate['ortho']['median_m']:.3f} m; interpolated fast curve; "
+            "0 = no fast setting that accurate)",
+            0.0 if acc["speed_ratio"] is None else acc["speed_ratio"],
             10.0,
             "x",
             ">=",
         ),
     ]
-    print_targets(targets)
     results_path("align_profile", ".txt").write_text(
         "cProfile of FastAligner.push on 1920x1080 decoded frames (scale 0.25), "
-        "sorted by cumulative time\n\n" + prof_text
+        f"sorted by cumulative time; written by {command_line()} at "
+        f"{time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())}\n\n" + prof_text
     )
     doc = {
         "speed_1080p": speed,
@@ -329,10 +406,7 @@ def main() -> None:
             "without a reference (the equal-accuracy target is then 0: not met)."
         ],
     }
-    out = write_results("align_speed", quick=args.quick, targets=targets,
-                        wall_s=time.perf_counter() - c0, **doc)  # fmt: skip
-    plot(doc, results_path("align_speed", ".png"))
-    con.print(f"wrote {out} in {time.perf_counter() - c0:.0f} s")
+    al.finish("align_speed", args.quick, targets, doc, plot, c0)
 
 
 if __name__ == "__main__":
