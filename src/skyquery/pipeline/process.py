@@ -80,6 +80,10 @@ class ProcessParams:
         model or ``'groundtruth'``.
     detect_batch : int
         Frames per detector batch.
+    min_scores : mapping
+        The lowest detection score kept, per registered model name (a detector's
+        operating point); a model not named keeps every peak above its detector's
+        default (:class:`skyquery.detect.infer.PeakParams`).
     """
 
     method: str = "fast"
@@ -88,6 +92,7 @@ class ProcessParams:
     detect_sample_fps: float | None = None
     models: Mapping[str, str] = field(default_factory=dict)
     detect_batch: int = 8
+    min_scores: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -101,6 +106,9 @@ class ProcessParams:
                 raise ParamError(f"expected --{name}-sample-fps > 0, got {v:g}")
         if not (isinstance(self.detect_batch, int) and self.detect_batch >= 1):
             raise ParamError(f"expected a detector batch >= 1, got {self.detect_batch!r}")
+        for name, v in self.min_scores.items():
+            if not (isinstance(v, int | float) and 0.0 <= v < 1.0):
+                raise ParamError(f"expected the min score of model {name!r} in [0, 1), got {v!r}")
 
 
 @dataclass
@@ -172,11 +180,14 @@ def detect_job(
     model_dir: str,
     batch: int,
     sample_fps: float | None,
+    min_score: float | None = None,
 ) -> dict[str, Any]:
-    """One model's detections of a flight (the store's columns), placed with ``frames``."""
-    from skyquery.detect.infer import detect_flight, load_detector, store_columns
+    """One model's detections of a flight (the store's columns), placed with ``frames``;
+    with ``min_score``, only the peaks scoring at least that."""
+    from skyquery.detect.infer import PeakParams, detect_flight, load_detector, store_columns
 
-    det = load_detector(model_dir, threads=1)
+    peaks = None if min_score is None else PeakParams(min_score=min_score)
+    det = load_detector(model_dir, threads=1, peaks=peaks)
     cols = detect_flight(read_flight_dir(root), frames, det, batch_size=batch,
                          sample_fps=sample_fps)  # fmt: skip
     return store_columns(cols)
@@ -350,7 +361,7 @@ def _align_and_detect(
             table = frames if frames is not None else cat.get_frames(str(o.flight_id))
             fut = executor.submit(detect_job, str(o.path.resolve()), table,
                                   str(model_dirs[m]), params.detect_batch,
-                                  params.detect_sample_fps)  # fmt: skip
+                                  params.detect_sample_fps, params.min_scores.get(m))  # fmt: skip
             detections.append((o, m, fut))
 
     # Alignments: a chain per region for the fast methods (each flight against the map
