@@ -204,7 +204,8 @@ class GcpOffset:
     across the image fixes the heading as well as the shift. A prior of
     ``yaw_sigma_rad`` keeps ``delta`` near 0 while the lever arms are short.
     Observations more than ``max_spread_m`` from the window's median offset are not used
-    (a mislabelled point or a wrong frame).
+    (a mislabelled point or a wrong frame), nor is an offset larger than ``max_offset_m``
+    (more than GPS is ever off: the points themselves are wrong).
 
     Examples
     --------
@@ -225,8 +226,10 @@ class GcpOffset:
         yaw_sigma_rad: float = math.radians(3.0),
         noise_m: float = 0.3,
         max_spread_m: float = 3.0,
+        max_offset_m: float = 8.0,
     ) -> None:
         self.window_s = float(window_s)
+        self.max_offset_m = float(max_offset_m)
         self.max_spread_m = float(max_spread_m)
         self._yaw_w = (noise_m / yaw_sigma_rad) ** 2
         self._rows: list[tuple[float, FloatArray, FloatArray]] = []  # t, d (N, 2), J(p - c)
@@ -260,4 +263,6 @@ class GcpOffset:
         ATA = A.T @ A
         ATA[2, 2] += self._yaw_w
         sol = np.linalg.solve(ATA, A.T @ d.reshape(-1))
+        if math.hypot(sol[0], sol[1]) > self.max_offset_m:
+            return None
         return float(sol[0]), float(sol[1]), float(sol[2])

@@ -25,7 +25,6 @@ import numpy as np
 import numpy.typing as npt
 import rasterio
 import rasterio.enums
-import rasterio.transform
 import rasterio.warp
 from affine import Affine
 from rasterio.crs import CRS as RioCRS  # noqa: N811
@@ -130,7 +129,9 @@ def load_reference(
             f"(anchor {region.anchor_lon:.5f}, {region.anchor_lat:.5f}), but {file} does not "
             "project into its local frame there"
         )
-    res = resolution_m or math.sqrt((x1 - x0) * (y1 - y0) / (width * height))
+    res = resolution_m or _own_resolution_m(
+        crs, dst_crs, (left, bottom, right, top), width * height
+    )
     cols, rows = math.ceil((x1 - x0) / res), math.ceil((y1 - y0) / res)
     if cols * rows > MAX_PIXELS:
         raise RasterError(
@@ -165,6 +166,24 @@ def load_reference(
     return ReferenceImage(gray, valid, bounds, res, str(file), file_sha256(file))
 
 
+def _own_resolution_m(
+    src_crs: RioCRS, dst_crs: RioCRS, bounds: tuple[float, float, float, float], n_px: int
+) -> float:
+    """The raster's pixel size in the local frame: its footprint's area over its pixels.
+
+    The footprint is the projected quadrilateral of its corners, not its bounding box
+    (which grows with the rotation between the two grids).
+    """
+    left, bottom, right, top = bounds
+    with np.errstate(all="ignore"):
+        x, y = rasterio.warp.transform(
+            src_crs, dst_crs, [left, right, right, left], [bottom, bottom, top, top]
+        )
+    xa, ya = np.asarray(x), np.asarray(y)
+    area = 0.5 * abs(float(np.dot(xa, np.roll(ya, -1)) - np.dot(ya, np.roll(xa, -1))))
+    return math.sqrt(area / n_px)
+
+
 def write_reference_geotiff(
     path: str | Path,
     image: Image,
@@ -189,14 +208,16 @@ def write_reference_geotiff(
     src_crs = RioCRS.from_wkt(region.crs.to_wkt())
     dst_crs = RioCRS.from_user_input(crs)
     h, w = img.shape[:2]
-    tf, width, height = rasterio.warp.calculate_default_transform(
-        src_crs,
-        dst_crs,
-        w,
-        h,
-        *rasterio.transform.array_bounds(h, w, src_tf),
-        resolution=resolution_m,
+    # North-up (``H`` is a scaling and a shift): the corners are the bounds. The target
+    # grid is built here: rasterio's from_bounds uses Affine's deprecated ``*`` product.
+    xs = (src_tf.c, src_tf.c + src_tf.a * w)
+    ys = (src_tf.f, src_tf.f + src_tf.e * h)
+    left, bottom, right, top = rasterio.warp.transform_bounds(
+        src_crs, dst_crs, min(xs), min(ys), max(xs), max(ys), densify_pts=21
     )
+    width = math.ceil((right - left) / resolution_m)
+    height = math.ceil((top - bottom) / resolution_m)
+    tf = Affine(resolution_m, 0.0, left, 0.0, -resolution_m, top)
     dst = np.zeros((4, height, width), dtype=np.uint8)
     rasterio.warp.reproject(
         source=src,
