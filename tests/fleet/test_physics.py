@@ -165,10 +165,40 @@ def test_charger_charges_only_on_it() -> None:
         assert v.battery.charging is charges
 
 
+def test_a_disarmed_vehicle_on_the_ground_takes_long_steps(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With ``ground_substep_s=1``, on its charger and disarmed, 600 s take 600 substeps
+    (not 30 000) and charge exactly ``charge_power_w * 600 s``; armed, 20 ms substeps."""
+    from skyquery.fleet import physics
+
+    params = VehicleParams(ground_substep_s=1.0)
+    v = SimVehicle(*ANCHOR, region=REGION, start_s=0.0, battery_pct=30.0, params=params)
+    v.add_charger(*ANCHOR, radius_m=1.0)
+    calls = [0]
+    sub = SimVehicle._substep
+
+    def counted(self: SimVehicle, dt: float) -> None:
+        calls[0] += 1
+        sub(self, dt)
+
+    monkeypatch.setattr(SimVehicle, "_substep", counted)
+    used0 = v.battery.used_wh
+    v.step(600.0)
+    assert calls[0] == 600
+    want_wh = v.params.charge_power_w * 600.0 / 3600.0
+    assert used0 - v.battery.used_wh == pytest.approx(want_wh, rel=1e-9)
+    v.set_mode("GUIDED")
+    v.arm()
+    calls[0] = 0
+    v.step(1.0)
+    assert calls[0] == round(1.0 / physics.MAX_SUBSTEP_S)
+
+
 def test_bad_parameters_are_refused() -> None:
     """Negative speeds, inverted battery thresholds and bad steps are ParamErrors."""
     with pytest.raises(ParamError, match="vehicle max_speed_mps must be a finite number > 0"):
         VehicleParams(max_speed_mps=-1.0)
+    with pytest.raises(ParamError, match="vehicle ground_substep_s must be at most 10 s"):
+        VehicleParams(ground_substep_s=60.0)
     with pytest.raises(ParamError, match="crit <= low"):
         VehicleParams(fs_batt_crit_pct=30.0)
     with pytest.raises(ParamError, match="wind gust_std_mps must be >= 0"):

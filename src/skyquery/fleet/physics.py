@@ -99,7 +99,8 @@ from skyquery.fleet.vehicle_types import WindParams as WindParams
 from skyquery.geo.crs import Region
 
 G_MPS2 = 9.80665
-#: The largest internal physics step; longer steps are split.
+#: The largest internal physics step; longer steps are split (on the ground, disarmed:
+#: ``VehicleParams.ground_substep_s``).
 MAX_SUBSTEP_S = 0.02
 #: Time constant of the velocity loop (how fast the velocity follows its target).
 VEL_TAU_S = 0.4
@@ -501,7 +502,10 @@ class SimVehicle:
         """Advance the simulation by ``dt_s`` simulated seconds (split into small steps)."""
         if not (math.isfinite(dt_s) and dt_s >= 0.0):
             raise ParamError(f"expected a step >= 0 s, got {dt_s!r}")
-        n = max(1, math.ceil(dt_s / MAX_SUBSTEP_S - 1e-9))
+        # Disarmed on the ground nothing inside a step can arm or lift the vehicle (only a
+        # command between steps can), so the whole step may use the long ground substep.
+        sub = MAX_SUBSTEP_S if (self._armed or self._airborne) else self.params.ground_substep_s
+        n = max(1, math.ceil(dt_s / sub - 1e-9))
         h = dt_s / n
         for _ in range(n):
             if h > 0:
@@ -517,6 +521,8 @@ class SimVehicle:
         self._t_s += dt
         if self._t_s >= self._log_next_s:
             self._log_next_s += self._log_period_s
+            if self._log_next_s <= self._t_s:  # a long ground substep: no backlog of rows
+                self._log_next_s = self._t_s + self._log_period_s
             att = self.attitude
             self._log.append((self._t_s, s.x, s.y, s.z, s.yaw, att.pitch_rad, att.roll_rad))
         self._noise(dt)

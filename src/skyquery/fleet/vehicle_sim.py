@@ -30,7 +30,7 @@ import selectors
 import socket
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 from skyquery.errors import ParamError
@@ -104,6 +104,10 @@ class VehicleServer:
         Where to send UDP (the ground station's ``udpin`` address; None: no UDP).
     host : str
         The address to listen on.
+    rates_hz : mapping or None
+        Stream rates at boot (Hz, simulated time) for some of :data:`DEFAULT_RATES_HZ`'s
+        messages, as an autopilot's ``SRn_*`` parameters set them (a ground station can
+        still change them with MAV_CMD_SET_MESSAGE_INTERVAL); None: the defaults.
     """
 
     def __init__(
@@ -114,7 +118,15 @@ class VehicleServer:
         tcp_port: int | None = 0,
         udp_out: tuple[str, int] | None = None,
         host: str = "127.0.0.1",
+        rates_hz: Mapping[str, float] | None = None,
     ) -> None:
+        for name, hz in (rates_hz or {}).items():
+            if name not in DEFAULT_RATES_HZ:
+                raise ParamError(
+                    f"expected a stream among {sorted(DEFAULT_RATES_HZ)}, got {name!r}"
+                )
+            if not (math.isfinite(hz) and hz >= 0):
+                raise ParamError(f"expected a stream rate >= 0 Hz for {name}, got {hz!r}")
         self.vehicle = vehicle
         self.clock = clock
         self._enc = mav.MAVLink(None, srcSystem=vehicle.sysid, srcComponent=1)
@@ -141,7 +153,7 @@ class VehicleServer:
             self._udp.setblocking(False)
             self._udp_peer = _Peer(self._send_udp, self._parser(), f"udp:{udp_out[0]}:{udp_out[1]}")
             self._peers.append(self._udp_peer)
-        self._rates_hz = dict(DEFAULT_RATES_HZ)
+        self._rates_hz = {**DEFAULT_RATES_HZ, **(rates_hz or {})}
         self._next_s: dict[str, float] = {n: vehicle.t_s for n in self._rates_hz}
         self._boot_s = vehicle.t_s
         self._missions = MissionServer(self)

@@ -100,6 +100,12 @@ class VehicleParams:
         Air-relative drag, as a tilt (radians per m/s of airspeed, small-angle).
     precland_timeout_s : float
         A landing target older than this is ignored [PLND_TIMEOUT].
+    ground_substep_s : float
+        The simulation's longest internal step while the vehicle stands disarmed on the
+        ground (in flight it is always 20 ms). Nothing moves then, and what changes (the
+        charge, the GPS bias and the gusts) is exact for any step, so a long step makes
+        hours on a pad cheap on an accelerated clock; the default keeps 20 ms (and the
+        seeded noise of every earlier run).
     """
 
     max_speed_mps: float = 10.0
@@ -129,6 +135,7 @@ class VehicleParams:
     wind_reject_tau_s: float = 2.0
     tilt_drag_per_mps: float = 0.02
     precland_timeout_s: float = 1.0
+    ground_substep_s: float = 0.02
 
     def __post_init__(self) -> None:
         nonneg = {
@@ -149,6 +156,10 @@ class VehicleParams:
             if not math.isfinite(v) or v < 0 or (v == 0 and f.name not in nonneg):
                 need = ">= 0" if f.name in nonneg else "> 0"
                 raise ParamError(f"vehicle {f.name} must be a finite number {need}, got {v!r}")
+        if self.ground_substep_s > 10.0:
+            raise ParamError(
+                f"vehicle ground_substep_s must be at most 10 s, got {self.ground_substep_s!r}"
+            )
         if self.arm_min_pct > 100 or self.fs_batt_crit_pct > self.fs_batt_low_pct:
             raise ParamError(
                 "vehicle battery thresholds must satisfy crit <= low and arm <= 100, got "
