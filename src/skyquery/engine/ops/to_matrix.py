@@ -120,7 +120,12 @@ def run_members(
     kc = np.maximum(k, 0)
     run = rorder[kc]
     ok &= (k >= 0) & (runs.cell[run] == dcell) & (runs.last[run] >= frow)
-    pairs = np.unique(run[ok].astype(np.int64) * np.int64(len(seqs) + 1) + seq_row[ok])
+    pairs = run[ok].astype(np.int64) * np.int64(len(seqs) + 1) + seq_row[ok]
+    # A sequence's members come in time order, so most of a run's repeats are neighbours:
+    # dropping those first leaves np.unique far fewer values to sort (the same set).
+    if len(pairs) > 1:
+        pairs = pairs[np.append(True, pairs[1:] != pairs[:-1])]
+    pairs = np.unique(pairs)
     return pairs // np.int64(len(seqs) + 1), pairs % np.int64(len(seqs) + 1)
 
 
