@@ -1,17 +1,38 @@
-"""Claim: the paper's three applications find what the simulated world holds.
+"""Claim: the paper's three applications find what the simulated world holds, end to end.
+
+End to end is the whole chain (rendered video → alignment → trained detectors → engine),
+and the fast alignment reaches its best F1 at least 10x faster than OrthoimageSIFT
+reaches the same F1.
 
 The parking, pedestrian and hazard programs (``examples/programs/*.sky``, run as one
-project, unchanged but for the parking grid) run over a simulated fleet in fast mode: drones
-survey a procedural city lawn-mower style, sortie after sortie, for hours, and the
-``'groundtruth'`` detection source turns the simulator's true objects into noisy detections
-(position jitter, misses, false positives). ``car_model`` and ``ped_model`` are served by
-that source, keeping cars and pedestrians respectively.
+project, unchanged but for the parking grid) run over a simulated city (the default
+600 m world of a seed) in two ways, scored by the same rules against the simulator's truth:
 
-The Import layers ``crosswalks.png`` and ``cycling-lanes.png`` are drawn from the world's
-plan (0.25 m pixels, a ``.pgw`` world file in region metres) in the working folder beside
-copies of the programs.
+* **the whole chain** (:mod:`_apps_chain`): one drone flies round the block that holds
+  the landing pad (its four streets), sortie after sortie, with video on (960 x 540 at
+  5 fps); each flight goes through ``skyquery process`` (ingest, an aligner, the demo's
+  trained change-aware car and pedestrian detectors, ``detect.demo.demo_models``, and the
+  programs' incremental update). The grid: every aligner (fast, fast without optical flow,
+  OrthoimageSIFT against the world's orthoimage, DirectGeoRef) at several processing
+  scales over the first sortie(s); the fast method at its default scale over every sortie.
+* **the ground-truth source** (the engine alone): the simulator's true objects with noise
+  (position jitter, misses, false positives) in place of video, alignment and detection,
+  on the very same rendered flights (so the cost of real detection and alignment shows),
+  and over a long fleet in fast mode (no video: drones survey the whole city lawn-mower
+  style for hours).
 
-Scores (the matching rules; all one-to-one, maximum matchings):
+Processing time per frame is the alignment's (what the paper's alignment figure plots;
+for OrthoimageSIFT the orthoimage's keypoints, computed once, are left out as in the
+paper) and, beside it, the whole chain's (alignment, both detectors, the engine).
+
+Seeds: the detectors' operating points (the lowest score kept, per model:
+``MIN_SCORES``) were chosen by ``--tune`` on world seed 0 (bench/results/apps_tune.json:
+the fast chain there at every candidate); the targets are read on world seed 1
+(``--report-seed``), which the tuning never saw. The full run also runs the long
+ground-truth run on seed 0. The scoring rules, the ground-truth noise and the grids'
+cells come from earlier work on another world (seed 7, the detectors' training city).
+
+Scores (the matching rules; all one-to-one, maximum matchings; :mod:`_apps_score`):
 
 * **spots** (the thinned cells of ``spots``, value 1) against the simulated parking spots
   that could have been seen as parked: a spot counts when a car parked in it was in view, in
@@ -26,11 +47,11 @@ Scores (the matching rules; all one-to-one, maximum matchings):
   (what a person labelling the video would mark as one instance, as the paper's
   hand-labelled ground truth does). A sequence and a sighting may match when the sequence
   comes from that flight, overlaps the run in time, and its detections come from the
-  event's object (majority object id) or pass within 3 m of the event during the run.
-  The per-event score (one truth row per event with a counted sighting; any sequence may
-  match its event) is reported beside it; for hazards it is also a target, with the same
-  goal, named "reported": the bench's pass/fail stays on the per-sighting score, the paper's
-  unit.
+  event's object (majority object id; the ground-truth source only) or pass within 3 m of
+  the event during the run. The per-event score (one truth row per event with a counted
+  sighting; any sequence may match its event) is reported beside it; for hazards it is
+  also a target, with the same goal, named "reported": the bench's pass/fail stays on the
+  per-sighting score, the paper's unit.
 * **ped_road** sightings count when the walker was in view on the carriageway (kerb to
   kerb, not the 0.5 m stepped beyond each kerb) in at least 4 frames, the program's
   ``length > 3``.
@@ -40,35 +61,59 @@ Scores (the matching rules; all one-to-one, maximum matchings):
   cars parked (by ``parked_intervals.csv``) with their spot's centre in the cell at that
   time; mean absolute error over rows.
 
-Usage: ``python bench/apps.py [--quick]``. ``--quick`` flies 1 hour with one drone, the full run 3
-hours with two drones. Writes bench/results/apps.json and apps.png (the spots map).
+Targets (report seed, the whole chain with the fast method over every sortie): spots F1
+>= 0.9, ped_road F1 >= 0.8, hazards F1 >= 0.9 (per sighting; per event reported); and the
+speed ratio: OrthoimageSIFT's alignment time per frame at the cheapest scale whose mean F1
+over the three applications comes within 0.02 of the fast method's best, over the fast
+method's time at its best, >= 10x. Where OrthoimageSIFT never comes within 0.02, the ratio
+is taken against its most accurate scale and the JSON says so (``speed_ratio.reached``).
+
+Usage: ``python bench/apps.py [--quick]``. ``--quick``: seed 1 only, two 1-minute
+sorties, the grid at two scales on the first, the long ground-truth run 0.25 drone-hours.
+The full run's sizes are its options' defaults (``--help``); every size that ran is in
+the JSON's ``setup``. Writes bench/results/apps.json, apps.png (the chain's spots map)
+and apps_chain.png (F1 against processing time per frame, per application).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
-from collections.abc import Callable, Collection, Sequence
-from dataclasses import dataclass
+from collections.abc import Collection, Sequence
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 import shapely
 from PIL import Image
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import maximum_bipartite_matching
+from rich.console import Console
+from rich.progress import Progress
+from rich.table import Table
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _apps_chain import (
+    ChainConfig,
+    VideoSetup,
+    keep_scores_above,
+    register_demo_models,
+    render_flights,
+    run_chain,
+)
+from _apps_score import APPS, AppScores, prf, score_apps, speed_ratio
 from _common import results_path, target, write_results
+from skyquery.detect.demo import demo_models
 from skyquery.engine import parse_project
 from skyquery.engine.context import DetectionSource, MemoryContext
-from skyquery.engine.dataframes import Detections, Matrix, Sequences
+from skyquery.engine.dataframes import Detections, Frame
 from skyquery.engine.execute import Executor
 from skyquery.engine.ops.detection import GroundTruthParams, GroundTruthSource
 from skyquery.engine.plan import PlanParams, plan_project
-from skyquery.flight.groundtruth import WORLD_DIR, ParkedIntervals, read_world_truth
+from skyquery.engine.project import Project
+from skyquery.engine.runner import RunParams
+from skyquery.flight.groundtruth import WORLD_DIR, read_world_truth
 from skyquery.geo.grid import Grid
 from skyquery.geo.raster import rasterize_mask
 from skyquery.sim.agents import AgentsParams
@@ -79,7 +124,18 @@ from skyquery.sim.world import World, WorldParams
 ROOT = Path(__file__).resolve().parents[1]
 PROGRAMS = ("parking.sky", "pedestrians.sky", "hazards.sky")
 MODELS = {"car_model": "car", "ped_model": "pedestrian"}
-FloatArray = npt.NDArray[np.float64]
+#: The fast method at the default processing scale of ``skyquery process``.
+FAST = ChainConfig("fast", 0.25)
+#: The detectors' operating points (lowest score kept, by model name), chosen by
+#: ``--tune`` on world seed 0 (bench/results/apps_tune.json) and used on every seed.
+MIN_SCORES = {"car_model": 0.5, "ped_model": 0.3}
+#: The operating points ``--tune`` tries.
+TUNE_CAR = (0.3, 0.5, 0.7)
+TUNE_PED = (0.2, 0.4, 0.6)
+#: The tuning's first pass: detection only (the programs' models, nothing after them).
+DETECT_ONLY = (
+    "cars = ObjectDetection(Video, 'car_model')\nped = ObjectDetection(Video, 'ped_model')\n"
+)
 
 
 @dataclass
@@ -107,54 +163,16 @@ def write_layer(polys: list[shapely.Polygon], grid: Grid, path: Path) -> None:
     path.with_suffix(".pgw").write_text(f"{c}\n0\n0\n{-c}\n{x0 + c / 2}\n{y1 - c / 2}\n")
 
 
-def f1(tp: int, n_pred: int, n_true: int) -> tuple[float, float, float]:
-    """Precision, recall and F1 (0 when undefined)."""
-    p = tp / n_pred if n_pred else 0.0
-    r = tp / n_true if n_true else 0.0
-    return p, r, (2 * p * r / (p + r) if p + r else 0.0)
-
-
-def max_matching(rows: np.ndarray, cols: np.ndarray, n_rows: int, n_cols: int) -> np.ndarray:
-    """Maximum one-to-one matching of an allowed-pairs graph: the column of each row or -1."""
-    if n_rows == 0 or n_cols == 0 or len(rows) == 0:
-        return np.full(n_rows, -1)
-    g = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_rows, n_cols))
-    return np.asarray(maximum_bipartite_matching(g, perm_type="column"))
-
-
-def majority_object(seqs: Sequences) -> np.ndarray:
-    """Each sequence's most frequent true object id among its detections (-1: none)."""
-    out = np.full(len(seqs), -1, dtype=np.int64)
-    if len(seqs) == 0:  # an empty frame's pool may have no ``object_id`` column
-        return out
-    oid = seqs.detections.extra["object_id"][seqs.members]
-    s = seqs.sequence_of_member
-    order = np.lexsort((oid, s))
-    so, ss = oid[order], s[order]
-    key_new = np.ones(len(so), bool)
-    key_new[1:] = (so[1:] != so[:-1]) | (ss[1:] != ss[:-1])
-    starts = np.flatnonzero(key_new)
-    counts = np.diff(np.append(starts, len(so)))
-    best = np.zeros(len(seqs), dtype=np.int64)
-    for st, c in zip(starts, counts, strict=True):  # one entry per (sequence, object) pair
-        q = ss[st]
-        if c > best[q] and so[st] >= 0:
-            best[q], out[q] = c, so[st]
-    return out
-
-
-# ------------------------------------------------------------------ simulation
+# ------------------------------------------------------------------ set-up
 
 
 @dataclass(frozen=True)
 class Setup:
-    """One bench configuration."""
+    """One bench configuration (the long ground-truth run's fleet, the noise, the grids)."""
 
-    world_seed: int = 7
-    size_m: float = 500.0
-    hours: float = 1.5
-    n_drones: int = 1
-    fps: float = 10.0
+    hours: float = 3.0
+    n_drones: int = 2
+    fps: float = 5.0
     spacing_m: float = 40.0
     speed_mps: float = 6.0
     crossings_per_h: float = 1200.0
@@ -167,10 +185,16 @@ class Setup:
     noise_seed: int = 0
     fleet_seed: int = 1
 
+    @property
+    def noise(self) -> GroundTruthParams:
+        """The ground-truth source's noise."""
+        return GroundTruthParams(jitter_m=self.jitter_m, miss_rate=self.miss_rate,
+                                 false_positives_per_frame=self.false_positives_per_frame,
+                                 seed=self.noise_seed)  # fmt: skip
 
-def simulate(s: Setup, work: Path) -> tuple[World, list[Path]]:
-    """Fly the fleet (fast mode) and return the world and the flight directories."""
-    world = World(WorldParams(seed=s.world_seed, size_m=(s.size_m, s.size_m)))
+
+def simulate_long(world: World, s: Setup, work: Path) -> list[Path]:
+    """Fly the long fleet in fast mode (no video); the flight directories."""
     x0, y0, x1, y1 = world.bounds_m
     m = 10.0
     route = Route.lawnmower((x0 + m, y0 + m, x1 - m, y1 - m), s.spacing_m)
@@ -184,11 +208,11 @@ def simulate(s: Setup, work: Path) -> tuple[World, list[Path]]:
     )  # fmt: skip
     # A reused --work holds the previous run's fleet, which this run replaces.
     res = run_fleet(world, [route], fp, work / "fleet", overwrite=True)
-    return world, [f.out_dir for f in res.flights]
+    return [f.out_dir for f in res.flights]
 
 
-def write_programs(world: World, s: Setup, work: Path) -> list[tuple[str, str]]:
-    """The programs and their Import layers in ``work``; the parking grid at ``parking_cell_m``."""
+def write_programs(world: World, s: Setup, work: Path) -> Project:
+    """The project and its Import layers in ``work``; the parking grid at ``parking_cell_m``."""
     x0, y0, x1, y1 = world.bounds_m
     g = Grid((x0, y0), 0.25, (round((y1 - y0) / 0.25), round((x1 - x0) / 0.25)))
     write_layer(list(world.plan.crosswalks), g, work / "crosswalks.png")
@@ -200,28 +224,18 @@ def write_programs(world: World, s: Setup, work: Path) -> list[tuple[str, str]]:
             text = text.replace("Count, 64)", f"Count, {s.parking_cell_m:g})")
         (work / name).write_text(text, encoding="utf-8")
         out.append((str(work / name), text))
-    return out
+    return parse_project(out)
 
 
-def run_apps(
-    s: Setup, work: Path, world: World, dirs: list[Path]
-) -> tuple[dict[str, object], GroundTruthSource, float]:
-    """Run the project flight by flight (one batch per flight); frames by name, source, s."""
-    progs = write_programs(world, s, work)
-    plan = plan_project(parse_project(progs), PlanParams(default_cell_m=s.cell_m), check_files=True)
-    gts = GroundTruthSource.from_flight_dirs(
-        dirs,
-        GroundTruthParams(
-            jitter_m=s.jitter_m,
-            miss_rate=s.miss_rate,
-            false_positives_per_frame=s.false_positives_per_frame,
-            seed=s.noise_seed,
-        ),
-    )
+def run_groundtruth(
+    s: Setup, world: World, project: Project, dirs: list[Path]
+) -> tuple[dict[str, Frame], GroundTruthSource, float]:
+    """The engine on the ground-truth source, flight by flight; frames, source, seconds."""
+    plan = plan_project(project, PlanParams(default_cell_m=s.cell_m), check_files=True)
+    gts = GroundTruthSource.from_flight_dirs(dirs, s.noise)
     src: DetectionSource = ClassModels(gts, MODELS)
-    ctx = MemoryContext.from_tables(
-        src, gts.footprints, bounds_m=world.bounds_m, region=world.region, base_dir=work
-    )
+    ctx = MemoryContext.from_tables(src, gts.footprints, bounds_m=world.bounds_m,
+                                    region=world.region)  # fmt: skip
     ex = Executor(plan, ctx, persist=False)
     order = np.argsort(gts.footprints.t, kind="stable")
     flights = list(dict.fromkeys(gts.footprints.flight_id[order].tolist()))
@@ -229,344 +243,370 @@ def run_apps(
     for f in flights:
         ex.run_batch([f])
     run_s = time.perf_counter() - t0
-    frames = {name: ex.frame(name) for name in plan.names}
-    return frames, gts, run_s
+    return {name: ex.frame(name) for name in plan.names}, gts, run_s
 
 
-# ------------------------------------------------------------------ scoring
+def truth_of(dirs: list[Path]) -> tuple[Detections, float, int]:
+    """The true objects in view in ``dirs``, the last frame's time and the frame count."""
+    gts = GroundTruthSource.from_flight_dirs(dirs)
+    return gts.truth, float(np.nanmax(gts.footprints.t)), len(gts.footprints)
 
 
-def seen_spans(truth: Detections, oid: np.ndarray, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
-    """For each interval (object, t0, t1): last minus first sighting inside it (0: never)."""
-    tid = truth.extra["object_id"]
-    order = np.lexsort((truth.t, tid))
-    sid, st = tid[order], truth.t[order]
-    out = np.zeros(len(oid))
-    lo = np.searchsorted(sid, oid, side="left")
-    hi = np.searchsorted(sid, oid, side="right")
-    for k in range(len(oid)):  # one step per event (hundreds), not per detection
-        t = st[lo[k] : hi[k]]
-        t = t[(t >= t0[k]) & (t <= t1[k])]
-        if len(t):
-            out[k] = t[-1] - t[0]
-    return out
-
-
-def score_spots(spots: Matrix, spots_wkt: dict[int, str], true_ids: np.ndarray) -> dict[str, float]:
-    """One-to-one F1 of thinned cells against spots (a pair within one cell side)."""
-    on = spots.value > 0
-    g = spots.grid
-    c = g.cell_m
-    x0, y0 = g.origin_m
-    cx, cy = x0 + (spots.j[on] + 0.5) * c, y0 + (spots.i[on] + 0.5) * c
-    cells = shapely.box(cx - c / 2, cy - c / 2, cx + c / 2, cy + c / 2)
-    polys = shapely.from_wkt(np.asarray([spots_wkt[int(k)] for k in true_ids], dtype=object))
-    tree = shapely.STRtree(polys)
-    if len(cells) and len(polys):
-        ci, pi = tree.query(cells, predicate="dwithin", distance=c)
-    else:
-        ci = pi = np.zeros(0, np.int64)
-    match = max_matching(ci, pi, len(cells), len(polys))
-    tp = int((match >= 0).sum())
-    p, r, f = f1(tp, len(cells), len(polys))
-    # The lenient (many-to-one) reading, as the paper's figure colours it.
-    hit_cell = np.zeros(len(cells), bool)
-    hit_cell[ci] = True
-    hit_spot = np.zeros(len(polys), bool)
-    hit_spot[pi] = True
-    pl, rl = hit_cell.mean() if len(cells) else 0.0, hit_spot.mean() if len(polys) else 0.0
+def row(sc: AppScores) -> dict[str, float]:
+    """The F1s of one run (per sighting for ped_road and hazards; hazards per event too)."""
     return {
-        "cells": len(cells), "spots": len(polys), "tp": tp, "precision": p, "recall": r,
-        "f1": f, "lenient_precision": float(pl), "lenient_recall": float(rl),
-        "lenient_f1": float(2 * pl * rl / (pl + rl)) if pl + rl else 0.0,
-        "cx": cx, "cy": cy, "matched": match >= 0, "polys": polys,
+        "spots": sc.spots["f1"],
+        "ped_road": sc.ped_road["f1"],
+        "hazards": sc.hazards["f1"],
+        "hazards_per_event": sc.hazards_per_event["f1"],
+    }
+
+
+# ------------------------------------------------------------------ one seed
+
+
+def run_seed(
+    seed: int,
+    grid: list[ChainConfig] | None,
+    s: Setup,
+    v: VideoSetup,
+    grid_flights: int,
+    models: dict[str, Path],
+    work: Path,
+    con: Console,
+    deadline: float,
+) -> dict[str, Any]:
+    """Everything one world seed runs: the long ground-truth run and, with a ``grid``, the
+    rendered flights, the ground-truth source and the chain on them (the fast method at
+    its default scale over every sortie, the grid over the first ``grid_flights``).
+
+    A grid configuration whose expected cost (the mean of those run before it) would end
+    after ``deadline`` (``time.perf_counter()`` seconds) is skipped and listed under
+    ``"skipped"``. JSON-ready, plus the fast chain's scores under ``"_fast_scores"``.
+    """
+    work.mkdir(parents=True, exist_ok=True)
+    world = World(WorldParams(seed=seed))
+    project = write_programs(world, s, work)
+    out: dict[str, Any] = {"world_seed": seed}
+
+    t0 = time.perf_counter()
+    long_dirs = simulate_long(world, s, work)
+    sim_s = time.perf_counter() - t0
+    frames, gts, eng_s = run_groundtruth(s, world, project, long_dirs)
+    wtruth = read_world_truth(work / "fleet" / WORLD_DIR)
+    sc = score_apps(frames, world, wtruth, gts.truth, float(np.nanmax(gts.footprints.t)))
+    out["groundtruth_long"] = {
+        "drone_hours": s.hours * s.n_drones, "flights": len(long_dirs),
+        "frames": len(gts.footprints), "simulate_s": sim_s, "engine_s": eng_s,
+        "f1": row(sc), **sc.summary(),
     }  # fmt: skip
+    con.print(f"seed {seed}: ground truth, {s.hours * s.n_drones:g} drone-hours: "
+              f"{_f1s(row(sc))} ({eng_s:.0f} s engine)")  # fmt: skip
+    if grid is None:
+        return out
 
+    t0 = time.perf_counter()
+    vdirs = render_flights(world, v, work / "video")
+    render_s = time.perf_counter() - t0
+    vtruth = read_world_truth(work / "video" / WORLD_DIR)
+    parts = {"first": vdirs[:grid_flights], "all": vdirs}
+    truths = {k: truth_of(d) for k, d in parts.items()}
+    out["video"] = {"flights": len(vdirs), "grid_flights": grid_flights,
+                    "frames": {k: t[2] for k, t in truths.items()}, "render_s": render_s,
+                    "render_s_per_frame": render_s / max(truths["all"][2], 1)}  # fmt: skip
+    gt_rows: dict[str, Any] = {}
+    for k, d in parts.items():
+        fr, _, e = run_groundtruth(s, world, project, d)
+        sc = score_apps(fr, world, vtruth, truths[k][0], truths[k][1])
+        gt_rows[k] = {"f1": row(sc), "engine_s": e, **sc.summary()}
+    out["groundtruth_video"] = gt_rows
+    con.print(f"seed {seed}: ground truth on the video's flights: {_f1s(gt_rows['all']['f1'])}")
 
-@dataclass(frozen=True)
-class Sightings:
-    """The runs in which the drones saw the events: one row per (event, flight, run).
-
-    A run is a maximal stretch of one flight's frames in which the event's object is in
-    view (in ``objects.csv``) during the event, a gap of at most ``gap_s`` bridged.
-    """
-
-    event: np.ndarray  # index into the event table
-    flight: np.ndarray  # flight id
-    t0: FloatArray  # first sighting of the run
-    t1: FloatArray  # last sighting
-    n: np.ndarray  # sightings in the run
-    n_on: np.ndarray  # of those, sightings where the ``on`` test held
-
-    def __len__(self) -> int:
-        return len(self.event)
-
-
-def sighting_runs(
-    truth: Detections,
-    ev_oid: np.ndarray,
-    t0: FloatArray,
-    t1: FloatArray,
-    gap_s: float = 1.0,
-    on: Callable[[np.ndarray, FloatArray, FloatArray], np.ndarray] | None = None,
-) -> Sightings:
-    """The sighting runs of events ``(object id, t0, t1)`` (object ids unique per event).
-
-    ``on(event, x_m, y_m)`` marks the sightings that count towards ``n_on``.
-    """
-    tid = truth.extra["object_id"]
-    order = np.argsort(ev_oid, kind="stable")
-    pos = np.clip(np.searchsorted(ev_oid[order], tid), 0, max(len(ev_oid) - 1, 0))
-    ev = order[pos] if len(ev_oid) else np.zeros(len(tid), np.int64)
-    ok = len(ev_oid) > 0
-    keep = (ev_oid[ev] == tid) & (truth.t >= t0[ev]) & (truth.t <= t1[ev]) if ok else (
-        np.zeros(len(tid), bool))  # fmt: skip
-    ev, t = ev[keep], truth.t[keep]
-    _, fcode = np.unique(truth.flight_id[keep].astype(str), return_inverse=True)
-    hit = on(ev, truth.x_m[keep], truth.y_m[keep]) if on is not None else np.ones(len(ev), bool)
-    o = np.lexsort((t, fcode, ev))
-    ev, fcode, t, hit, fl = ev[o], fcode[o], t[o], hit[o], truth.flight_id[keep][o]
-    if len(ev) == 0:
-        e = np.zeros(0, np.int64)
-        return Sightings(e, np.zeros(0, object), np.zeros(0), np.zeros(0), e, e)
-    new = np.ones(len(ev), bool)
-    new[1:] = (ev[1:] != ev[:-1]) | (fcode[1:] != fcode[:-1]) | (np.diff(t) > gap_s)
-    st = np.flatnonzero(new)
-    en = np.append(st[1:], len(ev)) - 1
-    n = np.diff(np.append(st, len(ev)))
-    n_on = np.add.reduceat(hit.astype(np.int64), st)
-    return Sightings(ev[st], fl[st], t[st], t[en], n, n_on)
-
-
-def score_events(
-    seqs: Sequences,
-    ev_oid: np.ndarray,
-    near: list[shapely.Geometry],
-    t0: np.ndarray,
-    t1: np.ndarray,
-    radius_m: float = 3.0,
-    flight: np.ndarray | None = None,
-) -> dict[str, float]:
-    """One-to-one F1 of sequences against events: same object, or near in space and time.
-
-    With ``flight`` (one per event), the "events" are sightings: a sequence must also come
-    from that flight and overlap ``[t0, t1]`` in time.
-    """
-    maj = majority_object(seqs)
-    d = seqs.detections
-    mem = seqs.members
-    srow = seqs.sequence_of_member
-    pts = shapely.points(d.x_m[mem], d.y_m[mem])
-    first = mem[seqs.offsets[:-1]] if len(seqs) else np.zeros(0, np.int64)
-    s_flight = d.flight_id[first]
-    s_t0, s_t1 = seqs.start_t, seqs.end_t
-    rows, cols = [], []
-    for k in range(len(ev_oid)):  # one step per event
-        same_obj = maj == ev_oid[k]
-        inside = (d.t[mem] >= t0[k]) & (d.t[mem] <= t1[k])
-        if flight is not None:
-            same_obj &= (s_flight == flight[k]) & (s_t0 <= t1[k]) & (s_t1 >= t0[k])
-            inside &= d.flight_id[mem] == flight[k]
-        close = inside & shapely.dwithin(pts, near[k], radius_m)
-        cand = np.union1d(np.flatnonzero(same_obj), srow[close])
-        rows.extend(cand.tolist())
-        cols.extend([k] * len(cand))
-    match = max_matching(np.asarray(rows, np.int64), np.asarray(cols, np.int64), len(seqs),
-                         len(ev_oid))  # fmt: skip
-    tp = int((match >= 0).sum())
-    p, r, f = f1(tp, len(seqs), len(ev_oid))
-    # Lenient: a sequence is right when it matches any event (fragments of one count).
-    ok = np.zeros(len(seqs), bool)
-    ok[np.asarray(rows, np.int64)] = True
-    hit = np.zeros(len(ev_oid), bool)
-    hit[np.asarray(cols, np.int64)] = True
-    pl = float(ok.mean()) if len(seqs) else 0.0
-    rl = float(hit.mean()) if len(ev_oid) else 0.0
-    return {"predicted": len(seqs), "events": len(ev_oid), "tp": tp, "precision": p,
-            "recall": r, "f1": f, "lenient_precision": pl, "lenient_recall": rl,
-            "lenient_f1": 2 * pl * rl / (pl + rl) if pl + rl else 0.0}  # fmt: skip
-
-
-def score_both(
-    seqs: Sequences,
-    runs: Sightings,
-    counted: np.ndarray,
-    ev_oid: np.ndarray,
-    near: list[shapely.Geometry],
-    t0: FloatArray,
-    t1: FloatArray,
-) -> tuple[dict[str, float], dict[str, float]]:
-    """The per-sighting score (the target) and the per-event score of ``seqs``.
-
-    Per sighting, the truth is each counted run; per event, each event with a counted run.
-    """
-    r = np.flatnonzero(counted)
-    e = runs.event[r]
-    per_sighting = score_events(
-        seqs, ev_oid[e], [near[k] for k in e], runs.t0[r], runs.t1[r], flight=runs.flight[r]
-    )
-    ev = np.unique(e)
-    per_event = score_events(seqs, ev_oid[ev], [near[k] for k in ev], t0[ev], t1[ev])
-    return per_sighting, per_event
-
-
-def _prf(d: dict[str, float]) -> str:
-    """``P / R / F1`` of a score, to 3 places."""
-    return f"{d['precision']:.3f} / {d['recall']:.3f} / {d['f1']:.3f}"
-
-
-def true_counts(
-    grid: Grid, cell: np.ndarray, t: np.ndarray, pk: ParkedIntervals, centre: np.ndarray
-) -> np.ndarray:
-    """Cars parked (by the intervals) with their spot's centre in ``cell`` at time ``t``."""
-    sc = grid.cell_id(centre[:, 0], centre[:, 1])[pk.spot_id.astype(np.int64)]
-    out = np.zeros(len(cell))
-    for c in np.intersect1d(np.unique(sc), cell):  # one step per occupied cell
-        q = np.flatnonzero(cell == c)
-        k = sc == c
-        a, b = pk.t_start[k], pk.t_end[k]
-        out[q] = ((t[q, None] >= a[None]) & (t[q, None] < b[None])).sum(axis=1)
+    configs = list(dict.fromkeys([FAST, *grid]))
+    chain: dict[str, Any] = {}
+    skipped: list[str] = []
+    costs: list[float] = []
+    rp = RunParams(cell_m=s.cell_m, bounds_m=world.bounds_m)
+    with Progress(console=con, transient=True) as bar:
+        task = bar.add_task(f"seed {seed}: the chain", total=len(configs))
+        for cfg in configs:
+            bar.advance(task)
+            if costs and time.perf_counter() + float(np.mean(costs)) > deadline:
+                skipped.append(cfg.label)
+                con.print(f"seed {seed}: {cfg.label} skipped (the time budget)")
+                continue
+            store, dest = work / f"{cfg.label}.duckdb", work / f"{cfg.label}-out"
+            store.unlink(missing_ok=True)
+            register_demo_models(store, models)
+            first = run_chain(parts["first"], cfg, store, dest / "first", project, rp,
+                              truths["first"][2], MIN_SCORES)  # fmt: skip
+            costs.append(first.wall_s)
+            sc = score_apps(first.frames, world, vtruth, truths["first"][0], truths["first"][1])
+            entry: dict[str, Any] = {
+                "method": cfg.method, "scale": cfg.scale,
+                "first": {"f1": row(sc), **first.per_frame(), "wall_s": first.wall_s,
+                          **sc.summary()},
+            }  # fmt: skip
+            ms = 1e3 * first.align_s / max(first.n_frames, 1)
+            con.print(f"seed {seed}: {cfg.label} over the first: {_f1s(row(sc))}, "
+                      f"align {ms:.1f} ms/frame")  # fmt: skip
+            if cfg == FAST:
+                n_rest = truths["all"][2] - truths["first"][2]
+                rest = run_chain(vdirs, cfg, store, dest / "all", project, rp, n_rest,
+                                 MIN_SCORES)  # fmt: skip
+                sc = score_apps(rest.frames, world, vtruth, truths["all"][0], truths["all"][1])
+                entry["all"] = {"f1": row(sc), **rest.per_frame(), "wall_s": rest.wall_s,
+                                **sc.summary()}  # fmt: skip
+                out["_fast_scores"] = sc
+                con.print(f"seed {seed}: {cfg.label} over every sortie: {_f1s(row(sc))}")
+            chain[cfg.label] = entry
+    out["chain"] = chain
+    out["skipped"] = skipped
     return out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="one drone for one hour")
-    ap.add_argument("--work", type=Path, default=None, help="working folder (default: a temp)")
-    args = ap.parse_args()
-    s = Setup(hours=1.0, n_drones=1) if args.quick else Setup(hours=3.0, n_drones=2)
-    import tempfile
+def _f1s(r: dict[str, float]) -> str:
+    return " / ".join(f"{k} {r[k]:.3f}" for k in (*APPS, "hazards_per_event"))
 
-    with tempfile.TemporaryDirectory() as tmp:
-        work = args.work or Path(tmp)
-        work.mkdir(parents=True, exist_ok=True)
-        t0 = time.perf_counter()
-        world, dirs = simulate(s, work)
-        sim_s = time.perf_counter() - t0
-        frames, gts, run_s = run_apps(s, work, world, dirs)
-        wt = work / "fleet" / WORLD_DIR
-        wtruth = read_world_truth(wt)
-    sp, pk, jw, cs = wtruth.spots, wtruth.parked, wtruth.jaywalks, wtruth.cycle_stops
-    truth = gts.truth
-    wkt = dict(zip(sp.spot_id.astype(int).tolist(), sp.wkt.tolist(), strict=True))
-    span = seen_spans(truth, pk.object_id.astype(np.int64), pk.t_start, pk.t_end)
-    spot_ids = np.unique(pk.spot_id[span >= 120.0].astype(np.int64))
-    spots = frames["spots"]
-    assert isinstance(spots, Matrix)
-    sc = score_spots(spots, wkt, spot_ids)
 
-    # ped_road: a sighting counts when the walker was in view on the traffic lanes (not the
-    # cycle or parking lanes, nor the kerb margin) in at least 4 frames, the program's
-    # ``length > 3``.
-    roads = world.plan.roads
-    j_oid = jw.object_id.astype(np.int64)
-    rid = jw.road_id.astype(np.int64)
-    r_ns = np.asarray([roads[k].axis == "ns" for k in rid], bool)
-    r_c = np.asarray([roads[k].center_m for k in rid])
-    r_half = np.asarray([roads[k].half_carriageway_m for k in rid])
+# ------------------------------------------------------------------ speed and plots
 
-    def on_lanes(ev: np.ndarray, x: FloatArray, y: FloatArray) -> np.ndarray:
-        return np.abs(np.where(r_ns[ev], x, y) - r_c[ev]) < r_half[ev]
 
-    j_runs = sighting_runs(truth, j_oid, jw.t_start, jw.t_end, on=on_lanes)
-    lines = [shapely.LineString([(a, b), (c, d)]) for a, b, c, d in
-             zip(jw.x0_m, jw.y0_m, jw.x1_m, jw.y1_m, strict=True)]  # fmt: skip
-    ped_road = frames["ped_road"]
-    assert isinstance(ped_road, Sequences)
-    sj, sj_ev = score_both(ped_road, j_runs, j_runs.n_on >= 4, j_oid, lines, jw.t_start,
-                           jw.t_end)  # fmt: skip
-    # hazards: a sighting counts when it lasted more than 5 s (the program's duration > 5).
-    c_oid = cs.object_id.astype(np.int64)
-    c_runs = sighting_runs(truth, c_oid, cs.t_start, cs.t_end)
-    hazards = frames["hazards"]
-    assert isinstance(hazards, Sequences)
-    sh, sh_ev = score_both(hazards, c_runs, c_runs.t1 - c_runs.t0 > 5.0, c_oid,
-                           list(shapely.points(cs.x_m, cs.y_m)), cs.t_start,
-                           cs.t_end)  # fmt: skip
-
-    # Counts: the forecast ``counts`` at the last frame time, and each ``raw`` observation.
-    centre = np.zeros((int(sp.spot_id.max()) + 1, 2))
-    cen = shapely.centroid(shapely.from_wkt(np.asarray(sp.wkt, dtype=object)))
-    centre[sp.spot_id.astype(int)] = shapely.get_coordinates(cen)
-    raw, counts = frames["raw"], frames["counts"]
-    assert isinstance(raw, Matrix) and isinstance(counts, Matrix)
-    now_t = float(np.nanmax(gts.footprints.t))
-    seen_cells = np.unique(raw.cell_id)
-    cm = np.isin(counts.cell_id, seen_cells)
-    truth_now = true_counts(counts.grid, counts.cell_id[cm], np.full(int(cm.sum()), now_t), pk,
-                            centre)  # fmt: skip
-    mae_counts = float(np.mean(np.abs(counts.value[cm] - truth_now))) if cm.any() else 0.0
-    truth_raw = true_counts(raw.grid, raw.cell_id, raw.t, pk, centre)
-    mae_raw = float(np.mean(np.abs(raw.value - truth_raw))) if len(raw) else 0.0
-    occupied = truth_raw > 0
-    mae_raw_occ = float(np.mean(np.abs(raw.value - truth_raw)[occupied])) if occupied.any() else 0.0
-
-    targets = [
-        target("spots F1 (one-to-one)", sc["f1"], 0.9, "", ">="),
-        target("ped_road F1 (per sighting)", sj["f1"], 0.8, "", ">="),
-        target("hazards F1 (per sighting)", sh["f1"], 0.9, "", ">="),
-        # Reported beside the per-sighting target; the pass/fail is on per sighting.
-        target("hazards F1 (per event, reported)", sh_ev["f1"], 0.9, "", ">="),
-    ]
-    rows = [
-        ("simulated hours x drones", f"{s.hours:g} x {s.n_drones}"),
-        ("flights, frames", f"{len(dirs)}, {len(gts.footprints)}"),
-        ("detections (cars, pedestrians)", f"{len(frames['cars'])}, {len(frames['ped'])}"),
-        ("simulate (s), engine (s)", f"{sim_s:.1f}, {run_s:.1f}"),
-        ("spots: cells / seen spots / matched", f"{sc['cells']} / {sc['spots']} / {sc['tp']}"),
-        ("spots P / R / F1", f"{sc['precision']:.3f} / {sc['recall']:.3f} / {sc['f1']:.3f}"),
-        ("spots lenient P / R / F1",
-         f"{sc['lenient_precision']:.3f} / {sc['lenient_recall']:.3f} / {sc['lenient_f1']:.3f}"),
-        ("ped_road: seqs / sightings / matched",
-         f"{sj['predicted']} / {sj['events']} (of {len(jw.object_id)} jaywalks) / {sj['tp']}"),
-        ("ped_road P / R / F1 (per sighting)",
-         f"{sj['precision']:.3f} / {sj['recall']:.3f} / {sj['f1']:.3f}"),
-        ("ped_road per event: events / P / R / F1",
-         f"{sj_ev['events']} / {_prf(sj_ev)}"),
-        ("hazards: seqs / sightings / matched",
-         f"{sh['predicted']} / {sh['events']} (of {len(cs.object_id)} stops) / {sh['tp']}"),
-        ("hazards P / R / F1 (per sighting)",
-         f"{sh['precision']:.3f} / {sh['recall']:.3f} / {sh['f1']:.3f}"),
-        ("hazards per event: events / P / R / F1",
-         f"{sh_ev['events']} / {_prf(sh_ev)}"),
-        ("per-event lenient F1 ped_road / hazards",
-         f"{sj_ev['lenient_f1']:.3f} / {sh_ev['lenient_f1']:.3f}"),
-        ("counts MAE at the end (seen cells)", f"{mae_counts:.3f} over {int(cm.sum())} cells"),
-        ("raw MAE per observation (all / occupied)", f"{mae_raw:.3f} / {mae_raw_occ:.3f}"),
-    ]  # fmt: skip
-    w = max(len(a) for a, _ in rows)
-    for a, b in rows:
-        print(f"{a:<{w}}  {b}")
-    for t in targets:
-        print(f"target {t['name']}: {t['value']:.3f} {t['compare']} {t['goal']:g}"
-              f" -> {'met' if t['met'] else 'NOT met'}")  # fmt: skip
-
+def plot_chain(rep: dict[str, Any], path: Path) -> None:
+    """F1 against alignment time per frame, per application (the paper's alignment figure)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    chain = rep["chain"]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), sharey=True)
+    styles = {"fast": ("C0", "o", "ours"), "fast-no-flow": ("C1", "s", "ours without OF"),
+              "ortho-sift": ("C2", "^", "OrthoimageSIFT")}  # fmt: skip
+    for ax, app in zip(axes, APPS, strict=True):
+        for method, (c, mk, name) in styles.items():
+            es = sorted((e for e in chain.values() if e["method"] == method),
+                        key=lambda e: e["first"]["align_s_per_frame"])  # fmt: skip
+            if es:
+                xs = [1e3 * e["first"]["align_s_per_frame"] for e in es]
+                ax.plot(xs, [e["first"]["f1"][app] for e in es], marker=mk, color=c, label=name)
+                for e in es:
+                    ax.annotate(f"{e['scale']:g}", (1e3 * e["first"]["align_s_per_frame"],
+                                e["first"]["f1"][app]), fontsize=7, xytext=(3, 3),
+                                textcoords="offset points")  # fmt: skip
+        d = chain.get("direct")
+        if d is not None:
+            ax.axhline(d["first"]["f1"][app], color="C3", ls=":", label="DirectGeoRef (~0 ms)")
+        ax.axhline(rep["groundtruth_video"]["first"]["f1"][app], color="0.4", ls="--",
+                   label="ground-truth source")  # fmt: skip
+        ax.set_xscale("log")
+        ax.set_xlabel("alignment time per frame (ms, 2 shared cores)")
+        ax.set_title(f"{app}" + (" (per sighting)" if app != "spots" else ""))
+        ax.set_ylim(-0.02, 1.02)
+    axes[0].set_ylabel("F1")
+    axes[0].legend(fontsize=7, loc="lower right")
+    fig.suptitle(f"the whole chain, world seed {rep['world_seed']}, first "
+                 f"{rep['video']['grid_flights']} sortie(s): F1 against alignment time "
+                 "(numbers: processing scale)", fontsize=10)  # fmt: skip
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_spots(sc: AppScores, title: str, path: Path) -> None:
+    """The spots map: matched and unmatched thinned cells over the seen spots."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s = sc.spots
     fig, ax = plt.subplots(figsize=(8, 8))
-    for poly in sc["polys"]:
+    for poly in s["polys"]:
         xs, ys = poly.exterior.xy
         ax.fill(xs, ys, color="0.8", lw=0)
-    m = sc["matched"]
-    ax.scatter(sc["cx"][m], sc["cy"][m], s=3, c="tab:blue", label="spots cell, matched")
-    ax.scatter(sc["cx"][~m], sc["cy"][~m], s=3, c="tab:red", label="spots cell, unmatched")
+    m = s["matched"]
+    ax.scatter(s["cx"][m], s["cy"][m], s=6, c="tab:blue", label="spots cell, matched")
+    ax.scatter(s["cx"][~m], s["cy"][~m], s=6, c="tab:red", label="spots cell, unmatched")
     ax.set_aspect("equal")
-    ax.set_title(f"spots: F1 {sc['f1']:.2f} (grey: spots seen parked >= 120 s)")
+    ax.set_title(f"{title}: spots F1 {s['f1']:.2f} (grey: spots seen parked >= 120 s)")
     ax.legend(loc="upper right")
     fig.tight_layout()
-    fig.savefig(results_path("apps", ".png"), dpi=100)
-    drop = {"cx", "cy", "matched", "polys"}
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------ tuning
+
+
+def tune(seed: int, s: Setup, v: VideoSetup, models: dict[str, Path], work: Path,
+         con: Console) -> dict[str, Any]:  # fmt: skip
+    """Choose the detectors' operating points on ``seed``: the car minimum that gives the
+    best mean of the spots and hazards F1, then the pedestrian minimum that gives the best
+    ped_road F1 with it (the fast chain over every sortie; detection runs once, at the
+    detectors' default minimum, and each candidate drops the detections below it)."""
+    work.mkdir(parents=True, exist_ok=True)
+    world = World(WorldParams(seed=seed))
+    project = write_programs(world, s, work)
+    dirs = render_flights(world, v, work / "video")
+    vtruth = read_world_truth(work / "video" / WORLD_DIR)
+    truth, now_t, n = truth_of(dirs)
+    rp = RunParams(cell_m=s.cell_m, bounds_m=world.bounds_m)
+    base = work / "base.duckdb"
+    base.unlink(missing_ok=True)
+    register_demo_models(base, models)
+    run_chain(dirs, FAST, base, work / "base-out", parse_project([("detect.sky", DETECT_ONLY)]),
+              rp, n)  # fmt: skip
+
+    def score(car: float, ped: float) -> dict[str, float]:
+        store = work / f"car{car:g}-ped{ped:g}.duckdb"
+        keep_scores_above(base, store, {"car_model": car, "ped_model": ped})
+        run = run_chain(dirs, FAST, store, work / f"car{car:g}-ped{ped:g}-out", project, rp, n)
+        r = row(score_apps(run.frames, world, vtruth, truth, now_t))
+        con.print(f"tune: car >= {car:g}, ped >= {ped:g}: {_f1s(r)}")
+        return r
+
+    ped0 = TUNE_PED[len(TUNE_PED) // 2]
+    cars = {c: score(c, ped0) for c in TUNE_CAR}
+    car = max(TUNE_CAR, key=lambda c: (cars[c]["spots"] + cars[c]["hazards"], -c))
+    peds = {p: cars[car] if p == ped0 else score(car, p) for p in TUNE_PED}
+    ped = max(TUNE_PED, key=lambda p: (peds[p]["ped_road"], -p))
+    return {"world_seed": seed, "frames": n, "chosen": {"car_model": car, "ped_model": ped},
+            "car_sweep": {f"{c:g}": r for c, r in cars.items()}, "ped_sweep_at_car":
+            {f"{p:g}": r for p, r in peds.items()}}  # fmt: skip
+
+
+# ------------------------------------------------------------------ main
+
+
+def parse_args() -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="seed 1 only, a small grid, minutes")
+    ap.add_argument("--work", type=Path, default=None, help="working folder (default: a temp)")
+    ap.add_argument("--seeds", default="0,1", help="world seeds (the tuning seed, then others)")
+    ap.add_argument("--report-seed", type=int, default=1, help="the seed the targets read")
+    ap.add_argument("--flights", type=int, default=3, help="rendered sorties")
+    ap.add_argument("--flight-minutes", type=float, default=1.5, help="minutes per sortie")
+    ap.add_argument("--grid-flights", type=int, default=2, help="sorties the grid runs on")
+    ap.add_argument("--scales", default="0.25,0.5", help="the grid's processing scales")
+    ap.add_argument("--gt-hours", type=float, default=3.0, help="long ground-truth run, hours")
+    ap.add_argument("--gt-drones", type=int, default=2, help="long ground-truth run, drones")
+    ap.add_argument(
+        "--long-hours-other",
+        type=float,
+        default=0.75,
+        help="long ground-truth run of the other seeds, hours (x --gt-drones)",
+    )
+    ap.add_argument(
+        "--budget-s",
+        type=float,
+        default=3300.0,
+        help="skip grid points that would end after this many seconds",
+    )
+    ap.add_argument("--tune", action="store_true",
+                    help="choose the detectors' operating points on the first seed "
+                    "(writes apps_tune.json)")  # fmt: skip
+    return ap.parse_args()
+
+
+def main() -> None:
+    args = parse_args()
+    con = Console()
+    if args.quick:
+        seeds, scales = [args.report_seed], [0.25, 0.5]
+        v = VideoSetup(flights=2, flight_minutes=1.0)
+        s, grid_flights = Setup(hours=0.25, n_drones=1), 1
+    else:
+        seeds = [int(x) for x in args.seeds.split(",")]
+        scales = [float(x) for x in args.scales.split(",")]
+        v = VideoSetup(flights=args.flights, flight_minutes=args.flight_minutes)
+        s, grid_flights = Setup(hours=args.gt_hours, n_drones=args.gt_drones), args.grid_flights
+    if args.report_seed not in seeds:
+        raise SystemExit(f"--report-seed {args.report_seed} is not among --seeds {seeds}")
+    # The paper's comparison first (the fast method against OrthoimageSIFT), so that a
+    # tight time budget drops the other points of the curves.
+    grid = [ChainConfig("ortho-sift", sc) for sc in scales]
+    grid += [ChainConfig("direct", scales[0])]
+    grid += [ChainConfig("fast", sc) for sc in scales]
+    grid += [ChainConfig("fast-no-flow", sc) for sc in scales]
+    t_start = time.perf_counter()
+    models = {k: Path(p) for k, p in demo_models(ROOT / "models").items()}
+    if args.tune:
+        with tempfile.TemporaryDirectory(prefix="skyquery-bench-apps-") as tmp:
+            res = tune(seeds[0], s, v, models, (args.work or Path(tmp)) / "tune", con)
+        res["video"] = asdict(v)
+        res["detector_models"] = {k: p.name for k, p in models.items()}
+        out = write_results("apps_tune", quick=args.quick, targets=[], **res)
+        con.print(f"chosen {res['chosen']}; wrote {out}")
+        return
+    reps: dict[int, dict[str, Any]] = {}
+    with tempfile.TemporaryDirectory(prefix="skyquery-bench-apps-") as tmp:
+        base = args.work or Path(tmp)
+        deadline = t_start + args.budget_s
+        for seed in seeds:  # the chain on the report seed only (seed 0's is apps_tune.json)
+            report = seed == args.report_seed
+            ss = s if report or args.quick else replace(s, hours=args.long_hours_other)
+            reps[seed] = run_seed(seed, grid if report else None, ss, v, grid_flights, models,
+                                  base / f"seed{seed}", con, deadline)  # fmt: skip
+    total_s = time.perf_counter() - t_start
+    rep = reps[args.report_seed]
+    fast_sc: AppScores = rep.pop("_fast_scores")
+    for r in reps.values():
+        r.pop("_fast_scores", None)
+    fast_all = rep["chain"][FAST.label]["all"]
+    sr = speed_ratio(rep["chain"])
+
+    t = Table(title=f"the whole chain, world seed {args.report_seed} (report), first "
+                    f"{grid_flights} sortie(s) of {v.flight_minutes:g} min")  # fmt: skip
+    for col in ("config", "align ms/frame", "chain ms/frame", *APPS, "hazards per event"):
+        t.add_column(col)
+    for k, e in rep["chain"].items():
+        f = e["first"]
+        t.add_row(k, f"{1e3 * f['align_s_per_frame']:.1f}", f"{1e3 * f['chain_s_per_frame']:.0f}",
+                  *(f"{f['f1'][a]:.3f}" for a in (*APPS, "hazards_per_event")))  # fmt: skip
+    gv = rep["groundtruth_video"]["first"]["f1"]
+    t.add_row("ground-truth source", "-", "-", *(f"{gv[a]:.3f}" for a in (*APPS,
+              "hazards_per_event")))  # fmt: skip
+    con.print(t)
+    per_event = prf(fast_all["hazards_per_event"])
+    con.print(f"fast over every sortie ({v.flights} x {v.flight_minutes:g} min): "
+              f"spots {prf(fast_all['spots'])}, ped_road {prf(fast_all['ped_road'])}, "
+              f"hazards {prf(fast_all['hazards'])} (per event {per_event})")  # fmt: skip
+    con.print(f"speed ratio: {sr['ratio']:.1f}x ({sr['note']})")
+
+    targets = [
+        target("spots F1 (whole chain, fast)", fast_all["f1"]["spots"], 0.9, "", ">="),
+        target("ped_road F1 (whole chain, fast, per sighting)", fast_all["f1"]["ped_road"], 0.8,
+               "", ">="),
+        target("hazards F1 (whole chain, fast, per sighting)", fast_all["f1"]["hazards"], 0.9,
+               "", ">="),
+        # Reported beside the per-sighting target; the pass/fail is on per sighting.
+        target("hazards F1 (whole chain, fast, per event, reported)",
+               fast_all["f1"]["hazards_per_event"], 0.9, "", ">="),
+        target("OrthoimageSIFT / fast alignment time at the fast method's best F1"
+               + ("" if sr["reached"] else " (ortho-sift never reached it: against its best)"),
+               sr["ratio"], 10.0, "x", ">="),
+    ]  # fmt: skip
+    for x in targets:
+        con.print(f"target {x['name']}: {x['value']:.3f} {x['compare']} {x['goal']:g}"
+                  f" -> {'met' if x['met'] else 'NOT met'}")  # fmt: skip
+    plot_chain(rep, results_path("apps_chain", ".png"))
+    plot_spots(fast_sc, f"whole chain (fast), world seed {args.report_seed}",
+               results_path("apps", ".png"))  # fmt: skip
+    setup = {
+        "long_groundtruth": asdict(s), "video": asdict(v), "grid_flights": grid_flights,
+        "grid": [c.label for c in grid], "seeds": seeds, "report_seed": args.report_seed,
+        "tuning_seed": seeds[0], "world": asdict(replace(WorldParams(), seed=-1)),
+        "detector_models": {k: str(p.name) for k, p in models.items()},
+        "drone_hours": {"grid": grid_flights * v.flight_minutes / 60.0,
+                        "fast_chain": v.flights * v.flight_minutes / 60.0,
+                        "groundtruth_long": s.hours * s.n_drones},
+    }  # fmt: skip
     out = write_results(
-        "apps", quick=args.quick, targets=targets, setup=s.__dict__,
-        spots={k: v for k, v in sc.items() if k not in drop}, ped_road=sj, hazards=sh,
-        ped_road_per_event=sj_ev, hazards_per_event=sh_ev,
-        counts_mae=mae_counts, raw_mae=mae_raw, raw_mae_occupied=mae_raw_occ,
-        simulate_s=sim_s, engine_s=run_s, flights=len(dirs),
+        "apps", quick=args.quick, targets=targets, setup=setup, speed_ratio=sr,
+        seeds={str(k): r for k, r in reps.items()}, total_s=total_s,
     )  # fmt: skip
-    print(f"wrote {out}")
+    con.print(f"wrote {out} ({total_s:.0f} s)")
 
 
 if __name__ == "__main__":

@@ -1,11 +1,9 @@
-"""bench/apps.py's scoring: sighting runs and the one-to-one event F1, on hand-made cases."""
+"""bench/_apps_score.py: sighting runs and the one-to-one event F1, on hand-made cases."""
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -14,20 +12,8 @@ import shapely
 
 from skyquery.engine.dataframes import Detections, Sequences
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _load() -> ModuleType:
-    """bench/apps.py as a module (it puts bench/ on sys.path for its ``_common``)."""
-    spec = importlib.util.spec_from_file_location("_bench_apps", ROOT / "bench" / "apps.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("_bench_apps", mod)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-apps = _load()
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+import _apps_score as apps
 
 # One detection: (flight, t, object id, x, y).
 Row = tuple[str, float, int, float, float]
@@ -242,3 +228,58 @@ def test_score_both_from_sighting_runs() -> None:
     assert (per_event["events"], per_event["tp"]) == (1, 1)
     assert (per_event["precision"], per_event["recall"]) == pytest.approx((1 / 2, 1.0))
     assert per_event["f1"] == pytest.approx(2 / 3, abs=1e-12)
+
+
+def test_majority_object_without_true_ids_is_minus_one() -> None:
+    """A trained detector's detections carry no ``object_id``: no sequence has a true
+    object, so only the near-in-space-and-time rule can match it."""
+    rows = [("a", 1.0, 0, 0.0, 0.0), ("a", 2.0, 0, 0.0, 0.0)]
+    d = _dets(rows)
+    plain = Detections.from_columns(
+        flight_id=d.flight_id, frame_idx=d.frame_idx, t=d.t, x_m=d.x_m, y_m=d.y_m,
+        length_m=1.0, width_m=1.0,
+    )  # fmt: skip
+    seqs = Sequences.from_lists([0], [[0, 1]], plain)
+    assert apps.majority_object(seqs).tolist() == [-1]
+    sc = apps.score_events(seqs, np.array([0]), [ORIGIN], np.array([0.0]), np.array([5.0]))
+    assert sc["tp"] == 1  # by position: both detections at the origin during [0, 5]
+
+
+# ------------------------------------------------------------------ speed_ratio
+
+
+def _entry(method: str, f1s: tuple[float, float, float], align_s: float) -> dict[str, Any]:
+    return {"method": method, "first": {"f1": dict(zip(apps.APPS, f1s, strict=True)),
+                                        "align_s_per_frame": align_s}}  # fmt: skip
+
+
+def test_speed_ratio_at_the_same_f1() -> None:
+    """Fast: mean F1 0.6 at 10 ms (scale a) and 0.8 at 20 ms (scale b): its best is b.
+    OrthoimageSIFT: 0.7 at 50 ms, 0.79 at 300 ms, 0.9 at 900 ms: the cheapest within 0.02
+    of 0.8 is 300 ms (0.79), ratio 300 / 20 = 15."""
+    chain = {
+        "fa": _entry("fast", (0.6, 0.6, 0.6), 0.010), "fb": _entry("fast", (0.7, 0.8, 0.9), 0.020),
+        "o1": _entry("ortho-sift", (0.7, 0.7, 0.7), 0.050),
+        "o2": _entry("ortho-sift", (0.79, 0.79, 0.79), 0.300),
+        "o3": _entry("ortho-sift", (0.9, 0.9, 0.9), 0.900),
+        "d": _entry("direct", (0.1, 0.1, 0.1), 0.001),
+    }  # fmt: skip
+    sr = apps.speed_ratio(chain)
+    assert sr["reached"] is True
+    assert (sr["fast"]["config"], sr["ortho_sift"]["config"]) == ("fb", "o2")
+    assert sr["ratio"] == pytest.approx(15.0, rel=1e-12)
+
+
+def test_speed_ratio_when_ortho_sift_never_reaches_the_fast_f1() -> None:
+    """OrthoimageSIFT tops out at 0.5 (40 ms) and 0.4 (80 ms) below the fast 0.8 (20 ms):
+    not reached; the ratio is against its most accurate point, 40 / 20 = 2."""
+    chain = {
+        "f": _entry("fast", (0.8, 0.8, 0.8), 0.020),
+        "o1": _entry("ortho-sift", (0.5, 0.5, 0.5), 0.040),
+        "o2": _entry("ortho-sift", (0.4, 0.4, 0.4), 0.080),
+    }
+    sr = apps.speed_ratio(chain)
+    assert sr["reached"] is False
+    assert sr["ortho_sift"]["config"] == "o1"
+    assert sr["ratio"] == pytest.approx(2.0, rel=1e-12)
+    assert apps.speed_ratio({"f": chain["f"]})["ratio"] == 0.0  # no ortho-sift point
