@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import httpx
 from _ui import FLIGHT_ID, Ui, ws_library
 
 
 def test_ui_loads_offline_with_flight_and_tiles(ui: Ui) -> None:
     """The page starts with no console error, every request goes to the server, and it lists
-    the captured flight, draws its track and asks the server for basemap tiles."""
+    the captured flight (from the reads inlined in the page, asking the API for none of
+    them), draws its track and asks the server for basemap tiles."""
     ui.open()
     page = ui.page
     page.wait_for_selector(f"#flights li[data-flight='{FLIGHT_ID}']")
@@ -25,11 +27,13 @@ def test_ui_loads_offline_with_flight_and_tiles(ui: Ui) -> None:
     assert view["y"] <= box["y"] and box["y"] + box["height"] <= view["y"] + view["height"]
     assert page.locator("#notice").is_hidden()
     ui.snap("load")
-    # Each first-screen read is asked for once (index.html's preloads are the page's fetches).
+    # The first screen's reads came inlined in the page: none was asked of the API, and the
+    # page shows what the API answers.
     for path in ("regions", "flights", "programs", "dataframes", "jobs", "drones"):
-        assert [u for u in ui.requests if u.endswith(f"/api/{path}")] == [
-            f"{ui.server.url}/api/{path}"
-        ], path
+        assert [u for u in ui.requests if u.endswith(f"/api/{path}")] == [], path
+    assert not [u for u in ui.requests if u.endswith("dsl_vocabulary.json")]
+    flights = httpx.get(f"{ui.server.url}/api/flights").json()["flights"]
+    assert [f["id"] for f in flights] == [FLIGHT_ID]
     assert ui.offsite() == []
     assert ui.unexpected_console_errors() == []
     assert page.locator("#live").get_attribute("data-state") == (

@@ -4,8 +4,9 @@
 :class:`~skyquery.server.context.ServerContext`, installs the one error shape, and mounts:
 
 * the API routers (:data:`skyquery.server.api.ROUTERS`) and ``/openapi.json``;
-* ``/`` (``static/index.html``), ``/static/...`` (``static/``) and ``/vendor/leaflet/...``
-  (the ``xstatic-leaflet`` package's files, so the map works offline).
+* ``/`` (``static/index.html`` with the first screen's reads inlined), ``/static/...``
+  (``static/``) and ``/vendor/leaflet/...`` (the ``xstatic-leaflet`` package's files, so the
+  map works offline), from memory (:mod:`skyquery.server.page`).
 
 Example
 -------
@@ -15,12 +16,12 @@ Example
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import xstatic.pkg.leaflet
-from fastapi import FastAPI
-from fastapi.responses import FileResponse
-from fastapi.staticfiles import StaticFiles
+from fastapi import FastAPI, Request
+from fastapi.responses import HTMLResponse, Response
 
 from skyquery import __version__
 from skyquery.errors import NotFoundError, ParamError
@@ -31,6 +32,7 @@ from skyquery.server.dataframes import Dataframes
 from skyquery.server.errors import install_handlers
 from skyquery.server.events import EventHub
 from skyquery.server.jobs import JobQueue
+from skyquery.server.page import StaticCache, first_reads, index_html
 from skyquery.server.programs import ProgramStore
 from skyquery.server.tiles import TileRenderer
 from skyquery.store.catalog import Catalog
@@ -101,15 +103,25 @@ def create_app(
     for router in ROUTERS:
         app.include_router(router)
 
+    static = StaticCache(STATIC_DIR, "no-cache")
+    leaflet = StaticCache(Path(xstatic.pkg.leaflet.BASE_DIR), "max-age=86400")
+
     @app.get("/", include_in_schema=False)
-    def index() -> FileResponse:
+    def index(request: Request) -> HTMLResponse:
         page = STATIC_DIR / "index.html"
         if not page.is_file():
             raise NotFoundError(f"expected the web UI at {page.name}, found none")
-        return FileResponse(page, media_type="text/html")
+        boot = first_reads(request)
+        boot["vocabulary"] = json.loads(static.read("dsl_vocabulary.json"))
+        html = index_html(page.read_text(encoding="utf-8"), boot)
+        return HTMLResponse(html, headers={"Cache-Control": "no-store"})
 
-    app.mount("/static", StaticFiles(directory=STATIC_DIR, check_dir=False), name="static")
-    app.mount(
-        "/vendor/leaflet", StaticFiles(directory=xstatic.pkg.leaflet.BASE_DIR), name="leaflet"
-    )
+    @app.get("/static/{path:path}", include_in_schema=False)
+    async def static_file(path: str, request: Request) -> Response:
+        return static.response(path, request)
+
+    @app.get("/vendor/leaflet/{path:path}", include_in_schema=False)
+    async def leaflet_file(path: str, request: Request) -> Response:
+        return leaflet.response(path, request)
+
     return app

@@ -9,6 +9,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 
 from skyquery.server.api._deps import AUTH, server
+from skyquery.server.cache import LRUCache
 from skyquery.server.names import check_name
 from skyquery.server.programs import MAX_SOURCE_CHARS, check_source, program_json
 from skyquery.server.runs import run_work
@@ -40,16 +41,32 @@ class RunIn(BaseModel):
     cell_m: float = Field(5.0, ge=0.1, le=10_000.0, description="The default grid cell, metres.")
 
 
+#: Checks by what decides them: a page load lists every saved program with its check, and
+#: the same source checks the same until the store's models or the programs folder change.
+_checks = LRUCache(256)
+
+
 def _check(request: Request, source: str, name: str, models: dict[str, str]) -> dict[str, Any]:
     ctx = server(request)
     return check_source(ctx.catalog, source, name, models, ctx.model_names())
+
+
+def _saved_check(request: Request, source: str, name: str) -> dict[str, Any]:
+    """A saved program's check, cached (``POST /api/check``, as the user types, is not)."""
+    ctx = server(request)
+    models: dict[str, str] = {}
+    known = ctx.model_names()
+    folder = ctx.programs.folder
+    stamp = folder.stat().st_mtime_ns if folder.is_dir() else 0
+    key = (str(ctx.store_path), name, source, tuple(sorted(models.items())), tuple(known), stamp)
+    return _checks.get(key, lambda: check_source(ctx.catalog, source, name, models, known))
 
 
 @router.get("/api/programs")
 def list_programs(request: Request) -> dict[str, Any]:
     """Every saved program, by name, with its check."""
     ctx = server(request)
-    return {"ok": True, "programs": [program_json(p, _check(request, p.source, p.name, {}))
+    return {"ok": True, "programs": [program_json(p, _saved_check(request, p.source, p.name))
                                      for p in ctx.programs.list()]}  # fmt: skip
 
 
@@ -57,7 +74,7 @@ def list_programs(request: Request) -> dict[str, Any]:
 def get_program(name: str, request: Request) -> dict[str, Any]:
     """One saved program."""
     p = server(request).programs.get(name)
-    return {"ok": True, "program": program_json(p, _check(request, p.source, p.name, {}))}
+    return {"ok": True, "program": program_json(p, _saved_check(request, p.source, p.name))}
 
 
 @router.post("/api/programs", dependencies=AUTH, status_code=201)

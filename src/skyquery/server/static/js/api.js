@@ -85,12 +85,36 @@ export async function request(method, path, { body, auth = false, raw = false, s
 
 const enc = encodeURIComponent;
 
+/**
+ * The first screen's reads that the server inlined in the page (skyquery.server.page): the
+ * vocabulary and the lists of /api/regions, flights, programs, dataframes, jobs, drones.
+ */
+const bootstrap = (() => {
+  const el = document.getElementById("skyquery-bootstrap");
+  try {
+    return el ? JSON.parse(el.textContent) : {};
+  } catch {
+    return {};
+  }
+})();
+
+/** The inlined `key` the first time it is asked for, `load()` every later time. */
+export function firstRead(key, load) {
+  if (Object.prototype.hasOwnProperty.call(bootstrap, key)) {
+    const value = bootstrap[key];
+    delete bootstrap[key];
+    return Promise.resolve(value);
+  }
+  return load();
+}
+
 export const api = {
   health: () => request("GET", "/api/health"),
-  regions: () => request("GET", "/api/regions").then((d) => d.regions),
-  flights: () => request("GET", "/api/flights").then((d) => d.flights),
+  regions: () => firstRead("regions", () => request("GET", "/api/regions").then((d) => d.regions)),
+  flights: () => firstRead("flights", () => request("GET", "/api/flights").then((d) => d.flights)),
   geojson: (url) => request("GET", url),
-  programs: () => request("GET", "/api/programs").then((d) => d.programs),
+  programs: () =>
+    firstRead("programs", () => request("GET", "/api/programs").then((d) => d.programs)),
   program: (name) => request("GET", `/api/programs/${enc(name)}`).then((d) => d.program),
   saveProgram: (name, source) =>
     request("POST", "/api/programs", { body: { name, source }, auth: true }).then(
@@ -102,14 +126,15 @@ export const api = {
     request("POST", `/api/programs/${enc(name)}/run`, { body: options, auth: true }).then(
       (d) => d.job,
     ),
-  jobs: () => request("GET", "/api/jobs").then((d) => d.jobs),
+  jobs: () => firstRead("jobs", () => request("GET", "/api/jobs").then((d) => d.jobs)),
   cancelJob: (id) =>
     request("POST", `/api/jobs/${enc(id)}/cancel`, { auth: true }).then((d) => d.job),
-  dataframes: () => request("GET", "/api/dataframes").then((d) => d.dataframes),
+  dataframes: () =>
+    firstRead("dataframes", () => request("GET", "/api/dataframes").then((d) => d.dataframes)),
   times: (df) =>
     request("GET", `/api/dataframes/${enc(df.program)}/${enc(df.name)}/times`).then(
       (d) => d.times,
     ),
-  drones: () => request("GET", "/api/drones").then((d) => d.drones),
+  drones: () => firstRead("drones", () => request("GET", "/api/drones").then((d) => d.drones)),
   droneLog: (id) => request("GET", `/api/drones/${enc(id)}/log`).then((d) => d.log),
 };

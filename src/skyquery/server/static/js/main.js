@@ -2,7 +2,7 @@
 // the server's API. The paper's workflow (§7): write a program, check it as you type, run it
 // on the captured flights, look at its dataframes on the map, watch the drones fly.
 
-import { api, ApiError, getToken, initialToken, setToken } from "./api.js";
+import { api, ApiError, firstRead, getToken, initialToken, setToken } from "./api.js";
 import { DroneLayer } from "./drones.js";
 import { ProgramEditor } from "./editor.js";
 import { LiveEvents } from "./live.js";
@@ -347,9 +347,12 @@ class App {
 
 async function main() {
   setToken(initialToken());
-  const resp = await fetch("/static/dsl_vocabulary.json");
-  if (!resp.ok) throw new Error(`expected the DSL vocabulary, got HTTP ${resp.status}`);
-  await new App(await resp.json()).start();
+  const vocab = await firstRead("vocabulary", async () => {
+    const resp = await fetch("/static/dsl_vocabulary.json");
+    if (!resp.ok) throw new Error(`expected the DSL vocabulary, got HTTP ${resp.status}`);
+    return resp.json();
+  });
+  await new App(vocab).start();
 }
 
 main().catch((err) => {
