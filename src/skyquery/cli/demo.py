@@ -34,7 +34,8 @@ def register(app: typer.Typer) -> None:
         rounds: int | None = typer.Option(
             None,
             "--rounds",
-            help="Rounds of the loop (1-100; default: 3 headless, until stopped when served).",
+            help="Rounds of the loop (1-100), then stop; default: 3 headless, until Ctrl-C "
+            "when served.",
         ),
         headless: bool = typer.Option(
             False,
@@ -75,10 +76,10 @@ def register(app: typer.Typer) -> None:
         Served (the default): the UI on http://127.0.0.1:8080 shows the drones moving,
         the flights as they land, the dataframes' new rows and each round as a job; the
         address and the token are printed; it runs until Ctrl-C (the round in flight
-        finishes, the store is closed, exit 0). Headless (--headless or DEMO_HEADLESS=1):
-        a fixed number of rounds, then a summary (flights, frames, detections, spots F1
-        against the simulator's truth, the top priorities, wall time) and PNGs of the
-        matrices on the map, exit 0.
+        finishes, the store is closed, exit 0), or with --rounds N until N rounds are
+        flown. Headless (--headless or DEMO_HEADLESS=1): a fixed number of rounds, then
+        a summary (flights, frames, detections, spots F1 against the simulator's truth,
+        the top priorities, wall time) and PNGs of the matrices on the map, exit 0.
 
         Example:
 

@@ -1,12 +1,13 @@
 """The served demo: the web UI on ``http://127.0.0.1:8080`` while the closed loop runs.
 
 ``skyquery demo`` (``make demo``) without ``--headless`` calls :func:`serve_demo`: one process
-holds the store (``<out>/skyquery.duckdb``) and runs both the server (uvicorn, on the main
-thread, so that Ctrl-C reaches it) and the loop (:class:`~skyquery.server.loop_host.LoopHost`,
-on its own thread). It runs until stopped. On Ctrl-C the server stops taking requests, the
-loop finishes the round in flight (up to ``stop_timeout_s``; a second Ctrl-C leaves at once),
-the store is closed, the matrices are drawn as the headless demo draws them, and the call
-returns normally, so the command exits 0. The output folder follows the headless demo's rules
+holds the store (``<out>/skyquery.duckdb``) and runs both the server (uvicorn, on a thread of
+its own) and the loop (:class:`~skyquery.server.loop_host.LoopHost`, on another), while the
+main thread waits for SIGINT or SIGTERM. It runs until stopped (with ``rounds`` set, until
+the loop has flown them). On Ctrl-C the server stops taking requests, the loop finishes the
+round in flight (up to ``stop_timeout_s``; a second Ctrl-C leaves at once), the store is
+closed, the matrices are drawn as the headless demo draws them, and the call returns
+normally, so the command exits 0. The output folder follows the headless demo's rules
 (:func:`skyquery.pipeline.demo.check_out_dir`).
 """
 
@@ -72,7 +73,8 @@ def serve_demo(
     """Serve the UI and run the loop until stopped (see the module docstring).
 
     ``on_line`` gets a line at start (the address) and after every round. It runs until
-    SIGINT or SIGTERM (on the main thread) or until ``stop_event`` is set.
+    SIGINT or SIGTERM (on the main thread), until ``stop_event`` is set, or, when
+    ``params.rounds`` is set, until the loop has flown them.
     """
     import uvicorn
 
@@ -101,9 +103,12 @@ def serve_demo(
                     raise ParamError(f"expected the server to start on {url}, it did not")
                 time.sleep(0.05)
             say(f"serving the demo on {url} (Ctrl-C to stop)")
+            # Until stopped; a loop of a fixed number of rounds ends the demo when it ends.
             while not stop.wait(0.5) and thread.is_alive():
-                pass
-            say("stopping: the loop finishes its round (Ctrl-C again to leave now)")
+                if params.rounds is not None and not lh.running:
+                    break
+            if lh.running:
+                say("stopping: the loop finishes its round (Ctrl-C again to leave now)")
             server.should_exit = True
             thread.join(timeout=10.0)
             try:
