@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from skyquery.detect.stack import FrameStacker, LongTermMemory, StackParams, residual_shift
+from skyquery.detect.stack import FrameStacker, LongTermMemory, StackParams, apply_h, refine_warp
 
 
 def _frames(n: int, shift_px: int, m_per_px: float = 0.1):  # type: ignore[no-untyped-def]
@@ -71,19 +71,25 @@ def test_long_term_memory_keeps_the_earliest_frame_per_cell() -> None:
     assert len(mem) == 2  # bounded: the least recently used cell went
 
 
-def test_residual_shift_recovers_a_known_translation() -> None:
-    """A texture shifted by (3.5, -2.25) px is found back to within 0.2 px."""
+def test_refine_warp_recovers_a_known_rotation_and_shift() -> None:
+    """A frame off by 1.5 degrees, 2 % scale and (6, -4) px from what its pose says is
+    put back: the refined map is the true one within 0.5 px at every corner."""
     rng = np.random.default_rng(1)
-    tex = cv2.GaussianBlur(rng.integers(0, 255, (160, 240, 3)).astype(np.uint8), (0, 0), 1.5)
-    # With WARP_INVERSE_MAP, warped(x) = cur(x + (-3.5, 2.25)), so warped(x + d) = cur(x)
-    # for d = (3.5, -2.25).
-    M = np.array([[1.0, 0.0, -3.5], [0.0, 1.0, 2.25]])
-    cur = tex
-    warped = cv2.warpAffine(tex, M, (240, 160), flags=cv2.WARP_INVERSE_MAP | cv2.INTER_LINEAR)
-    mask = np.full((160, 240), 255, np.uint8)
-    mask[:8], mask[-8:], mask[:, :8], mask[:, -8:] = 0, 0, 0, 0
-    d = residual_shift(cur, warped, mask)
-    np.testing.assert_allclose(d, [3.5, -2.25], atol=0.2)
+    fine = cv2.GaussianBlur(rng.integers(0, 255, (440, 680, 3)).astype(np.uint8), (0, 0), 2.0)
+    coarse = cv2.resize(cv2.resize(fine, (85, 55)), (680, 440), interpolation=cv2.INTER_CUBIC)
+    tex = cv2.addWeighted(fine, 0.5, coarse, 0.5, 0.0)  # texture at several scales
+    cur = tex[20:420, 20:660].copy()
+    # kept pixel p is cur pixel true_M p; the poses say identity.
+    true_M = np.vstack([cv2.getRotationMatrix2D((320.0, 200.0), 1.5, 1.02), [0, 0, 1]])
+    true_M[:2, 2] += [6.0, -4.0]
+    kept = cv2.warpPerspective(cur, np.linalg.inv(true_M), (640, 400), flags=cv2.INTER_LINEAR,
+                               borderMode=cv2.BORDER_REFLECT)  # fmt: skip
+    M = refine_warp(cur, kept, np.eye(3))
+    corners = np.array([[60.0, 60.0], [580.0, 60.0], [60.0, 340.0], [580.0, 340.0]])
+    got = apply_h(M, corners)
+    want = apply_h(true_M, corners)
+    assert np.abs(got - want).max() < 0.5
+    assert np.abs(apply_h(np.eye(3), corners) - want).max() > 5.0  # the poses alone: off
 
 
 def test_a_memory_handed_in_is_filled_and_used() -> None:

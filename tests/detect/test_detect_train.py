@@ -41,7 +41,7 @@ def test_samples_carry_the_true_centres(sim_flight: Path, car_samples: list) -> 
 
 def test_a_tiny_model_learns_cars(sim_flight: Path, car_samples: list, tmp_path: Path) -> None:  # type: ignore[type-arg]
     """A few seconds of training beats the untrained network on held-out frames by far."""
-    p = TrainParams(cls="car", epochs=4, steps_per_epoch=15, patience=4, lr=8e-3, **TINY)
+    p = TrainParams(cls="car", epochs=8, steps_per_epoch=15, patience=8, lr=8e-3, **TINY)
     res = train(car_samples, p, tmp_path / "car")
     # The same network untrained, on the same held-out frames, finds next to nothing.
     torch.manual_seed(0)

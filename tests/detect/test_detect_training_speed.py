@@ -83,14 +83,15 @@ def test_warp_crop_equals_the_full_frame_warp(flip: bool) -> None:
         if flip:
             M[0] = -M[0]
             M[0, 2] += 48
-        ref = np.concatenate(
-            [cv2.warpAffine(np.ascontiguousarray(img[..., k : k + 3]), M, (48, 48),
-                            flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT101)
-             for k in (0, 3, 6)], axis=2,
-        )  # fmt: skip
+        ref = cv2.warpAffine(img, M, (48, 48), flags=cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_REFLECT101)  # fmt: skip
         got = warp_crop(img, M, 48)
         assert got.shape == (48, 48, 9)
         assert np.abs(got.astype(int) - ref).max() <= 1
+        # and within the interpolation's rounding of the exact (float) warp
+        exact = cv2.warpAffine(img.astype(np.float32), M, (48, 48), flags=cv2.INTER_LINEAR,
+                               borderMode=cv2.BORDER_REFLECT101)  # fmt: skip
+        assert np.abs(got - exact).mean() < 1.5
 
 
 def test_nms_keeps_two_cars_parked_side_by_side() -> None:

@@ -70,6 +70,13 @@ class ChangeAwareNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Logits (N, 1, H / cell_px, W / cell_px) of a (N, C, H, W) stack in [0, 1]."""
+        if self.in_channels == 9:
+            # The older frames enter as their differences from I_j: zero wherever nothing
+            # changed, so change is an input the first layer sees, not one it must learn
+            # to form from two raw frames (the same information, better conditioned).
+            cur = x[:, :3]
+            x = torch.cat([cur - 0.5, x[:, 3:6] - cur, x[:, 6:9] - cur], dim=1)
+            return self.head(self.features(x))
         return self.head(self.features(x - 0.5))
 
 

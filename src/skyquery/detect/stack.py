@@ -8,10 +8,11 @@ For frame j, :class:`FrameStacker` rescales the frame to the model's processing 
 
 both warped into frame j's pixels through the frames' poses (``H_img_to_world``: pixels to
 ground metres, the alignment's estimate at inference), so that they align with I_j at
-ground height (optionally, ``refine``, shifted by the residual translation ECC image
-registration finds: with the fast aligner's poses it is about 1 px at 0.08 m/px, so the
-default leaves it off). Where a warped frame does not cover I_j, I_j itself shows through, which
-reads as "no change" there: the stack degrades to the single-frame input, never to black.
+ground height, then corrected by the affine residual ECC image registration finds
+(:func:`refine_warp`: the poses leave frames seconds apart misaligned by up to tens of
+pixels, with rotation and scale in it). Where a warped frame does not cover I_j, I_j
+itself shows through, which reads as "no change" there: the stack degrades to the
+single-frame input, never to black.
 
 Where I_k comes from: :class:`LongTermMemory` keeps, per ground cell of ``cell_m`` metres
 (the cell of a frame's centre), the *earliest* frame seen over it. Frames of an earlier
@@ -56,9 +57,9 @@ class StackParams:
     in_channels : int
         9 (the stack) or 3 (I_j alone; nothing is warped).
     refine : bool
-        Refine each warp by the residual shift image registration finds (ECC), after the
-        poses. Off by default: with the fast aligner's poses the residual is about 1 px at
-        0.08 m/px (a tenth of a pedestrian), and ECC costs more than the network.
+        Refine each warp by the affine residual image registration finds (ECC,
+        :func:`refine_warp`), after the poses: the fast aligner's poses leave the long-term
+        frame misaligned by up to tens of pixels, which reads as change everywhere.
     """
 
     m_per_px: float
@@ -68,7 +69,7 @@ class StackParams:
     memory_cell_m: float = 15.0
     max_frames: int = 400
     in_channels: int = 9
-    refine: bool = False
+    refine: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.m_per_px) and self.m_per_px > 0):
@@ -268,35 +269,67 @@ class FrameStacker:
         return None
 
 
-#: Pyramid levels (downscale factors) of the residual-shift refinement, coarse to fine.
-_REFINE_LEVELS = (4, 2)
-#: Largest residual shift the refinement may apply, processing pixels.
-_REFINE_MAX_PX = 40.0
+#: Pyramid levels (downscale factors) of the refinement, coarse to fine.
+_REFINE_LEVELS = (8, 4)
+#: Largest displacement of a frame corner the refinement may apply, processing pixels.
+_REFINE_MAX_PX = 60.0
 
 
-def residual_shift(cur: Image, warped: Image, mask: Image) -> FloatArray:
-    """The shift ``d`` (pixels) with ``warped(x + d) ≈ cur(x)``, by ECC over the valid mask.
+def refine_warp(cur: Image, kept: Image, M: FloatArray) -> FloatArray:
+    """``M`` (kept's pixels to cur's) corrected by the affine residual ECC finds.
 
-    The poses leave a residual misalignment of a few pixels between frames 0.4 s apart
-    (the aligner's relative error); a translation removes most of it. Zero when ECC does
-    not converge or the shift is implausibly large.
+    The poses leave the frames a few pixels apart 0.4 s apart and up to tens of pixels
+    several seconds apart, with rotation and scale in it (a translation alone does not
+    fix the corners). ECC (affine, over the warped frame's valid area) runs on a pyramid
+    at 1/8 then 1/4 of the processing size, initialised by the poses: a few milliseconds.
+    ``M`` itself comes back when ECC does not converge or moves a corner implausibly far.
     """
-    d = np.zeros(2)
-    g_cur = cv2.cvtColor(cur, cv2.COLOR_BGR2GRAY)
-    g_w = cv2.cvtColor(warped, cv2.COLOR_BGR2GRAY)
-    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 1e-3)
+    fine = _REFINE_LEVELS[-1]
+    h, w = cur.shape[:2]
+    size = (max(8, w // fine), max(8, h // fine))
+    if min(size) < 48:  # too few pixels at the finest level to register: keep the poses
+        return M
+    ksize = (max(8, kept.shape[1] // fine), max(8, kept.shape[0] // fine))
+    S = np.diag([w / size[0], h / size[1], 1.0])
+    Sk = np.diag([kept.shape[1] / ksize[0], kept.shape[0] / ksize[1], 1.0])
+    Ms = np.linalg.inv(S) @ M @ Sk
+    g_cur = cv2.resize(cv2.cvtColor(cur, cv2.COLOR_BGR2GRAY), size, interpolation=cv2.INTER_AREA)
+    g_k = cv2.resize(cv2.cvtColor(kept, cv2.COLOR_BGR2GRAY), ksize, interpolation=cv2.INTER_AREA)
+    c = g_cur.astype(np.float32)
+    wk = cv2.warpPerspective(g_k, Ms, size, flags=cv2.INTER_LINEAR).astype(np.float32)
+    valid = cv2.warpPerspective(np.full(ksize[::-1], 255, np.uint8), Ms, size,
+                                flags=cv2.INTER_NEAREST)  # fmt: skip
+    valid = cv2.erode(valid, np.ones((3, 3), np.uint8))
+    if np.count_nonzero(valid) < valid.size // 10:
+        return M
+    W = np.eye(2, 3, dtype=np.float32)
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 25, 1e-4)
     for lvl in _REFINE_LEVELS:
-        size = (max(8, cur.shape[1] // lvl), max(8, cur.shape[0] // lvl))
-        c = cv2.resize(g_cur, size, interpolation=cv2.INTER_AREA).astype(np.float32)
-        w = cv2.resize(g_w, size, interpolation=cv2.INTER_AREA).astype(np.float32)
-        m = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
-        W0 = np.array([[1, 0, d[0] / lvl], [0, 1, d[1] / lvl]], np.float32)
+        f = lvl // fine
+        if lvl != fine and min(size) // f < 48:  # too coarse to hold texture: skip it
+            continue
+        sz = (max(8, size[0] // f), max(8, size[1] // f))
+        cc = cv2.resize(c, sz, interpolation=cv2.INTER_AREA) if f > 1 else c
+        ww = cv2.resize(wk, sz, interpolation=cv2.INTER_AREA) if f > 1 else wk
+        mm = cv2.resize(valid, sz, interpolation=cv2.INTER_NEAREST) if f > 1 else valid
+        W0 = W.copy()
+        W0[:, 2] /= f
         try:
-            _, W = cv2.findTransformECC(c, w, W0, cv2.MOTION_TRANSLATION, crit, m, 5)
-        except cv2.error:  # no convergence (too little overlap or texture): keep the poses
-            return np.zeros(2)
-        d = np.asarray(W, dtype=np.float64)[:, 2] * lvl
-    return d if float(np.hypot(*d)) <= _REFINE_MAX_PX else np.zeros(2)
+            _, Wl = cv2.findTransformECC(cc, ww, W0, cv2.MOTION_AFFINE, crit, mm, 3)
+        except cv2.error:  # no convergence (too little overlap or texture)
+            if lvl == fine:
+                return M  # keep the poses
+            continue  # a coarse level may lack texture: the finer one starts from W
+        W = np.asarray(Wl, np.float32).copy()
+        W[:, 2] *= f
+    # ww(W x) = cc(x) at the fine level: in processing pixels W_full = S W S^-1, and the
+    # refined map sends kept's pixels through M then W_full^-1.
+    W_full = S @ np.vstack([W.astype(np.float64), [0.0, 0.0, 1.0]]) @ np.linalg.inv(S)
+    corners = np.array([[0, 0], [w, 0], [0, h], [w, h]], np.float64)
+    moved = apply_h(W_full, corners) - corners
+    if not np.all(np.isfinite(moved)) or np.hypot(*moved.T).max() > _REFINE_MAX_PX:
+        return M
+    return np.asarray(np.linalg.inv(W_full) @ M, np.float64)
 
 
 def _warp_into(kept: _Kept, H_world_to_proc: FloatArray, cur: Image, refine: bool) -> Image:
@@ -304,14 +337,7 @@ def _warp_into(kept: _Kept, H_world_to_proc: FloatArray, cur: Image, refine: boo
     M = H_world_to_proc @ kept.H_proc_to_world
     h, w = cur.shape[:2]
     if refine:
-        first = cv2.warpPerspective(kept.image, M, (w, h), flags=cv2.INTER_LINEAR)
-        valid = cv2.warpPerspective(
-            np.full(kept.image.shape[:2], 255, np.uint8), M, (w, h), flags=cv2.INTER_NEAREST
-        )
-        valid = cv2.erode(valid, np.ones((5, 5), np.uint8))
-        if np.count_nonzero(valid) > valid.size // 10:
-            d = residual_shift(cur, np.asarray(first, np.uint8), np.asarray(valid, np.uint8))
-            M = np.array([[1.0, 0.0, -d[0]], [0.0, 1.0, -d[1]], [0.0, 0.0, 1.0]]) @ M
+        M = refine_warp(cur, kept.image, M)
     dst = cur.copy()
     cv2.warpPerspective(
         kept.image, M, (w, h), dst=dst, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT

@@ -7,7 +7,9 @@ centres. :func:`train` fits :class:`ChangeAwareNet` on random crops of them:
 
 * augmentation, the same for the three frames of a stack: rotation (any angle), scale
   (0.8 to 1.25), flips, colour (gain and offset per channel), blur and sensor noise, so
-  that the network learns shapes and change, not the simulator's textures;
+  that the network learns shapes and change, not the simulator's textures; and frame
+  dropout (an older frame replaced by I_j, :data:`FRAME_DROPOUT`), so that it still finds
+  an object whose change the stack does not show;
 * CenterNet's focal loss on a Gaussian of each centre, at the cell resolution;
 * validation AP (centre within 1 m) on held-out frames after every epoch; the best epoch's
   weights are kept, and training stops after ``patience`` epochs without improvement.
@@ -46,6 +48,8 @@ CLASS_DEFAULTS: dict[str, tuple[float, float]] = {
     "cyclist": (1.6, 0.1),
     "car": (3.6, 0.2),
 }
+#: Chance that augmentation replaces each older frame of a stack by I_j (frame dropout).
+FRAME_DROPOUT = 0.2
 #: How close two objects of a class come, centre to centre (metres): cars parked side by
 #: side are a car's width (1.8 to 2 m) apart; peak suppression stays inside it.
 CLASS_SPACING_M: dict[str, float] = {"pedestrian": 0.5, "cyclist": 0.8, "car": 1.9}
@@ -238,6 +242,12 @@ def augment(
     gain *= np.repeat(rng.uniform(0.97, 1.03, n_frames), 3)
     bias = np.tile(rng.uniform(-25, 25, 3), n_frames)
     out: Float32Array = warp_crop(img, M, crop).astype(np.float32)
+    # Frame dropout: an older frame replaced by I_j (what the stack holds where a warped
+    # frame does not reach, or at a flight's start), so that the network keeps finding
+    # objects by their look when the change cue is missing, not by change alone.
+    for k in range(1, n_frames):
+        if rng.random() < FRAME_DROPOUT:
+            out[..., 3 * k : 3 * k + 3] = out[..., 0:3]
     out *= gain.astype(np.float32)
     out += bias.astype(np.float32)
     if rng.random() < 0.4:
@@ -251,8 +261,8 @@ def augment(
 
 
 def warp_crop(img: Image, M: FloatArray, crop: int) -> Image:
-    """``cv2.warpAffine(img, M, (crop, crop))`` (linear, reflected borders), three channels
-    at a time, warping only the window of ``img`` the crop draws from.
+    """``cv2.warpAffine(img, M, (crop, crop))`` (linear, reflected borders), warping only
+    the window of ``img`` the crop draws from.
 
     The window is the crop's corners mapped back through ``M`` (with a margin of 2 px for
     the interpolation), cut with borders reflected like the warp's own, so the result is
@@ -266,12 +276,12 @@ def warp_crop(img: Image, M: FloatArray, crop: int) -> Image:
     win = _window(img, x0, y0, x1, y1)
     Mw = np.asarray(M, np.float64).copy()
     Mw[:, 2] += Mw[:, :2] @ np.array([x0, y0], np.float64)
-    parts = [
-        cv2.warpAffine(np.ascontiguousarray(win[..., k : k + 3]), Mw, (crop, crop),
-                       flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT101)
-        for k in range(0, img.shape[2], 3)
-    ]  # fmt: skip
-    return np.asarray(np.concatenate(parts, axis=2), np.uint8)
+    # All channels in one call: 3x faster than three 3-channel warps. OpenCV's bilinear
+    # weights are coarser beyond 4 channels (within 1 DN on average of the exact warp,
+    # below the sensor noise augmentation adds).
+    out = cv2.warpAffine(np.ascontiguousarray(win), Mw, (crop, crop), flags=cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REFLECT101)  # fmt: skip
+    return np.asarray(out, np.uint8).reshape(crop, crop, img.shape[2])
 
 
 def _window(img: Image, x0: int, y0: int, x1: int, y1: int) -> Image:
@@ -379,8 +389,10 @@ def train(
     opt = torch.optim.AdamW(net.parameters(), lr=params.lr, weight_decay=1e-4)
     total = params.epochs * params.steps_per_epoch
     assert params.m_per_px is not None and params.size_m is not None
-    size_px = params.size_m / params.m_per_px
-    sigma = max(0.7, size_px / 4 / 4)
+    # The target's Gaussian: a quarter of the class's spacing (cells), so the targets of two
+    # objects as close as they come (cars side by side) stay two peaks, not one ridge.
+    spacing_m = min(params.size_m, CLASS_SPACING_M.get(params.cls, params.size_m))
+    sigma = max(0.7, spacing_m / params.m_per_px / 4 / 4)
     info = ModelInfo(
         kind="single-frame" if params.single_frame else "change-aware", cls=params.cls,
         size_m=(params.size_m, params.size_m), m_per_px=params.m_per_px, cell_px=4,
@@ -403,8 +415,8 @@ def train(
             elapsed = time.perf_counter() - t0
             if elapsed >= params.time_limit_s:
                 break
-            if step:  # the steps the time limit allows at the pace so far (validation in)
-                planned = min(planned, max(step + 1, int(step * params.time_limit_s / elapsed)))
+            if step >= 10:  # the steps the time limit allows at the pace so far
+                planned = min(total, max(step + 1, int(step * params.time_limit_s / elapsed)))
             if step >= planned:
                 break
             lr = lr_at(step / planned, params.lr)
