@@ -44,6 +44,7 @@ FAST = {
     "max_route_s": 45.0,
     "vehicle": VehicleParams(disarm_delay_s=0.0, charge_power_w=5000.0),
     "mission": MissionParams(charge_check_s=30.0),
+    "telemetry_hz": 2.0,
 }
 
 
@@ -152,6 +153,96 @@ def test_no_drone_is_teleported(loop2: Any) -> None:
         xb, yb = region.to_local([b.telemetry.lon[0]], [b.telemetry.lat[0]])
         assert math.dist(last[drone], (float(xb[0]), float(yb[0]))) < 6.0
     assert math.dist(last["d1"], last["d2"]) > 7.0  # each on its own pad, 10 m apart
+
+
+def test_video_off_frames_are_the_sampled_poses_and_cars_are_tracked(loop2: Any) -> None:
+    """Without video a flight's frames are its true poses at 2 Hz, numbered 0, 1, ...; on
+    them SORT follows each car while it is in view (a sequence holds one true object, and
+    lasts as long as the car stays in the picture)."""
+    from skyquery.flight.groundtruth import groundtruth_dir, read_footprints, read_poses
+
+    out, _, _ = loop2
+    for d in out.glob("flights/*/*"):
+        poses = read_poses(groundtruth_dir(d))
+        assert poses.frame_idx.tolist() == list(range(len(poses)))
+        assert np.allclose(np.diff(poses.t), 0.5, atol=0.051)
+        assert read_footprints(groundtruth_dir(d)).frame_idx.tolist() == list(range(len(poses)))
+    cars = pq.read_table(out / OUTPUTS_DIR / "cars.parquet").to_pandas()
+    key = dict(zip(cars["id"], zip(cars["flight_id"], cars["object_id"], strict=True),
+                   strict=True))  # fmt: skip
+    seqs = pq.read_table(out / OUTPUTS_DIR / "car_traj.parquet").to_pandas()
+    pure = [len({key[i] for i in ids}) == 1 for ids in seqs["detection_ids"]]
+    assert len(seqs) and np.mean(pure) >= 0.9  # a sequence follows one car (rare swaps)
+    # A car under a drone at 8 m/s stays in view for about 6 s (12 frames): its track
+    # lasts. With the truth log's frame numbers kept every 5th frame, none outlived 1.
+    assert max(len(ids) for ids in seqs["detection_ids"]) >= 8
+    seen = cars.groupby(["flight_id", "object_id"]).size()
+    assert len(seqs) <= 2 * int((seen >= 3).sum())  # about one sequence per car in view
+
+
+def test_a_flight_without_frames_is_not_processed(loop2: Any, tmp_path: Path) -> None:
+    """A landed flight with true poses has frames; one whose mission returned before its
+    survey (a flight.json, no ``groundtruth/poses.csv``) has none and is skipped."""
+    from skyquery.pipeline.loop import has_frames
+
+    out, _, _ = loop2
+    assert all(has_frames(d) for d in out.glob("flights/*/*"))
+    empty = tmp_path / "d3-1"
+    empty.mkdir()
+    (empty / "flight.json").write_text('{"id": "d3-1"}')
+    assert not has_frames(empty)
+
+
+def test_the_vehicles_stream_position_at_the_loops_telemetry_rate(loop2: Any) -> None:
+    """``telemetry_hz=2``: each flight's recorded telemetry (GLOBAL_POSITION_INT) is 2 Hz
+    of simulated time, not the vehicles' default 10 Hz."""
+    from skyquery.flight.io import read_flight_dir
+
+    out, _, _ = loop2
+    for d in out.glob("flights/*/*"):
+        t = read_flight_dir(d, require_media=False).telemetry.t
+        assert len(t) > 20
+        assert float(np.median(np.diff(t))) == pytest.approx(0.5, abs=0.01)
+    with pytest.raises(ParamError, match=r"expected --telemetry-hz in \[0\.2, 50\], got 0\.0"):
+        LoopParams(rounds=1, telemetry_hz=0.0)
+
+
+def test_a_store_without_the_flights_processed_before_is_refused(
+    loop2: Any, tmp_path: Path
+) -> None:
+    """Flights the loop processed before, but a store whose engine state never saw them:
+    one line saying so, nothing run."""
+    from skyquery.engine.project import load_project
+    from skyquery.pipeline.loop import DEFAULT_PROGRAM
+    from skyquery.pipeline.loop_engine import run_flight_dirs
+
+    out, _, _ = loop2
+    lp = ClosedLoop(tmp_path / "other.duckdb", out, _params())
+    seen = sorted(out.glob("flights/*/*"))
+    with pytest.raises(ParamError, match=r"expected the engine state in .* to hold flight d"):
+        run_flight_dirs(load_project([DEFAULT_PROGRAM]), tmp_path / "other.duckdb",
+                        tmp_path / "o", [], lp.world.region, lp.run_params, lp.p.groundtruth,
+                        seen=seen)  # fmt: skip
+
+
+def test_each_round_is_scored_against_the_true_parked_cars(loop2: Any) -> None:
+    """Every round's summary holds the error of ``raw`` and ``counts`` against the truth,
+    as :func:`counts_errors` computes it from the last outputs at the last round's end."""
+    from skyquery.geo.grid import Grid
+    from skyquery.pipeline.loop_score import counts_errors
+
+    out, _, _ = loop2
+    st = _state(out)
+    for r in st["rounds"]:
+        assert set(r["error"]) == {"truth", "raw", "counts"}
+        assert 0.0 <= r["error"]["raw"] <= 2 * r["error"]["truth"] + 1
+    lp = ClosedLoop(out / "s.duckdb", out, _params())
+    grid = Grid.covering(lp.world.bounds_m, 64.0)
+    last = st["rounds"][-1]
+    assert (
+        counts_errors(out / OUTPUTS_DIR, lp.city, grid, last["t1_s"], ("raw", "counts"))
+        == (last["error"])
+    )
 
 
 def test_events_are_the_servers_shapes(loop2: Any) -> None:
@@ -269,6 +360,8 @@ def test_bad_settings_are_one_line(tmp_path: Path) -> None:
         LoopParams(rounds=1, models={"car_model": "cars-v1"})
     with pytest.raises(ParamError, match=r"--drones in 1\.\.16, got 0"):
         LoopParams(rounds=1, drones=0)
+    with pytest.raises(ParamError, match=r"--dwell-s in \[0, 600\) \(shorter than a route\)"):
+        LoopParams(rounds=1, dwell_s=900.0)
     out = tmp_path / "o"
     out.mkdir()
     (out / STATE_JSON).write_text("{not json")

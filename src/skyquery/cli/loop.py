@@ -76,6 +76,15 @@ def register(app: typer.Typer) -> None:
         ),
         fps: float = typer.Option(5.0, "--fps", help="Video frame rate (with --video)."),
         seed: int = typer.Option(0, "--seed", help="Seed of the city and its agents."),
+        dwell_s: float = typer.Option(
+            0.0, "--dwell-s", help="Hover over each cell, in seconds (125+ to see cars park)."
+        ),
+        telemetry_hz: float | None = typer.Option(
+            None,
+            "--telemetry-hz",
+            help="The vehicles' position/attitude stream rate (default 10 Hz); 2 lets a "
+            "loaded machine keep a high --speedup.",
+        ),
     ) -> None:
         """Fly simulated drones where the program's priorities are, process what they
         film, and repeat.
@@ -94,6 +103,8 @@ def register(app: typer.Typer) -> None:
 
           skyquery loop --store city.duckdb --out loop-out --sim-hours 6 --speedup 40
 
+          skyquery loop --out loop-day --sim-hours 24 --dwell-s 150 --telemetry-hz 2
+
           skyquery loop --store city.duckdb --out loop-v --video --model car_model=cars-v1
         """
         from rich.progress import TaskID
@@ -106,7 +117,8 @@ def register(app: typer.Typer) -> None:
         aliases = parse_model_aliases(model) or {"car_model": GROUNDTRUTH}
         params = LoopParams(drones=drones, rounds=rounds, sim_hours=sim_hours, speedup=speedup,
                             video=video, models=aliases, world_seed=seed, agents_seed=seed,
-                            max_route_s=max_route_s, fps=fps)  # fmt: skip
+                            max_route_s=max_route_s, fps=fps, dwell_s=dwell_s,
+                            telemetry_hz=telemetry_hz)  # fmt: skip
         check_loop_out(out)
         bar = progress_bar()
         tasks: dict[str, TaskID] = {}

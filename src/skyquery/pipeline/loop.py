@@ -56,6 +56,7 @@ from skyquery.fleet.mission import DroneMission, MissionEvent, MissionParams, St
 from skyquery.fleet.physics import VehicleParams
 from skyquery.fleet.routefile import FlightPlan, plan_from_cells, write_route_file
 from skyquery.geo.grid import Grid
+from skyquery.pipeline.loop_engine import FootprintCache
 from skyquery.pipeline.loop_fleet import LoopFleet, fly_round, start_loop_fleet
 from skyquery.pipeline.loop_state import LoopState, load_state
 from skyquery.pipeline.loop_truth import CityTruth, add_flight_truth
@@ -116,6 +117,19 @@ class LoopParams:
         The noise of the ``'groundtruth'`` source.
     process : ProcessParams or None
         Alignment and detection settings (video on); the models come from ``models``.
+    telemetry_hz : float or None
+        The rate of the vehicles' position, attitude and speed streams (None: their
+        defaults, 10/10/4 Hz); fewer messages let a loaded machine keep a higher
+        speed-up (the flights' truth logs, not the telemetry, give the poses).
+    charger_radius_m : float
+        The charging pad's radius. A landing on GPS ends about one GPS error (1.5 m RMS)
+        from the pad's centre, so on the fleet's 1.5 m charger about a third of them miss
+        it, and a drone that never charges sits out every later round; 4 m (the pads are
+        10 m apart) catches them.
+    score : tuple of str
+        The program's matrices scored after each round against the simulator's true
+        parked cars per cell (:mod:`skyquery.pipeline.loop_score`): the latest value of
+        each cell; the ones the program does not have are skipped.
     """
 
     drones: int = 3
@@ -135,12 +149,17 @@ class LoopParams:
     video_scale: float = 0.5
     start_s: float = DEFAULT_START_S
     precision_landing: bool = False
-    vehicle: VehicleParams = field(default_factory=lambda: VehicleParams(disarm_delay_s=0.0))
+    vehicle: VehicleParams = field(
+        default_factory=lambda: VehicleParams(disarm_delay_s=0.0, ground_substep_s=1.0)
+    )
     mission: MissionParams = field(default_factory=MissionParams)
     groundtruth: GroundTruthParams = field(
         default_factory=lambda: GroundTruthParams(jitter_m=0.3, miss_rate=0.05)
     )
     process: ProcessParams | None = None
+    telemetry_hz: float | None = None
+    score: tuple[str, ...] = ("raw", "counts")
+    charger_radius_m: float = 4.0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.drones, int) and 1 <= self.drones <= 16):
@@ -164,6 +183,20 @@ class LoopParams:
                 f"expected a survey speed in [0.5, {self.vehicle.max_speed_mps:g}] m/s, "
                 f"got {self.speed_mps!r}"
             )
+        if not (math.isfinite(self.dwell_s) and 0.0 <= self.dwell_s < self.max_route_s):
+            raise ParamError(
+                f"expected --dwell-s in [0, {self.max_route_s:g}) (shorter than a route), "
+                f"got {self.dwell_s!r}"
+            )
+        if not (0.5 <= self.charger_radius_m <= 4.5):
+            raise ParamError(
+                f"expected a charger radius in [0.5, 4.5] m (pads 10 m apart), got "
+                f"{self.charger_radius_m!r}"
+            )
+        if self.telemetry_hz is not None and not (
+            math.isfinite(self.telemetry_hz) and 0.2 <= self.telemetry_hz <= 50.0
+        ):
+            raise ParamError(f"expected --telemetry-hz in [0.2, 50], got {self.telemetry_hz!r}")
         if not self.video:
             bad = {k: v for k, v in self.models.items() if v != GROUNDTRUTH}
             if bad:
@@ -179,7 +212,8 @@ class LoopParams:
         link = LinkParams(connect_timeout_s=max(30.0, 20.0 * self.speedup))
         return FleetParams(speedup=self.speedup, seed=self.agents_seed, video=self.video,
                            video_scale=self.video_scale, fps=self.fps, vehicle=self.vehicle,
-                           mission=self.mission, link=link)  # fmt: skip
+                           mission=self.mission, link=link,
+                           charger_radius_m=self.charger_radius_m)  # fmt: skip
 
 
 @dataclass
@@ -331,6 +365,7 @@ class ClosedLoop:
         self.tick = progress or (lambda stage, k, n: None)
         self.on_mission = on_mission
         self.run_params = RunParams(bounds_m=self.world.bounds_m, models=dict(params.models))
+        self._footprints = FootprintCache()
         if output_formats is not None:  # the server's demo serves GeoJSON and CSV too
             self.run_params = RunParams(bounds_m=self.world.bounds_m, models=dict(params.models),
                                         formats=tuple(output_formats))  # fmt: skip
@@ -354,9 +389,8 @@ class ClosedLoop:
         wall0, sim0 = time.monotonic(), st.sim_t_s
         failed: list[str] = []
         self._process_pending(st)  # landed before a kill, not processed yet
-        fleet = start_loop_fleet(
-            self.names, self.world.region, self._pads(), self.p.fleet(), st.sim_t_s
-        )
+        fleet = start_loop_fleet(self.names, self.world.region, self._pads(), self.p.fleet(),
+                                 st.sim_t_s, telemetry_hz=self.p.telemetry_hz)  # fmt: skip
         try:
             while not self._finished(st):
                 failed += self._round(st, fleet)
@@ -416,10 +450,16 @@ class ClosedLoop:
                                 precision_landing=self.p.precision_landing, on_event=on_ev,
                                 on_start=hook)  # fmt: skip
             for r in results:
-                if r.flight_dir is not None:
-                    dirs.append(Path(r.flight_dir))
                 if r.state is State.FAILED:
                     failed.append(f"{r.drone}: {r.reason}")
+                if r.flight_dir is None:
+                    continue
+                if has_frames(Path(r.flight_dir)):
+                    dirs.append(Path(r.flight_dir))
+                else:  # landed without recording (its RTL began before the survey)
+                    st.empty.append(self._rel(Path(r.flight_dir)))
+                    failed.append(f"{r.drone}: flight {Path(r.flight_dir).name} recorded "
+                                  "no frames")  # fmt: skip
             for d in dirs:
                 add_flight_truth(d, self.city)
             st.flights += [self._rel(d) for d in dirs]
@@ -436,7 +476,8 @@ class ClosedLoop:
                           "cells": {n: [w.cell for w in pl.waypoints] for n, pl in
                                     ((pl.drone, pl) for pl in plans)},
                           "failed": failed, "rows": rows, "fly_wall_s": fly_wall_s,
-                          "wall_s": time.monotonic() - wall0})  # fmt: skip
+                          "wall_s": time.monotonic() - wall0,
+                          "error": self._score(st.sim_t_s)})  # fmt: skip
         st.save(self.out)
         self.emit({"type": "loop", "event": "round_end", "round": k, "t": st.sim_t_s,
                    "flights": len(dirs), "failed": failed})  # fmt: skip
@@ -471,6 +512,14 @@ class ClosedLoop:
             plans.append(plan)
         return plans
 
+    def _score(self, t_s: float) -> dict[str, float]:
+        """The program's count matrices against the true parked cars at ``t_s``
+        (:func:`skyquery.pipeline.loop_score.counts_errors`)."""
+        from skyquery.pipeline.loop_score import counts_errors
+
+        grid = Grid.covering(self.world.bounds_m, self._cell_m())
+        return counts_errors(self.out / OUTPUTS_DIR, self.city, grid, t_s, self.p.score)
+
     def _cell_m(self) -> float:
         """The grid cell of the priority matrix (the program's ``ToMatrix`` cell)."""
         from skyquery.engine.plan import plan_project
@@ -489,7 +538,8 @@ class ClosedLoop:
         on disk) are processed and the round counts as done; the clock resumes after
         the last of them, so no simulated time (or flight id) is used twice."""
         folder = self.out / FLIGHTS_DIR
-        on_disk = [d for d in folder.glob("*/*") if (d / "flight.json").is_file()]
+        on_disk = [d for d in folder.glob("*/*") if (d / "flight.json").is_file()
+                   and self._rel(d) not in set(st.empty) and has_frames(d)]  # fmt: skip
         on_disk.sort(key=lambda d: d.name.rsplit("-", 1)[-1])
         done = set(st.processed)
         todo = [d for d in on_disk if self._rel(d) not in done]
@@ -506,7 +556,7 @@ class ClosedLoop:
         st.rounds_done = k
         st.rounds.append({"round": k, "t0_s": None, "t1_s": st.sim_t_s, "flights": len(todo),
                           "cells": {}, "failed": [], "rows": rows, "wall_s": 0.0,
-                          "resumed": True})  # fmt: skip
+                          "resumed": True, "error": self._score(st.sim_t_s)})  # fmt: skip
         st.save(self.out)
 
     def _process(self, st: LoopState, dirs: list[Path]) -> dict[str, int]:
@@ -541,13 +591,15 @@ class ClosedLoop:
         has not seen (:func:`skyquery.pipeline.loop_engine.run_flight_dirs`)."""
         from skyquery.pipeline.loop_engine import run_flight_dirs
 
-        known = [self.out / f for f in st.processed]
-        every = known + [d for d in dirs if self._rel(d) not in set(st.processed)]
-        if not every:
+        done = set(st.processed)
+        new = [d for d in dirs if self._rel(d) not in done]
+        if not new and not done:
             return {}
-        frames, _ = run_flight_dirs(self.project, self.store, self.out / OUTPUTS_DIR, every,
+        frames, _ = run_flight_dirs(self.project, self.store, self.out / OUTPUTS_DIR, new,
                                     self.world.region, self.run_params, self.p.groundtruth,
-                                    lambda k, n: self.tick("engine", k, n))  # fmt: skip
+                                    lambda k, n: self.tick("engine", k, n),
+                                    seen=[self.out / f for f in st.processed],
+                                    cache=self._footprints)  # fmt: skip
         return frames
 
     def _rel(self, d: Path) -> str:
@@ -617,6 +669,15 @@ class ClosedLoop:
 
         m = Matrix.from_arrow(pq.read_table(raw))
         return set(m.cell_id.tolist())
+
+
+def has_frames(flight_dir: Path) -> bool:
+    """Whether a landed flight recorded a true pose (a mission that returned before its
+    survey began uploads a flight with none: nothing to process)."""
+    from skyquery.flight.groundtruth import POSES_CSV, groundtruth_dir, read_poses
+
+    gt = groundtruth_dir(flight_dir)
+    return (gt / POSES_CSV).is_file() and len(read_poses(gt)) > 0
 
 
 def _last_t_s(flight_dir: Path) -> float:

@@ -16,6 +16,7 @@ mid-route; the vehicle's own GCS failsafe then flies it home.
 from __future__ import annotations
 
 import contextlib
+import math
 import selectors
 import socket
 import threading
@@ -24,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from skyquery.errors import SkyQueryError
+from skyquery.errors import ParamError, SkyQueryError
 from skyquery.fleet.clock import SimClock
 from skyquery.fleet.fleet_run import FleetParams, SimPadCamera
 from skyquery.fleet.mavlink import MavLink
@@ -38,6 +39,8 @@ from skyquery.sim.world import World
 
 #: Wall seconds a relayed write may wait for its reader before the connection is dropped.
 SEND_TIMEOUT_S = 5.0
+#: The streams ``telemetry_hz`` slows: the ones faster than 1 Hz by default.
+FAST_STREAMS: tuple[str, ...] = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD")
 
 
 class Radio:
@@ -150,9 +153,21 @@ def start_loop_fleet(
     pads_lonlat: Sequence[tuple[float, float]],
     p: FleetParams,
     start_s: float,
+    telemetry_hz: float | None = None,
 ) -> LoopFleet:
     """One simulated vehicle per name, standing charged on its pad (with a charger) at
-    simulated time ``start_s``, served on TCP behind a :class:`Radio`, running."""
+    simulated time ``start_s``, served on TCP behind a :class:`Radio`, running.
+
+    ``telemetry_hz`` sets the vehicles' position, attitude and speed streams
+    (:data:`FAST_STREAMS`) at boot, as an autopilot's ``SRn_*`` parameters do, instead of
+    their defaults (10, 10 and 4 Hz). Each message costs the same CPU per simulated second
+    whatever the speed-up, so at a high speed-up on a loaded machine the ground stations
+    fall behind the stream and their commands' acks arrive too late; fewer messages keep
+    them up. The loop's poses come from the vehicles' truth logs, not from telemetry.
+    """
+    if telemetry_hz is not None and not (math.isfinite(telemetry_hz) and telemetry_hz > 0):
+        raise ParamError(f"expected a telemetry rate > 0 Hz, got {telemetry_hz!r}")
+    rates = None if telemetry_hz is None else dict.fromkeys(FAST_STREAMS, float(telemetry_hz))
     clock = SimClock(p.speedup, start_s=start_s)
     vehicles, servers, radios = [], [], []
     try:
@@ -161,7 +176,7 @@ def start_loop_fleet(
                            start_s=clock.now_s(), sysid=i + 1)  # fmt: skip
             v.add_charger(*pad, radius_m=p.charger_radius_m)
             vehicles.append(v)
-            servers.append(VehicleServer(v, clock, tcp_port=0))
+            servers.append(VehicleServer(v, clock, tcp_port=0, rates_hz=rates))
             radios.append(Radio(int(servers[-1].tcp_port or 0)))
     except BaseException:
         for s in servers:

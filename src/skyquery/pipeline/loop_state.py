@@ -41,6 +41,8 @@ class LoopState:
         Flight directories flown, relative to the loop folder, in landing order.
     processed : list of str
         Those whose rows are in the store.
+    empty : list of str
+        Flights that landed without a frame (nothing to process).
     rounds : list of dict
         One summary per round done (its cells, flights, rows, wall time).
     settings : dict
@@ -52,6 +54,7 @@ class LoopState:
     sim_t_s: float = 0.0
     flights: list[str] = field(default_factory=list)
     processed: list[str] = field(default_factory=list)
+    empty: list[str] = field(default_factory=list)
     rounds: list[dict[str, Any]] = field(default_factory=list)
     settings: dict[str, Any] = field(default_factory=dict)
 

@@ -6,8 +6,10 @@ poses and the city's agents, as :func:`skyquery.sim.scenario.run_flight` writes 
 scripted flight, so that the ``'groundtruth'`` detection source (video off) and the
 scores against the truth can read them.
 
-The agents are one :class:`~skyquery.sim.agents.Agents` per simulated UTC day (one seed),
-so every flight of a day, by any drone, sees the same cars.
+The agents are one :class:`~skyquery.sim.agents.Agents` per simulated UTC day (its seed
+the loop's agents seed plus the day's number, so that no two days repeat each other: with
+one seed every day would be the same day, which a time-of-day model would learn by
+heart), so every flight of a day, by any drone, sees the same cars.
 """
 
 from __future__ import annotations
@@ -22,10 +24,12 @@ import numpy as np
 from skyquery.flight.groundtruth import (
     TrueFootprints,
     TrueObjects,
+    TruePoses,
     groundtruth_dir,
     read_poses,
     write_footprints,
     write_objects,
+    write_poses,
 )
 from skyquery.flight.io import read_flight_dir
 from skyquery.geo.camera import Camera, Pose
@@ -35,11 +39,14 @@ from skyquery.sim.render import object_boxes_px
 from skyquery.sim.world import World
 
 DAY_S = 86400.0
+#: The columns of :class:`~skyquery.flight.groundtruth.TruePoses` after ``frame_idx``.
+POSE_FIELDS = ("t", "x_m", "y_m", "h_m", "yaw_rad", "pitch_rad", "roll_rad")
 
 
 @dataclass
 class CityTruth:
-    """The city's agents, one window per simulated UTC day (built when first needed)."""
+    """The city's agents, one window per simulated UTC day (built when first needed; the
+    day's seed is ``seed`` plus the day's number since the epoch)."""
 
     world: World
     seed: int = 0
@@ -50,7 +57,7 @@ class CityTruth:
         so a flight that crosses it stays in one window)."""
         day = math.floor(t_s / DAY_S)
         if day not in self._days:
-            self._days[day] = Agents(self.world.plan, AgentsParams(seed=self.seed),
+            self._days[day] = Agents(self.world.plan, AgentsParams(seed=self.seed + day),
                                      day * DAY_S, DAY_S + 7200.0)  # fmt: skip
         return self._days[day]
 
@@ -58,6 +65,9 @@ class CityTruth:
 def add_flight_truth(flight_dir: Path, city: CityTruth, sample_hz: float = 2.0) -> int:
     """Write the true footprints and objects of ``flight_dir``'s frames (every
     ``1/sample_hz`` s of its true poses); returns the number of object rows.
+
+    A flight without video has no frames of its own: its sampled poses become its frames
+    (``poses.csv`` rewritten with them, numbered from 0).
 
     Rewriting gives the same files (the agents are a function of the seed and the day),
     so a loop that stops between the landing and this call can call it again.
@@ -72,6 +82,15 @@ def add_flight_truth(flight_dir: Path, city: CityTruth, sample_hz: float = 2.0) 
     )
     step = max(1, round(rate_hz / sample_hz))
     keep = np.arange(0, len(poses), step)
+    tmp = gt / ".truth-tmp"
+    tmp.mkdir(exist_ok=True)
+    if fd.video_path is None and fd.frames_dir is None and step > 1:
+        # No video: the frames are the sampled poses, numbered 0, 1, ... The tracker steps
+        # frame by frame (a gap in frame_idx is frames without a detection), so the 10 Hz
+        # truth log's numbers, kept every 5th, would end every track after max_age.
+        poses = TruePoses(np.arange(len(keep)), *(getattr(poses, c)[keep] for c in POSE_FIELDS))
+        write_poses(tmp, poses)
+        keep = np.arange(len(keep))
     agents = city.agents(float(poses.t[0]))
     intr = fd.flight.camera
     W, H = float(intr.width_px), float(intr.height_px)
@@ -110,8 +129,6 @@ def add_flight_truth(flight_dir: Path, city: CityTruth, sample_hz: float = 2.0) 
         box_px=obj[:, 8:12],
     )
     # Written beside, then renamed: a reader never sees half a file.
-    tmp = gt / ".truth-tmp"
-    tmp.mkdir(exist_ok=True)
     write_footprints(tmp, TrueFootprints(keep.astype(np.int64), corners))
     write_objects(tmp, objects)
     for f in tmp.iterdir():
