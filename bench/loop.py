@@ -24,6 +24,23 @@ Usage: ``python bench/loop.py [--quick]`` (``--quick``: 2 rounds of 60 s routes 
 speed-up; the full run: 3 rounds of 180 s routes at 20x and 40x with video off, one
 round at 2x and 4x with video on). Writes bench/results/loop.json and
 loop.png.
+
+**The scheduling comparison** (``python bench/loop.py --schedule [--quick] [--days D]``):
+the paper's scheduling result through the real loop instead of the scheduling simulation.
+Two loops, each in its own process and folder, over the same city and agents, 3 drones,
+video off (noisy true objects; every flight flown over MAVLink), for ``--days`` simulated
+days: one runs ``parking.sky`` as it is (``ForecastRates(raw, SimpleGaussian)``, routing by
+the forecast's variance), the other the same program with the rates line replaced by
+``TTLRates(raw, ttl)`` with the scheduling experiment's ``ttl``
+(:class:`skyquery.experiments.scheduling.ScheduleParams`). After each round the loop scores
+the program's count matrices against the true parked cars per cell
+(:mod:`skyquery.pipeline.loop_score`); as in the scheduling experiment, ForecastRates is
+scored on its forecast (``counts``) and TTLRates on the program's latest counts (``raw``).
+The target: ForecastRates' mean error over the days (after the first, its warm-up) below
+TTLRates'. **Checkpoints**: the loops live in ``--work`` (default ``out/loop-schedule``);
+a run stopped at any point (Ctrl-C, a kill) and started again with the same command
+resumes both loops where they stood, and a larger ``--days`` carries them on.
+``--quick``: 1 simulated day. Writes bench/results/loop_schedule.json and .png.
 """
 
 from __future__ import annotations
@@ -41,8 +58,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rich.console import Console
 from rich.table import Table
 
-from _common import results_path, target, write_results
-from skyquery.pipeline.loop import LoopParams, run_loop
+from _common import ROOT, results_path, target, write_results
+from skyquery.pipeline.loop import DEFAULT_PROGRAM, LoopParams, run_loop
+
+#: The two priority policies compared, and the matrix each is scored on (the scheduling
+#: experiment's pairing: ForecastRates' forecast, TTLRates' latest observations).
+POLICIES: dict[str, str] = {"ForecastRates": "counts", "TTLRates": "raw"}
+#: The line of parking.sky that the TTLRates program replaces.
+FORECAST_LINE = "rates, counts = ForecastRates(raw, SimpleGaussian)"
+DAY_S = 86400.0
 
 
 def bg_model_store(store: Path, root: Path) -> None:
@@ -109,10 +133,196 @@ def plot(runs: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
+# ----------------------------------------------------------- the scheduling comparison
+
+
+def policy_program(policy: str, folder: Path) -> Path:
+    """The program of ``policy``: parking.sky itself, or with its rates from TTLRates."""
+    if policy == "ForecastRates":
+        return DEFAULT_PROGRAM
+    from skyquery.experiments.scheduling import ScheduleParams
+
+    text = DEFAULT_PROGRAM.read_text(encoding="utf-8")
+    if FORECAST_LINE not in text:
+        raise SystemExit(f"expected the line {FORECAST_LINE!r} in {DEFAULT_PROGRAM}, got none")
+    path = folder / "parking_ttl.sky"
+    ttl = ScheduleParams().ttl
+    path.write_text(text.replace(FORECAST_LINE, f"rates = TTLRates(raw, {ttl})"), encoding="utf-8")
+    return path
+
+
+def schedule_params(days: float, speedup: float) -> LoopParams:
+    """The comparison's loop: 3 drones, 15-minute routes hovering 150 s per cell (video off,
+    a car counts as parked after 120 s watched), position telemetry at 2 Hz."""
+    return LoopParams(drones=3, sim_hours=days * 24.0, speedup=speedup, max_route_s=900.0,
+                      dwell_s=150.0, telemetry_hz=2.0)  # fmt: skip
+
+
+def schedule_run(policy: str, work: Path, days: float, speedup: float) -> str:
+    """One policy's loop in ``work/<policy>`` (resumed when it exists); its folder."""
+    folder = work / policy
+    folder.mkdir(parents=True, exist_ok=True)
+    program = policy_program(policy, folder)
+    run_loop(folder / "store.duckdb", folder / "loop", schedule_params(days, speedup),
+             program=program)  # fmt: skip
+    return str(folder)
+
+
+def loop_state(folder: Path) -> dict[str, Any] | None:
+    """A loop folder's ``loop.json`` (None before its first round)."""
+    path = folder / "loop" / "loop.json"
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))  # type: ignore[no-any-return]
+    except (OSError, ValueError):
+        return None
+
+
+def run_schedule(work: Path, days: float, speedup: float) -> None:
+    """Both policies' loops at once, each in its own process, with a progress bar each."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    from rich.progress import Progress
+
+    start_s = schedule_params(days, speedup).start_s
+    with cf.ProcessPoolExecutor(len(POLICIES), mp_context=mp.get_context("spawn")) as pool, \
+            Progress() as bar:  # fmt: skip
+        futs = {pol: pool.submit(schedule_run, pol, work, days, speedup) for pol in POLICIES}
+        tasks = {pol: bar.add_task(f"{pol} (simulated days)", total=days) for pol in POLICIES}
+        while not all(f.done() for f in futs.values()):
+            for pol in POLICIES:
+                st = loop_state(work / pol)
+                if st is not None:
+                    bar.update(tasks[pol], completed=(st["sim_t_s"] - start_s) / DAY_S)
+            time.sleep(2.0)
+        for f in futs.values():
+            f.result()
+
+
+def policy_series(st: dict[str, Any], start_s: float) -> dict[str, Any]:
+    """A loop's error series (per round: day, each scored matrix's error) and its counts."""
+    rounds = [r for r in st["rounds"] if r.get("error")]
+    t_day = [(r["t1_s"] - start_s) / DAY_S for r in rounds]
+    names = sorted({k for r in rounds for k in r["error"]})
+    errors = {n: [r["error"].get(n, float("nan")) for r in rounds] for n in names}
+    failed = sum(len(r["failed"]) for r in st["rounds"])
+    wall = sum(r.get("wall_s", 0.0) for r in st["rounds"])
+    return {"t_day": t_day, "error": errors, "rounds": st["rounds_done"],
+            "flights": len(st["processed"]), "failed": failed, "wall_s": wall,
+            "sim_days": (st["sim_t_s"] - start_s) / DAY_S}  # fmt: skip
+
+
+def mean_after(t_day: list[float], err: list[float], warmup_day: float) -> float:
+    """The mean of ``err`` over the rounds that ended after ``warmup_day``."""
+    import numpy as np
+
+    t, e = np.asarray(t_day), np.asarray(err, dtype=float)
+    if len(t) != len(e):  # the matrix was never written
+        return float("nan")
+    keep = (t >= warmup_day) & np.isfinite(e)
+    return float(e[keep].mean()) if keep.any() else float("nan")
+
+
+def plot_schedule(series: dict[str, dict[str, Any]], warmup_day: float, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    colours = {"ForecastRates": "tab:blue", "TTLRates": "tab:orange"}
+    for pol, name in POLICIES.items():
+        s = series[pol]
+        err = s["error"].get(name, [float("nan")] * len(s["t_day"]))
+        ax.plot(s["t_day"], err, color=colours[pol], lw=1.2,
+                label=f"{pol} ({name})")  # fmt: skip
+    fr = series["ForecastRates"]
+    if "raw" in fr["error"]:
+        ax.plot(fr["t_day"], fr["error"]["raw"], color=colours["ForecastRates"], lw=0.8,
+                ls=":", label="ForecastRates (raw, its latest counts)")  # fmt: skip
+    if "truth" in fr["error"]:
+        ax.plot(fr["t_day"], fr["error"]["truth"], color="grey", lw=0.8, ls="--",
+                label="mean true count (error of 0 everywhere)")  # fmt: skip
+    ax.axvline(warmup_day, color="k", lw=0.8, ls="-.", label="end of warm-up")
+    ax.set_xlabel("simulated day")
+    ax.set_ylabel("counts error (cars per parking cell)")
+    ax.set_title("Closed loop, 3 drones, parking.sky: counts error against the truth")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def schedule_main(args: argparse.Namespace) -> None:
+    days = args.days if args.days is not None else (1.0 if args.quick else 3.0)
+    speedup = args.speedup
+    work = args.work
+    if not args.report_only:
+        run_schedule(work, days, speedup)
+    start_s = schedule_params(days, speedup).start_s
+    series = {}
+    for pol in POLICIES:
+        st = loop_state(work / pol)
+        if st is None:
+            raise SystemExit(f"expected the loop state of {pol} in {work / pol}, got none")
+        series[pol] = policy_series(st, start_s)
+    warmup_day = 1.0 if days >= 2.0 else days / 4.0
+    table = Table(title=f"bench/loop --schedule: {days:g} simulated days, 3 drones")
+    for col in ("policy", "scored", "mean error", "rounds", "flights", "failed missions",
+                "sim days", "wall s"):  # fmt: skip
+        table.add_column(col)
+    means = {}
+    for pol, name in POLICIES.items():
+        s = series[pol]
+        means[pol] = mean_after(s["t_day"], s["error"].get(name, []), warmup_day)
+        table.add_row(pol, name, f"{means[pol]:.3f}", f"{s['rounds']}", f"{s['flights']}",
+                      f"{s['failed']}", f"{s['sim_days']:.2f}", f"{s['wall_s']:.0f}")  # fmt: skip
+    Console().print(table)
+    ratio = means["ForecastRates"] / means["TTLRates"]
+    min_days = min(s["sim_days"] for s in series.values())
+    targets = [
+        target("counts error, ForecastRates / TTLRates (after warm-up)", ratio, 1.0, "x", "<="),
+        target("simulated days, both policies", min_days, 3.0, "days", ">="),
+    ]
+    fr = series["ForecastRates"]
+    out = write_results("loop_schedule", quick=args.quick, targets=targets, days=days,
+                        speedup=speedup, warmup_day=warmup_day, mean_error=means,
+                        forecast_latest_error=mean_after(fr["t_day"], fr["error"].get("raw", []),
+                                                         warmup_day),
+                        split="none (one city, world seed 0, agents seed 0; nothing tuned)",
+                        work=str(work), series=series)  # fmt: skip
+    plot_schedule(series, warmup_day, results_path("loop_schedule", ".png"))
+    print(f"wrote {out}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="2 short rounds per speed-up")
+    ap.add_argument(
+        "--schedule",
+        action="store_true",
+        help="the ForecastRates / TTLRates comparison over simulated days",
+    )
+    ap.add_argument(
+        "--days", type=float, default=None, help="simulated days of the comparison (3; --quick: 1)"
+    )
+    ap.add_argument(
+        "--speedup",
+        type=float,
+        default=100.0,
+        help="the comparison's simulated seconds per wall second",
+    )
+    ap.add_argument(
+        "--report-only",
+        action="store_true",
+        help="fly nothing: write the comparison's results from --work as it is",
+    )
+    ap.add_argument("--work", type=Path, default=ROOT / "out" / "loop-schedule",
+                    help="the comparison's loops (resumed when present)")  # fmt: skip
     args = ap.parse_args()
+    if args.schedule:
+        schedule_main(args)
+        return
     rounds, route_s = (2, 60.0) if args.quick else (3, 180.0)
     off = (20.0,) if args.quick else (20.0, 40.0)
     on = (2.0,) if args.quick else (2.0, 4.0)
