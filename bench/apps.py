@@ -128,10 +128,10 @@ MODELS = {"car_model": "car", "ped_model": "pedestrian"}
 FAST = ChainConfig("fast", 0.25)
 #: The detectors' operating points (lowest score kept, by model name), chosen by
 #: ``--tune`` on world seed 0 (bench/results/apps_tune.json) and used on every seed.
-MIN_SCORES = {"car_model": 0.5, "ped_model": 0.3}
+MIN_SCORES = {"car_model": 0.1, "ped_model": 0.2}
 #: The operating points ``--tune`` tries.
-TUNE_CAR = (0.3, 0.5, 0.7)
-TUNE_PED = (0.2, 0.4, 0.6)
+TUNE_CAR = (0.05, 0.1, 0.15, 0.2)
+TUNE_PED = (0.2, 0.3, 0.4)
 #: The tuning's first pass: detection only (the programs' models, nothing after them).
 DETECT_ONLY = (
     "cars = ObjectDetection(Video, 'car_model')\nped = ObjectDetection(Video, 'ped_model')\n"
@@ -276,9 +276,10 @@ def run_seed(
     con: Console,
     deadline: float,
 ) -> dict[str, Any]:
-    """Everything one world seed runs: the long ground-truth run and, with a ``grid``, the
-    rendered flights, the ground-truth source and the chain on them (the fast method at
-    its default scale over every sortie, the grid over the first ``grid_flights``).
+    """Everything one world seed runs: with a ``grid``, the rendered flights, the
+    ground-truth source and the chain on them (the fast method at its default scale over
+    every sortie, the grid over the first ``grid_flights``); then the long ground-truth
+    run.
 
     A grid configuration whose expected cost (the mean of those run before it) would end
     after ``deadline`` (``time.perf_counter()`` seconds) is skipped and listed under
@@ -289,21 +290,8 @@ def run_seed(
     project = write_programs(world, s, work)
     out: dict[str, Any] = {"world_seed": seed}
 
-    t0 = time.perf_counter()
-    long_dirs = simulate_long(world, s, work)
-    sim_s = time.perf_counter() - t0
-    frames, gts, eng_s = run_groundtruth(s, world, project, long_dirs)
-    wtruth = read_world_truth(work / "fleet" / WORLD_DIR)
-    sc = score_apps(frames, world, wtruth, gts.truth, float(np.nanmax(gts.footprints.t)))
-    out["groundtruth_long"] = {
-        "drone_hours": s.hours * s.n_drones, "flights": len(long_dirs),
-        "frames": len(gts.footprints), "simulate_s": sim_s, "engine_s": eng_s,
-        "f1": row(sc), **sc.summary(),
-    }  # fmt: skip
-    con.print(f"seed {seed}: ground truth, {s.hours * s.n_drones:g} drone-hours: "
-              f"{_f1s(row(sc))} ({eng_s:.0f} s engine)")  # fmt: skip
     if grid is None:
-        return out
+        return out | groundtruth_long(world, s, project, work, con)
 
     t0 = time.perf_counter()
     vdirs = render_flights(world, v, work / "video")
@@ -362,6 +350,29 @@ def run_seed(
             chain[cfg.label] = entry
     out["chain"] = chain
     out["skipped"] = skipped
+    # After the chain, so that the time budget goes to the grid first.
+    return out | groundtruth_long(world, s, project, work, con)
+
+
+def groundtruth_long(
+    world: World, s: Setup, project: Project, work: Path, con: Console
+) -> dict[str, Any]:
+    """The long ground-truth run: the fleet in fast mode, the engine, the scores."""
+    seed = world.params.seed
+    out: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    long_dirs = simulate_long(world, s, work)
+    sim_s = time.perf_counter() - t0
+    frames, gts, eng_s = run_groundtruth(s, world, project, long_dirs)
+    wtruth = read_world_truth(work / "fleet" / WORLD_DIR)
+    sc = score_apps(frames, world, wtruth, gts.truth, float(np.nanmax(gts.footprints.t)))
+    out["groundtruth_long"] = {
+        "drone_hours": s.hours * s.n_drones, "flights": len(long_dirs),
+        "frames": len(gts.footprints), "simulate_s": sim_s, "engine_s": eng_s,
+        "f1": row(sc), **sc.summary(),
+    }  # fmt: skip
+    con.print(f"seed {seed}: ground truth, {s.hours * s.n_drones:g} drone-hours: "
+              f"{_f1s(row(sc))} ({eng_s:.0f} s engine)")  # fmt: skip
     return out
 
 
@@ -378,6 +389,7 @@ def plot_chain(rep: dict[str, Any], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib import ticker
 
     chain = rep["chain"]
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), sharey=True)
@@ -400,6 +412,8 @@ def plot_chain(rep: dict[str, Any], path: Path) -> None:
         ax.axhline(rep["groundtruth_video"]["first"]["f1"][app], color="0.4", ls="--",
                    label="ground-truth source")  # fmt: skip
         ax.set_xscale("log")
+        ax.xaxis.set_major_formatter(ticker.FormatStrFormatter("%g"))
+        ax.xaxis.set_minor_formatter(ticker.NullFormatter())
         ax.set_xlabel("alignment time per frame (ms, 2 shared cores)")
         ax.set_title(f"{app}" + (" (per sighting)" if app != "spots" else ""))
         ax.set_ylim(-0.02, 1.02)
@@ -448,15 +462,20 @@ def tune(seed: int, s: Setup, v: VideoSetup, models: dict[str, Path], work: Path
     work.mkdir(parents=True, exist_ok=True)
     world = World(WorldParams(seed=seed))
     project = write_programs(world, s, work)
-    dirs = render_flights(world, v, work / "video")
-    vtruth = read_world_truth(work / "video" / WORLD_DIR)
-    truth, now_t, n = truth_of(dirs)
     rp = RunParams(cell_m=s.cell_m, bounds_m=world.bounds_m)
     base = work / "base.duckdb"
-    base.unlink(missing_ok=True)
-    register_demo_models(base, models)
-    run_chain(dirs, FAST, base, work / "base-out", parse_project([("detect.sky", DETECT_ONLY)]),
-              rp, n)  # fmt: skip
+    done = work / "base.done"  # a reused --work keeps the video and its detections
+    if done.is_file() and done.read_text() == repr((v, sorted(models.items()))):
+        dirs = sorted((work / "video" / "flights").iterdir())
+    else:
+        dirs = render_flights(world, v, work / "video")
+        base.unlink(missing_ok=True)
+        register_demo_models(base, models)
+        run_chain(dirs, FAST, base, work / "base-out",
+                  parse_project([("detect.sky", DETECT_ONLY)]), rp, truth_of(dirs)[2])  # fmt: skip
+        done.write_text(repr((v, sorted(models.items()))))
+    vtruth = read_world_truth(work / "video" / WORLD_DIR)
+    truth, now_t, n = truth_of(dirs)
 
     def score(car: float, ped: float) -> dict[str, float]:
         store = work / f"car{car:g}-ped{ped:g}.duckdb"
