@@ -107,3 +107,52 @@ def test_a_memory_handed_in_is_filled_and_used() -> None:
     # I_k is the earlier flight's frame 0 over the same ground: equal to I_j here.
     assert np.abs(s.image[..., 6:9].astype(int) - s.image[..., :3].astype(int)).max() <= 1
     assert mem.pick(3600.0, np.array([3.2, -3.2]), 0.2, 5.0) is not None
+
+
+def _textured_frames(n: int, pose_error_px: float):  # type: ignore[no-untyped-def]
+    """Frames 0.1 s apart sliding 6 px east over a multi-scale texture at 0.1 m/px; from
+    frame 1 on, the pose says the frame is ``pose_error_px`` further east than it is."""
+    rng = np.random.default_rng(5)
+    noise = rng.integers(0, 255, (300, 420 + 6 * n, 3)).astype(np.float32)
+    world = cv2.GaussianBlur(noise, (0, 0), 5.0)  # blobs of about 15 px
+    world = cv2.normalize(world, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    for i in range(n):
+        img = world[:, 6 * i : 6 * i + 420].copy()
+        east = 6 * i + (pose_error_px if i else 0.0)
+        H = np.array([[0.1, 0, east * 0.1], [0, -0.1, 0], [0, 0, 1.0]])
+        yield i, 0.1 * i, img, H
+
+
+def test_misalignment_measures_a_known_pose_error() -> None:
+    """Right poses leave nothing to register; poses 4 px off leave 4 px (within 0.5 px),
+    which refinement removes."""
+    from skyquery.detect.diagnose import misalignment_px
+
+    def last(err: float, refine: bool) -> tuple[float, float]:
+        p = StackParams(m_per_px=0.1, dt_s=0.2, long_gap_s=0.3, refine=refine)
+        st = FrameStacker(p)
+        s = [st.push(*f) for f in _textured_frames(5, err)][-1]
+        assert s is not None
+        return misalignment_px(s)
+
+    ok = last(0.0, refine=False)
+    assert max(ok) < 0.5
+    # Frame 4 (pose 4 px off) against frame 2 (off too: no relative error) and frame 0
+    # (right): I_k, frame 0, is 4 px off.
+    off = last(4.0, refine=False)
+    assert off[0] < 0.5
+    assert abs(off[1] - 4.0) < 0.5
+    assert max(last(4.0, refine=True)) < 0.5
+
+
+def test_stack_sheet_draws_the_frames_and_their_difference(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """One row per centre far enough from the border: I_j, I_{j-dt}, I_k, and 128 plus
+    I_{j-dt} - I_j; a centre at the border is left out."""
+    from skyquery.detect.diagnose import stack_sheet
+
+    img = np.zeros((60, 80, 9), np.uint8)
+    img[..., 0:3], img[..., 3:6], img[..., 6:9] = 100, 110, 90
+    p = stack_sheet([(img, np.array([[40.0, 30.0], [2.0, 2.0]]))], tmp_path / "s.png", 10, 2)
+    sheet = cv2.imread(str(p))
+    assert sheet.shape == (40, 160, 3)
+    assert [int(sheet[20, 40 * k + 20, 0]) for k in range(4)] == [100, 110, 90, 138]
