@@ -23,8 +23,9 @@ from typing import Any
 
 from skyquery.errors import SkyQueryError
 
-#: The version of the model directory layout this code reads and writes.
-FORMAT_VERSION = 1
+#: The version of the model directory layout this code reads and writes (2: the network
+#: takes the older frames as differences from I_j, and ``spacing_m`` is recorded).
+FORMAT_VERSION = 2
 MODEL_JSON = "model.json"
 WEIGHTS_PT = "weights.pt"
 MODEL_ONNX = "model.onnx"
