@@ -80,6 +80,8 @@ from skyquery.geo.camera import Intrinsics, Pose
 TEXTURELESS_STD = 6.0
 #: Keypoints closer than this to the image border (processing pixels) are dropped.
 BORDER_PX = 6.0
+#: GCPs anchor the frames after them once the compass error is known this well (radians).
+GCP_ANCHOR_YAW_SD_RAD = math.radians(0.3)
 
 
 class FastAligner:
@@ -135,6 +137,7 @@ class FastAligner:
         #: Frames moved onto their control points.
         self.n_gcp_frames = 0
         self._gcp_offset = GcpOffset()
+        self._compass_correction = 0.0  # added to this frame's compass heading
         rp = reference.params if reference is not None else reference_params or ReferenceParams()
         self._ref_weight = rp.weight
         self._ref_votes = rp.votes
@@ -163,7 +166,9 @@ class FastAligner:
         self._ref_match = None
         if not math.isfinite(self._last_prune_t):
             self._last_prune_t = t
+        self._compass_correction = 0.0
         if p.estimate_bias and self.compass.ready and math.isfinite(fix.yaw_rad):
+            self._compass_correction = self.compass.value_rad
             fix = replace(fix, yaw_rad=fix.yaw_rad + self.compass.value_rad)
         prior = self._prior.update(fix)
         self.n_frames += 1
@@ -469,12 +474,18 @@ class FastAligner:
         g = self.gcps.get(out.frame_idx) if self.gcps is not None else None
         if g is None or out.pose is None or prior.pose is None:
             return out
-        est = self._gcp_offset.add(out.t, prior.pose, self.intrinsics, g)
+        pp = prior.pose
+        # Against the raw compass: its error is constant over the flight (the estimate's
+        # model), while the bias correction applied to the prior changes as it is learnt.
+        corr = self._compass_correction
+        raw = Pose(pp.x_m, pp.y_m, pp.h_m, pp.yaw_rad - corr)
+        est = self._gcp_offset.add(out.t, raw, self.intrinsics, g)
         if est is None:
             return replace(out, reason=f"{out.reason}; GCPs disagree with the telemetry")
-        self.anchor.update(out.t, (est[0], est[1]), est[2], smooth=False)
-        pp = prior.pose
-        base = Pose(out.pose.x_m, out.pose.y_m, out.pose.h_m, pp.yaw_rad + est[2])
+        if self._gcp_offset.yaw_sd_rad <= GCP_ANCHOR_YAW_SD_RAD:
+            # Until the compass error is known the offset holds only near the point.
+            self.anchor.update(out.t, (est[0], est[1]), est[2] - corr, smooth=False)
+        base = Pose(out.pose.x_m, out.pose.y_m, out.pose.h_m, raw.yaw_rad + est[2])
         fix = gcp_pose(base, self.intrinsics, g)
         if fix.pose is None:
             return replace(out, reason=f"{out.reason}; {fix.reason}", quality=0.8 * out.quality)
@@ -506,20 +517,26 @@ class FastAligner:
             self._ref_t = t
         anchored = self.anchor.fresh(t)
         in_map = self._in_map(prior, t)
-        if prior.usable and prior.pose is not None and len(seen):
+        if ref is not None and ref.pose is not None and len(seen):
+            # The reference pose does not depend on the telemetry being clean.
             xn, yn = self._normalized(seen)
-            if ref is not None and ref.pose is not None:
-                self._observe_anchored(seen, xn, yn, ref.pose)
-            else:
-                # In the reference's frame while anchored, else the GPS's (as without one).
-                pp = in_map.pose if anchored and in_map.pose is not None else prior.pose
-                self.stable.observe(seen, xn, yn, (pp.x_m, pp.y_m, pp.h_m, pp.yaw_rad))
+            self._observe_anchored(seen, xn, yn, ref.pose)
+        elif prior.usable and prior.pose is not None and len(seen):
+            xn, yn = self._normalized(seen)
+            # In the reference's frame while anchored, else the GPS's (as without one).
+            pp = in_map.pose if anchored and in_map.pose is not None else prior.pose
+            self.stable.observe(seen, xn, yn, (pp.x_m, pp.y_m, pp.h_m, pp.yaw_rad))
         if self.reference is not None and not anchored:
             extra = (*extra, self._ref_reason)
-        fit = self._fit_global() if ref is None or ref.pose is None else None
         weight, source = 1.0, ""
         if ref is not None and ref.pose is not None:
-            fit = (ref.pose, ref.n_inliers, ref.rms_m)
+            fit: tuple[Pose, int, float] | None = (ref.pose, ref.n_inliers, ref.rms_m)
+        elif anchored:
+            # The stable groups are in the anchor's frame; a map from earlier flights may
+            # still be in their GPS's, so it comes second.
+            fit = self._fit_stable() or self._fit_global()
+        else:
+            fit = self._fit_global()
         if fit is not None and not self._plausible(fit[0], prior):
             fit = None
         if fit is not None and prior.usable and prior.pose is not None:

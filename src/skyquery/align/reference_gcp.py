@@ -194,18 +194,23 @@ def gcp_residuals(
 
 
 class GcpOffset:
-    """The telemetry's offset to the control points, from the recent GCP observations.
+    """The telemetry's offset to the control points, from the GCP observations so far.
 
     Each observation compares a point's surveyed position ``q`` with where the telemetry
-    pose (GPS, compass) puts its pixel, ``p``. Over ``window_s`` the GPS bias ``e``
-    hardly moves and the compass error ``delta`` is constant, so
-    ``q - p = e + delta * J (p - c)`` (``c`` the camera's ground position, ``J`` a
-    quarter turn) is a linear least squares in ``(e_x, e_y, delta)``: a point that moves
-    across the image fixes the heading as well as the shift. A prior of
-    ``yaw_sigma_rad`` keeps ``delta`` near 0 while the lever arms are short.
-    Observations more than ``max_spread_m`` from the window's median offset are not used
-    (a mislabelled point or a wrong frame), nor is an offset larger than ``max_offset_m``
-    (more than GPS is ever off: the points themselves are wrong).
+    pose (GPS and the raw compass) puts its pixel, ``p``: ``q - p = e + delta * J (p - c)``
+    with ``c`` the camera's ground position, ``J`` a quarter turn, ``e`` the GPS error
+    and ``delta`` the compass error. The compass error is nearly constant over a flight,
+    the GPS error only over seconds. So observations are cut into blocks of ``block_s``;
+    within a block ``e`` is taken as constant and removed by centring, and what is left,
+    ``d_c = delta * (J (p - c))_c``, is summed over every block of the flight into one
+    estimate of ``delta`` (a point moving across the image fixes it; a prior of
+    ``yaw_sigma_rad`` holds it near 0 until then). ``e`` is then the mean over the last
+    ``window_s`` of ``q - p - delta J (p - c)``. :attr:`yaw_sd_rad` says how well the
+    compass error is known (an offset measured with a wrong heading is wrong by the
+    heading error times the point's distance from the camera). Observations more than
+    ``max_spread_m`` from the window's median are not used (a mislabelled point or a
+    wrong frame), nor is an offset larger than ``max_offset_m`` (more than GPS is ever
+    off).
 
     Examples
     --------
@@ -222,17 +227,35 @@ class GcpOffset:
 
     def __init__(
         self,
-        window_s: float = 4.0,
+        window_s: float = 3.0,
+        block_s: float = 3.0,
         yaw_sigma_rad: float = math.radians(3.0),
         noise_m: float = 0.3,
         max_spread_m: float = 3.0,
         max_offset_m: float = 8.0,
     ) -> None:
         self.window_s = float(window_s)
-        self.max_offset_m = float(max_offset_m)
+        self.block_s = float(block_s)
         self.max_spread_m = float(max_spread_m)
+        self.max_offset_m = float(max_offset_m)
+        self._noise_m = float(noise_m)
         self._yaw_w = (noise_m / yaw_sigma_rad) ** 2
+        #: Standard deviation of the compass-error estimate (radians) after the last add.
+        self.yaw_sd_rad = float(yaw_sigma_rad)
         self._rows: list[tuple[float, FloatArray, FloatArray]] = []  # t, d (N, 2), J(p - c)
+        self._block: list[tuple[FloatArray, FloatArray]] = []
+        self._block_t0: float | None = None
+        self._sjj = 0.0  # sums over closed blocks: sum |J l_c|^2 and sum J l_c . d_c
+        self._sjd = 0.0
+
+    @staticmethod
+    def _centred_sums(block: list[tuple[FloatArray, FloatArray]]) -> tuple[float, float]:
+        if not block:
+            return 0.0, 0.0
+        d = np.vstack([b[0] for b in block])
+        jl = np.vstack([b[1] for b in block])
+        dc, jc = d - d.mean(axis=0), jl - jl.mean(axis=0)
+        return float(np.sum(jc * jc)), float(np.sum(jc * dc))
 
     def add(
         self, t: float, prior: Pose, intr: Intrinsics, g: FrameGcps
@@ -246,23 +269,29 @@ class GcpOffset:
             ]
         )
         lever = p - (prior.x_m, prior.y_m)
-        self._rows.append((t, g.xyz_m[:, :2] - p, np.column_stack([-lever[:, 1], lever[:, 0]])))
+        d = g.xyz_m[:, :2] - p
+        jl = np.column_stack([-lever[:, 1], lever[:, 0]])
+        self._rows.append((t, d, jl))
         self._rows = [r for r in self._rows if t - r[0] <= self.window_s]
-        d = np.vstack([r[1] for r in self._rows])
-        jl = np.vstack([r[2] for r in self._rows])
-        keep = np.hypot(*(d - np.median(d, axis=0)).T) <= self.max_spread_m
+        dw = np.vstack([r[1] for r in self._rows])
+        jw = np.vstack([r[2] for r in self._rows])
+        med = np.median(dw, axis=0)
+        keep = np.hypot(*(dw - med).T) <= self.max_spread_m
         if not keep.any():
             return None
-        d, jl = d[keep], jl[keep]
-        n = len(d)
-        A = np.zeros((2 * n, 3))
-        A[0::2, 0] = 1.0
-        A[1::2, 1] = 1.0
-        A[0::2, 2] = jl[:, 0]
-        A[1::2, 2] = jl[:, 1]
-        ATA = A.T @ A
-        ATA[2, 2] += self._yaw_w
-        sol = np.linalg.solve(ATA, A.T @ d.reshape(-1))
-        if math.hypot(sol[0], sol[1]) > self.max_offset_m:
+        ok = np.hypot(*(d - med).T) <= self.max_spread_m
+        if self._block_t0 is None or t - self._block_t0 > self.block_s:
+            sjj, sjd = self._centred_sums(self._block)
+            self._sjj += sjj
+            self._sjd += sjd
+            self._block, self._block_t0 = [], t
+        if ok.any():
+            self._block.append((d[ok], jl[ok]))
+        sjj, sjd = self._centred_sums(self._block)
+        info = self._sjj + sjj + self._yaw_w
+        delta = (self._sjd + sjd) / info
+        self.yaw_sd_rad = self._noise_m / math.sqrt(info)
+        e = np.mean(dw[keep] - delta * jw[keep], axis=0)
+        if math.hypot(e[0], e[1]) > self.max_offset_m:
             return None
-        return float(sol[0]), float(sol[1]), float(sol[2])
+        return float(e[0]), float(e[1]), float(delta)

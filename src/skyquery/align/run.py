@@ -115,10 +115,7 @@ def align_flight(
     tel = fd.telemetry.shifted(flight.telemetry_offset_s)
     matcher = None
     if (reference is not None or gcps is not None) and not method.startswith("fast"):
-        raise ParamError(
-            "a reference or ground control points anchor the fast methods, got --method "
-            f"{method}"
-        )
+        raise ParamError(f"a reference or GCPs anchor the fast methods only, got --method {method}")
     video_gcps = None
     if gcps is not None:
         gcps = gcps.in_region(flight.region)
