@@ -260,7 +260,11 @@ class LoopHost:
                          "priority": n in self._priorities}
                      for n, r in self._rows.items()}  # fmt: skip
         self.ctx.dataframes.write_index(self.program, index)
-        self.ctx.bump()
+        if self.loop.p.video:
+            # Ingested and aligned flights change the tiles and the flight list; the outputs
+            # alone do not (their files are cached by modification time), and a bump would
+            # send every tile back to a cold render while the map is being read.
+            self.ctx.bump()
         self.ctx.hub.publish_rows(self.program, name, rows, rows - before, ev.get("t"))
 
     def _add_flights(self) -> None:
