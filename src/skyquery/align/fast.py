@@ -68,7 +68,7 @@ from skyquery.align.bias import AnchorOffset, CompassBias, GpsOffset
 from skyquery.align.global_ import GlobalGroups
 from skyquery.align.keypoints import SiftExtractor, gray_std, prepare, sharpness
 from skyquery.align.params import AlignParams
-from skyquery.align.pose import accumulate, fit_nadir_pose, ground_points
+from skyquery.align.pose import fit_nadir_pose, ground_points
 from skyquery.align.prior import Prior, PriorTracker
 from skyquery.align.reference import ReferenceMatch, ReferenceMatcher, ReferenceParams
 from skyquery.align.reference_gcp import GcpOffset, VideoGcps, gcp_pose
@@ -457,13 +457,7 @@ class FastAligner:
     ) -> None:
         """Observe groups under an absolute pose with ``weight`` (default: the anchor's)."""
         w = weight or self._ref_weight
-        n = len(idx)
-        ATA, ATb = np.zeros((n, 3, 3)), np.zeros((n, 3))
-        rows = np.arange(n)
-        accumulate(ATA, ATb, rows, xn, yn, pose.x_m, pose.y_m, pose.h_m, pose.yaw_rad, True)
-        self.stable.ATA[idx] += w * ATA
-        self.stable.ATb[idx] += w * ATb
-        self.stable.n_obs[idx] += 1
+        self.stable.observe(idx, xn, yn, (pose.x_m, pose.y_m, pose.h_m, pose.yaw_rad), w)
 
     def _on_gcps(self, out: FramePose, prior: Prior) -> FramePose:
         """Measure the telemetry's offset on a frame's control points; move the frame onto them.

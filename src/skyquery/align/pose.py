@@ -54,6 +54,7 @@ def accumulate(
     d_h: FloatArray | float,
     d_yaw: FloatArray | float,
     unique: bool = False,
+    weight: float = 1.0,
 ) -> None:
     """Add observations to the per-group normal equations (in place, vectorised).
 
@@ -61,6 +62,7 @@ def accumulate(
     ``unique=True`` promises that no row repeats (one frame's observations), which allows
     a plain indexed add instead of the slower unbuffered ``np.add.at``. The camera
     position and heading may be scalars (one frame) or one value per observation.
+    ``weight`` scales every observation (an anchored pose counts more than a GPS one).
     """
     ex, ey = ray_components(xn, yn, d_yaw)
     bx = d_x + ex * d_h
@@ -73,6 +75,9 @@ def accumulate(
     upd[:, 1, 2] = upd[:, 2, 1] = ey
     upd[:, 2, 2] = ex * ex + ey * ey
     rhs = np.column_stack([bx, by, ex * bx + ey * by])
+    if weight != 1.0:
+        upd *= weight
+        rhs *= weight
     if unique:
         ATA[group] += upd
         ATb[group] += rhs

@@ -254,13 +254,22 @@ class StableGroups:
         return np.arange(start, start + n_new, dtype=np.intp)
 
     def observe(
-        self, idx: IndexArray, xn: FloatArray, yn: FloatArray, pose: tuple[float, ...]
+        self,
+        idx: IndexArray,
+        xn: FloatArray,
+        yn: FloatArray,
+        pose: tuple[float, ...],
+        weight: float = 1.0,
     ) -> None:
-        """Add one frame's observations (normalised pixels) under its GPS/compass pose."""
+        """Add one frame's observations (normalised pixels) under its pose.
+
+        The pose is the frame's GPS/compass pose, or an absolute one (a reference match)
+        that counts ``weight`` times as much.
+        """
         if len(idx) == 0:
             return
         x, y, h, yaw = pose
-        accumulate(self.ATA, self.ATb, idx, xn, yn, x, y, h, yaw, unique=True)
+        accumulate(self.ATA, self.ATb, idx, xn, yn, x, y, h, yaw, unique=True, weight=weight)
         self.n_obs[idx] += 1
 
     def positions(self, idx: IndexArray) -> FloatArray:
