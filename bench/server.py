@@ -1,15 +1,25 @@
 """Claim: the API answers 20 clients, each reading a dataframe page or a tile every second,
-with p99 <= 200 ms and no error on 2 cores; and the client count at which p99 passes 200 ms.
-
-The closed loop (issue 19) does not exist yet, so this measures the server **without the
-loop**; the "with the loop running" half of the issue's target is left for when it lands.
+with p99 <= 200 ms and no error on 2 cores **while the closed loop runs**; the client count
+at which p99 passes 200 ms with the loop running and without it; the UI's first load (< 1 s)
+and the editor's check round trip (< 100 ms) with the loop running.
 
 Data (built column-wise, no simulator rendering): a store with F flights over one region,
 each a 60 s, 10 fps, 64x48 video (600 frames, all aligned with a homography over a
 100 m x 75 m footprint), 60 parked cars and 20 driving ones per frame (48,000 detections per
-flight), and a 200 m x 200 m 'roads' layer at 0.5 m. The server is the real one:
-``skyquery serve`` in its own process (uvicorn, one worker), over HTTP on 127.0.0.1. The
-parking program runs through the API as a job before the load starts.
+flight), and a 200 m x 200 m 'roads' layer at 0.5 m. The program ``bench`` (detections,
+tracks, parked cars, a count matrix) runs through the API as a job before the load starts.
+
+The server is the real app (:func:`skyquery.server.app.create_app` on uvicorn, one worker)
+in its own process, over HTTP on 127.0.0.1, in two phases over the same store:
+
+* **without the loop**: the server alone;
+* **with the loop**: the same server hosting the demo's closed loop
+  (:class:`skyquery.server.loop_host.LoopHost` with ``skyquery demo``'s defaults: 3 drones
+  over MAVLink, 8-minute routes, 125 s hover per cell, a 20x clock, video off; its own
+  DuckDB file in the same process, since a store's engine state holds one grid), running
+  round after round for the whole phase (the load starts once its first round runs; the
+  rounds that ended during the phase are recorded: a round flies, then processes its
+  flights, so the load meets both).
 
 Load: N clients in one asyncio process (httpx), each sending one request a second at its
 own random phase: half of them a page of 100 rows of a random dataframe (cars, tracks, raw)
@@ -20,12 +30,14 @@ baseline is one client (the unloaded latency); ratios are p99(N) / p99(1). The r
 N from 20 until p99 passes 200 ms (or the ramp ends). The load generator shares the
 machine's cores with the server, as a browser on the same laptop would.
 
-Also timed: the editor's check round trip (``POST /api/check`` of the parking program, 20
-times, unloaded; the issue's UI target is under 100 ms).
+Also timed in each phase: the editor's check round trip (``POST /api/check`` of the
+program, 20 times) and the UI's first load in headless Chromium (Debian's, as the browser
+tests; a new browser context per load, so nothing is cached): from navigation until the
+page says it is ready (its lists in, the map placed).
 
-``--quick``: 3 flights, 5 s per step, a ramp to 160 clients. Full: 8 flights, 20 s per
-step, a ramp to 640. Usage: ``python bench/server.py [--quick]``; writes
-bench/results/server.json and server.png.
+``--quick``: 3 flights, 5 s per step, a ramp to 160 clients, 3 page loads. Full: 8 flights,
+20 s per step, a ramp to 640, 10 page loads. Usage: ``python bench/server.py [--quick]``;
+writes bench/results/server.json and server.png.
 """
 
 from __future__ import annotations
@@ -34,7 +46,6 @@ import argparse
 import asyncio
 import io
 import math
-import os
 import random
 import socket
 import subprocess
@@ -74,6 +85,21 @@ parked = Merge(Select(tracks, displacement < 3))
 raw = ToMatrix(parked, Count, 10)
 """
 PAGED = ("cars", "tracks", "raw")
+#: The bench's program name (the loop runs its own, ``parking``).
+PROGRAM_NAME = "bench"
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                 "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync"]  # fmt: skip
+#: Records when the page marks itself ready, on the page's own clock (as measure_ui.py).
+READY_PROBE = """
+new MutationObserver((_, obs) => {
+  if (document.body && document.body.dataset.ready === 'true') {
+    window.__readyMs = performance.now();
+    obs.disconnect();
+  }
+}).observe(document, { attributes: true, subtree: true, attributeFilter: ['data-ready'] });
+"""
 
 
 def write_video(path: Path) -> Path:
@@ -186,23 +212,14 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def start_server(db: Path, port: int) -> subprocess.Popen[bytes]:
-    env = {**os.environ, "SKYQUERY_TOKEN": TOKEN}
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "skyquery.cli.app",
-            "serve",
-            "--store",
-            str(db),
-            "--port",
-            str(port),
-        ],
-        env=env,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.monotonic() + 60
+def start_server(db: Path, port: int, loop_dir: Path | None) -> subprocess.Popen[bytes]:
+    """This script's ``--child`` server over ``db`` on ``port`` (hosting the loop into
+    ``loop_dir`` when given), once it answers."""
+    args = [sys.executable, __file__, "--child", str(db), str(port)]
+    if loop_dir is not None:
+        args += ["--loop", str(loop_dir)]
+    proc = subprocess.Popen(args, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         try:
             httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=2).raise_for_status()
@@ -210,7 +227,62 @@ def start_server(db: Path, port: int) -> subprocess.Popen[bytes]:
         except httpx.HTTPError:
             time.sleep(0.2)
     proc.kill()
-    raise RuntimeError("the server did not start within 60 s")
+    raise RuntimeError("the server did not start within 120 s")
+
+
+def child(db: Path, port: int, loop_dir: Path | None) -> None:
+    """The server process: the app over ``db`` on uvicorn, with the demo's loop hosted when
+    ``loop_dir`` is given, until SIGTERM."""
+    import uvicorn
+
+    from skyquery.pipeline.demo import DemoParams
+    from skyquery.server.app import create_app
+    from skyquery.server.loop_host import LoopHost
+
+    app = create_app(db, token=TOKEN)
+    host = None
+    if loop_dir is not None:
+        # The loop keeps its own store in this process: a store's engine state holds one
+        # grid, and the bench's program and the city's differ.
+        host = LoopHost(app.state.server, app.state.tiles, loop_dir.parent / "loop.duckdb",
+                        loop_dir, DemoParams(rounds=None).loop())  # fmt: skip
+        host.start()
+    uvicorn.run(app, host="127.0.0.1", port=port, log_level="warning")
+
+
+def wait_running(base: str, timeout_s: float = 180.0) -> None:
+    """Until the loop's drones are known and one of its rounds is running (flying or
+    being processed: the loop keeps one running from then on)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        drones = httpx.get(f"{base}/api/drones", timeout=30).json()["drones"]
+        jobs = httpx.get(f"{base}/api/jobs", timeout=30).json()["jobs"]
+        if drones and any(j["kind"] == "loop" and j["state"] == "running" for j in jobs):
+            return
+        time.sleep(0.5)
+    raise RuntimeError(f"the loop did not start a round within {timeout_s:.0f} s: {jobs[:1]}")
+
+
+def first_loads_ms(base: str, loads: int) -> list[float]:
+    """``loads`` cold loads of the UI in headless Chromium: navigation to ready, ms."""
+    from playwright.sync_api import sync_playwright
+
+    out = []
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            for _ in range(loads):
+                ctx = browser.new_context(viewport={"width": 1440, "height": 900})
+                page = ctx.new_page()
+                page.add_init_script(READY_PROBE)
+                # Ready is the page's own mark; the load event also waits for the map's tiles.
+                page.goto(base + "/", wait_until="commit", timeout=120_000)
+                page.wait_for_function("window.__readyMs !== undefined", timeout=120_000)
+                out.append(float(page.evaluate("window.__readyMs")))
+                ctx.close()
+        finally:
+            browser.close()
+    return out
 
 
 async def load(
@@ -240,7 +312,7 @@ async def load(
                     off = rng.randrange(max(pages[name] - 100, 1))
                     kind, url = (
                         "page",
-                        f"/api/dataframes/parking/{name}/rows?offset={off}&limit=100",
+                        f"/api/dataframes/{PROGRAM_NAME}/{name}/rows?offset={off}&limit=100",
                     )
                 t0 = time.perf_counter()
                 try:
@@ -269,135 +341,211 @@ async def load(
     }
 
 
-def plot(steps: list[dict[str, Any]], path: Path) -> None:
+def plot(phases: dict[str, dict[str, Any]], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = [s["clients"] for s in steps]
     fig, ax = plt.subplots(figsize=(6.5, 4))
-    ax.plot(n, [s["p99_ms"] for s in steps], "o-", label="p99 (pages + tiles)")
-    ax.plot(n, [s["p50_ms"] for s in steps], "s--", label="p50")
+    for (label, ph), colour in zip(phases.items(), ("tab:blue", "tab:orange"), strict=False):
+        steps = ph["steps"]
+        n = [s["clients"] for s in steps]
+        ax.plot(n, [s["p99_ms"] for s in steps], "o-", color=colour, label=f"p99, {label}")
+        ax.plot(n, [s["p50_ms"] for s in steps], "s--", color=colour, alpha=0.6,
+                label=f"p50, {label}")  # fmt: skip
     ax.axhline(P99_GOAL_MS, color="red", lw=1, label="goal: p99 <= 200 ms")
     ax.axvline(20, color="grey", lw=0.8, ls=":")
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")
     ax.set_xlabel("clients (1 request / s each)")
     ax.set_ylabel("latency, ms")
-    ax.set_title("skyquery serve, without the loop")
-    ax.legend()
+    ax.set_title("the SkyQuery server, with and without the closed loop")
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
+def run_job(base: str) -> tuple[dict[str, int], float]:
+    """Save and run the bench's program through the API; its rows and the job's seconds."""
+    auth = {"Authorization": f"Bearer {TOKEN}"}
+    httpx.post(f"{base}/api/programs", json={"name": PROGRAM_NAME, "source": PROGRAM},
+               headers=auth, timeout=30).raise_for_status()  # fmt: skip
+    t0 = time.perf_counter()
+    job = httpx.post(
+        f"{base}/api/programs/{PROGRAM_NAME}/run", json={}, headers=auth, timeout=30
+    ).json()["job"]
+    while job["state"] not in ("done", "failed", "cancelled"):
+        time.sleep(0.5)
+        job = httpx.get(f"{base}/api/jobs/{job['id']}", timeout=30).json()["job"]
+    if job["state"] != "done":
+        raise RuntimeError(f"the run failed: {job['error']}")
+    return {d["name"]: d["rows"] for d in job["result"]["dataframes"]}, time.perf_counter() - t0
+
+
+def phase(
+    base: str, tiles: list[str], pages: dict[str, int], step_s: float, ramp: list[int],
+    loads: int, loop: bool,
+) -> dict[str, Any]:  # fmt: skip
+    """One phase's measurements on a running server (see the module docstring)."""
+    label = "with the loop" if loop else "without the loop"
+    if loop:
+        wait_running(base)
+    jobs0 = httpx.get(f"{base}/api/jobs", timeout=30).json()["jobs"]
+    check_ms = []
+    for _ in range(20):  # the editor's check as the user types (issue: < 100 ms)
+        t1 = time.perf_counter()
+        r = httpx.post(f"{base}/api/check", json={"source": PROGRAM}, timeout=30)
+        check_ms.append((time.perf_counter() - t1) * 1000.0)
+        if not r.json()["valid"]:
+            raise RuntimeError(f"the program does not check: {r.json()['errors']}")
+    loads_ms = first_loads_ms(base, loads) if CHROMIUM.is_file() else []
+    baseline = asyncio.run(load(base, 1, step_s, tiles, pages, seed=1))
+    steps = [baseline]
+    knee = None
+    for n in ramp:
+        s = asyncio.run(load(base, n, step_s, tiles, pages, seed=n))
+        steps.append(s)
+        print(f"{label}: {n:5d} clients: p50 {s['p50_ms']:7.1f} ms  p99 {s['p99_ms']:7.1f} ms  "
+              f"{s['requests']} requests, {s['errors']} errors", flush=True)  # fmt: skip
+        if s["p99_ms"] > P99_GOAL_MS:
+            knee = n
+            break
+    for s in steps:
+        s["p99_ratio_to_one_client"] = s["p99_ms"] / baseline["p99_ms"]
+    jobs1 = httpx.get(f"{base}/api/jobs", timeout=30).json()["jobs"]
+    done0 = {j["id"] for j in jobs0 if j["kind"] == "loop" and j["state"] == "done"}
+    rounds = [j for j in jobs1 if j["kind"] == "loop" and j["state"] == "done"
+              and j["id"] not in done0]  # fmt: skip
+    return {
+        "loop_running": loop,
+        "steps": steps,
+        "knee_clients": knee,
+        "knee_is_lower_bound": knee is None,
+        "check_round_trip_ms": {"p50": float(np.median(check_ms)), "max": float(max(check_ms))},
+        "first_load_ms": {
+            "p50": float(np.median(loads_ms)),
+            "max": float(max(loads_ms)),
+            "loads": loads_ms,
+        }
+        if loads_ms
+        else None,
+        "loop_rounds_during_phase": len(rounds),
+        "loop_errors": [
+            j["error"] for j in jobs1 if j["kind"] == "loop" and j["state"] == "failed"
+        ],
+        "loop_flights_during_phase": sum(
+            int((j["result"] or {}).get("flights", 0)) for j in rounds
+        ),
+    }
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="3 flights, 5 s steps, ramp to 160")
+    ap.add_argument("--child", nargs=2, metavar=("DB", "PORT"), help=argparse.SUPPRESS)
+    ap.add_argument("--loop", type=Path, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
-    n_flights, step_s = (3, 5.0) if args.quick else (8, 20.0)
+    if args.child:
+        child(Path(args.child[0]), int(args.child[1]), args.loop)
+        return 0
+    n_flights, step_s, loads = (3, 5.0, 3) if args.quick else (8, 20.0, 10)
     ramp = [20, 40, 80, 160] if args.quick else [20, 40, 80, 160, 320, 640]
+    phases: dict[str, dict[str, Any]] = {}
     with tempfile.TemporaryDirectory(prefix="skyquery-bench-server-") as tmp:
         d = Path(tmp)
         t0 = time.perf_counter()
         build_store(d / "s.duckdb", write_video(d / "video.mp4"), n_flights)
         build_s = time.perf_counter() - t0
-        port = free_port()
-        base = f"http://127.0.0.1:{port}"
-        proc = start_server(d / "s.duckdb", port)
-        try:
-            auth = {"Authorization": f"Bearer {TOKEN}"}
-            httpx.post(
-                f"{base}/api/programs",
-                json={"name": "parking", "source": PROGRAM},
-                headers=auth,
-                timeout=30,
-            ).raise_for_status()
-            t0 = time.perf_counter()
-            job = httpx.post(
-                f"{base}/api/programs/parking/run", json={}, headers=auth, timeout=30
-            ).json()["job"]
-            while job["state"] not in ("done", "failed", "cancelled"):
-                time.sleep(0.5)
-                job = httpx.get(f"{base}/api/jobs/{job['id']}", timeout=30).json()["job"]
-            run_s = time.perf_counter() - t0
-            if job["state"] != "done":
-                raise RuntimeError(f"the run failed: {job['error']}")
-            pages = {d_["name"]: d_["rows"] for d_ in job["result"]["dataframes"]}
-            tiles = region_tiles(range(18, 21))
-            cold = []
-            for url in tiles:
-                t1 = time.perf_counter()
-                httpx.get(base + url, timeout=60).raise_for_status()
-                cold.append((time.perf_counter() - t1) * 1000.0)
-            check_ms = []
-            for _ in range(20):  # the editor's check as the user types (issue: < 100 ms)
-                t1 = time.perf_counter()
-                r = httpx.post(f"{base}/api/check", json={"source": PROGRAM}, timeout=30)
-                check_ms.append((time.perf_counter() - t1) * 1000.0)
-                if not r.json()["valid"]:
-                    raise RuntimeError(f"the program does not check: {r.json()['errors']}")
-            for name in PAGED:  # the first read of a dataframe loads its Parquet file
-                httpx.get(
-                    f"{base}/api/dataframes/parking/{name}/rows", timeout=60
-                ).raise_for_status()
-            baseline = asyncio.run(load(base, 1, step_s, tiles, pages, seed=1))
-            steps = [baseline]
-            knee = None
-            for n in ramp:
-                s = asyncio.run(load(base, n, step_s, tiles, pages, seed=n))
-                steps.append(s)
-                print(
-                    f"{n:5d} clients: p50 {s['p50_ms']:7.1f} ms  p99 {s['p99_ms']:7.1f} ms  "
-                    f"{s['requests']} requests, {s['errors']} errors",
-                    flush=True,
-                )
-                if s["p99_ms"] > P99_GOAL_MS:
-                    knee = n
-                    break
-        finally:
-            proc.terminate()
-            proc.wait(timeout=30)
-    at20 = next(s for s in steps if s["clients"] == 20)
-    for s in steps:
-        s["p99_ratio_to_one_client"] = s["p99_ms"] / baseline["p99_ms"]
-    print(
-        f"\n{'clients':>8} {'p50 ms':>8} {'p99 ms':>8} {'page p99':>9} {'tile p99':>9} "
-        f"{'x 1 client':>10} {'errors':>7}"
-    )
-    for s in steps:
-        print(
-            f"{s['clients']:8d} {s['p50_ms']:8.1f} {s['p99_ms']:8.1f} {s['page_p99_ms']:9.1f} "
-            f"{s['tile_p99_ms']:9.1f} {s['p99_ratio_to_one_client']:10.2f} {s['errors']:7d}"
-        )
-    print(
-        f"cold tiles ({len(cold)}): p50 {np.percentile(cold, 50):.1f} ms, "
-        f"p99 {np.percentile(cold, 99):.1f} ms; "
-        f"store built in {build_s:.1f} s, the run job took {run_s:.1f} s; "
-        f"check round trip median {np.median(check_ms):.1f} ms"
-    )
-    knee_value = knee if knee is not None else ramp[-1] * 2
+        cold: list[float] = []
+        pages: dict[str, int] = {}
+        run_s = math.nan
+        tiles = region_tiles(range(18, 21))
+        for loop in (False, True):
+            port = free_port()
+            base = f"http://127.0.0.1:{port}"
+            proc = start_server(d / "s.duckdb", port, d / "loop" if loop else None)
+            try:
+                if not loop:
+                    pages, run_s = run_job(base)
+                for url in tiles:  # a map's first view: every tile rendered once
+                    t1 = time.perf_counter()
+                    httpx.get(base + url, timeout=60).raise_for_status()
+                    if not loop:
+                        cold.append((time.perf_counter() - t1) * 1000.0)
+                for name in PAGED:  # the first read of a dataframe loads its Parquet file
+                    httpx.get(
+                        f"{base}/api/dataframes/{PROGRAM_NAME}/{name}/rows", timeout=60
+                    ).raise_for_status()
+                label = "with the loop" if loop else "without the loop"
+                phases[label] = phase(base, tiles, pages, step_s, ramp, loads, loop)
+            finally:
+                proc.terminate()
+                proc.wait(timeout=60)
+    print(f"\n{'phase':>17} {'clients':>8} {'p50 ms':>8} {'p99 ms':>8} {'page p99':>9} "
+          f"{'tile p99':>9} {'x 1 client':>10} {'errors':>7}")  # fmt: skip
+    for label, ph in phases.items():
+        for s in ph["steps"]:
+            print(f"{label:>17} {s['clients']:8d} {s['p50_ms']:8.1f} {s['p99_ms']:8.1f} "
+                  f"{s['page_p99_ms']:9.1f} {s['tile_p99_ms']:9.1f} "
+                  f"{s['p99_ratio_to_one_client']:10.2f} {s['errors']:7d}")  # fmt: skip
+        fl = ph["first_load_ms"]
+        print(f"{label}: check round trip median {ph['check_round_trip_ms']['p50']:.1f} ms; "
+              f"first load median {fl['p50'] if fl else math.nan:.0f} ms; loop rounds during "
+              f"the phase: {ph['loop_rounds_during_phase']}")  # fmt: skip
+    print(f"cold tiles ({len(cold)}): p50 {np.percentile(cold, 50):.1f} ms, "
+          f"p99 {np.percentile(cold, 99):.1f} ms; store built in {build_s:.1f} s, the run job "
+          f"took {run_s:.1f} s")  # fmt: skip
+    on, off = phases["with the loop"], phases["without the loop"]
+    at20 = next(s for s in on["steps"] if s["clients"] == 20)
+    at20_off = next(s for s in off["steps"] if s["clients"] == 20)
+
+    def knee_value(ph: dict[str, Any]) -> int:
+        return int(ph["knee_clients"] if ph["knee_clients"] is not None else ramp[-1] * 2)
+
     targets = [
-        target("p99 latency, 20 clients (without the loop)", at20["p99_ms"], P99_GOAL_MS, "ms"),
-        target("errors, 20 clients", at20["errors"], 0, "requests", "=="),
+        target("p99 latency, 20 clients, with the loop running", at20["p99_ms"], P99_GOAL_MS, "ms"),
+        target("errors, 20 clients, with the loop running", at20["errors"], 0, "requests", "=="),
+        target("p99 latency, 20 clients, without the loop", at20_off["p99_ms"], P99_GOAL_MS, "ms"),
         target(
-            "clients at which p99 passes 200 ms (without the loop)", knee_value, 20, "clients", ">="
+            "clients at which p99 passes 200 ms, with the loop running",
+            knee_value(on),
+            20,
+            "clients",
+            ">=",
         ),
-        target("program check round trip, median", float(np.median(check_ms)), 100.0, "ms"),
+        target(
+            "clients at which p99 passes 200 ms, without the loop",
+            knee_value(off),
+            20,
+            "clients",
+            ">=",
+        ),
+        target(
+            "program check round trip, median, with the loop running",
+            on["check_round_trip_ms"]["p50"],
+            100.0,
+            "ms",
+        ),
     ]
+    if on["first_load_ms"] is not None:
+        targets.append(target("UI first load (navigation to ready), median, with the loop "
+                              "running", on["first_load_ms"]["p50"], 1000.0, "ms"))  # fmt: skip
     png = results_path("server", ".png")
-    plot(steps, png)
+    plot(phases, png)
     write_results(
         "server",
         quick=args.quick,
         targets=targets,
-        loop_running=False,
-        note="the closed loop (issue 19) does not exist yet: measured without it",
-        knee_clients=knee,
-        knee_is_lower_bound=knee is None,
-        steps=steps,
-        check_round_trip_ms={"p50": float(np.median(check_ms)), "max": float(max(check_ms))},
+        phases=phases,
+        loop={
+            "drones": 3,
+            "route_minutes": 8.0,
+            "dwell_s": 125.0,
+            "speedup": 20.0,
+            "video": False,
+        },
         cold_tiles={
             "count": len(cold),
             "p50_ms": float(np.percentile(cold, 50)),
