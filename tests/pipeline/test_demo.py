@@ -69,7 +69,7 @@ def test_demo_refuses_a_users_folder(cli, tmp_path: Path) -> None:  # type: igno
     out.mkdir()
     (out / "thesis.tex").write_bytes(b"\\documentclass{article}\n\x00\xff")
     before = _snapshot(tmp_path)
-    code, stdout, err = cli("demo", "--out", out, "--minutes", "0.05")
+    code, stdout, err = cli("demo", "--out", out, "--minutes", "0.05", "--dwell-s", "0")
     assert code == 2 and stdout == ""
     assert err == (
         f"error: expected an empty folder or a previous demo output at {out}, "
