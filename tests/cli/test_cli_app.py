@@ -39,7 +39,7 @@ def test_unknown_command_is_a_user_error(cli) -> None:  # type: ignore[no-untype
 def test_demo_command_runs(cli, tmp_path) -> None:  # type: ignore[no-untyped-def]
     """skyquery demo runs the closed loop headless: a summary, the maps, exit 0."""
     code, out, _ = cli(
-        "demo", "--out", tmp_path / "d", "--rounds", "1", "--drones", "1",
+        "demo", "--headless", "--out", tmp_path / "d", "--rounds", "1", "--drones", "1",
         "--minutes", "0.5", "--speedup", "12", "--dwell-s", "0",
     )  # fmt: skip
     assert code == 0
