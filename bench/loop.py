@@ -40,7 +40,8 @@ The target: ForecastRates' mean error over the days (after the first, its warm-u
 TTLRates'. **Checkpoints**: the loops live in ``--work`` (default ``out/loop-schedule``);
 a run stopped at any point (Ctrl-C, a kill) and started again with the same command
 resumes both loops where they stood, and a larger ``--days`` carries them on.
-``--quick``: 1 simulated day. Writes bench/results/loop_schedule.json and .png.
+``--quick``: 1 simulated day (72 min of wall time at the default 20x; 3 days take 3.6 h).
+Writes bench/results/loop_schedule.json and .png.
 """
 
 from __future__ import annotations
@@ -309,7 +310,7 @@ def main() -> None:
     ap.add_argument(
         "--speedup",
         type=float,
-        default=100.0,
+        default=20.0,
         help="the comparison's simulated seconds per wall second",
     )
     ap.add_argument(
