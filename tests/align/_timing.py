@@ -1,5 +1,5 @@
 """Side-by-side timing of aligners on one frame stream, interleaved chunk by chunk, for
-``bench/align.py`` and its tests.
+the ``bench/align_*.py`` scripts and their tests.
 
 It is benchmark and test code, not part of the package: the bench imports it from here (it
 puts ``tests/align`` on its path). Why the timing is interleaved, and what sequential

@@ -99,7 +99,8 @@ class AlignParams:
     use_gps_offset : bool
         Move the poses of frames that cannot be aligned to the map (new ground, fallbacks)
         by the GPS offset last measured against the map. Off by default: a wrong
-        consensus measured once is carried for ``gps_tau_s`` (bench/align.py shows it).
+        consensus measured once is carried for ``gps_tau_s`` (measured 2026-12-12 with the
+        old ``bench/align.py``).
     merge_with_offset : bool
         When a closed stable group was not linked to a global group, look for its global
         group at its position moved by the GPS offset last measured against the map (the
