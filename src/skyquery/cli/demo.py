@@ -117,18 +117,11 @@ def register(app: typer.Typer) -> None:
 
 def _headless(out: Path, params: DemoParams) -> Any:
     """The headless demo under a progress bar; its summary."""
-    from rich.progress import TaskID
-
-    from skyquery.cli.progress import progress_bar
+    from skyquery.cli.progress import progress_bar, stage_ticker
     from skyquery.pipeline.demo import run_demo
 
     bar = progress_bar()
-    tasks: dict[str, TaskID] = {}
-
-    def tick(stage: str, done: int, total: int) -> None:
-        if stage not in tasks:
-            tasks[stage] = bar.add_task(stage, total=None)
-        bar.update(tasks[stage], completed=done, total=total or None)
+    tick = stage_ticker(bar)
 
     with bar:
         return run_demo(out, params, on_progress=tick)

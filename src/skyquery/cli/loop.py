@@ -107,9 +107,7 @@ def register(app: typer.Typer) -> None:
 
           skyquery loop --store city.duckdb --out loop-v --video --model car_model=cars-v1
         """
-        from rich.progress import TaskID
-
-        from skyquery.cli.progress import progress_bar
+        from skyquery.cli.progress import progress_bar, stage_ticker
         from skyquery.engine.context import parse_model_aliases
         from skyquery.engine.ops.detection import GROUNDTRUTH
         from skyquery.pipeline.loop import LoopParams, check_loop_out, run_loop
@@ -121,12 +119,7 @@ def register(app: typer.Typer) -> None:
                             telemetry_hz=telemetry_hz)  # fmt: skip
         check_loop_out(out)
         bar = progress_bar()
-        tasks: dict[str, TaskID] = {}
-
-        def tick(stage: str, done: int, total: int) -> None:
-            if stage not in tasks:
-                tasks[stage] = bar.add_task(stage, total=None)
-            bar.update(tasks[stage], completed=done, total=total or None)
+        tick = stage_ticker(bar)
 
         with bar:
             s = run_loop(store, out, params, program=program, progress=tick)

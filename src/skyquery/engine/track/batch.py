@@ -23,6 +23,7 @@ A test checks that the reported (track, detection) pairs equal :func:`track` per
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from skyquery.arrays import FloatArray, IntArray
 from skyquery.engine.track import kalman
@@ -63,22 +64,7 @@ def overlap_pairs(
         return e, e.copy(), np.zeros(0)
     ii = np.repeat(np.arange(len(a_xyxy), dtype=np.int64), cnt)
     jj = order[np.arange(total) + np.repeat(lo_i - (np.cumsum(cnt) - cnt), cnt)]
-    a, b = a_xyxy[ii], b_xyxy[jj]
-    w = np.minimum(a[:, 2], b[:, 2])
-    w -= np.maximum(a[:, 0], b[:, 0])
-    h = np.minimum(a[:, 3], b[:, 3])
-    h -= np.maximum(a[:, 1], b[:, 1])
-    ok = w > 0
-    ok &= h > 0
-    ok &= a_code[ii] == b_code[jj]
-    ii, jj, a, b = ii[ok], jj[ok], a[ok], b[ok]
-    inter = w[ok]
-    inter *= h[ok]
-    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
-    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
-    area_a += area_b
-    area_a -= inter
-    return ii, jj, np.divide(inter, area_a, out=area_a)
+    return _pair_iou(a_xyxy, b_xyxy, ii, jj, a_code[ii] == b_code[jj])
 
 
 def _overlap_pairs_one(
@@ -101,6 +87,18 @@ def _overlap_pairs_one(
         return e, e.copy(), np.zeros(0)
     ii = np.repeat(np.arange(len(a_xyxy), dtype=np.int64), cnt)
     jj = order[np.arange(total) + np.repeat(lo_i - (np.cumsum(cnt) - cnt), cnt)]
+    return _pair_iou(a_xyxy, b_xyxy, ii, jj)
+
+
+def _pair_iou(
+    a_xyxy: FloatArray,
+    b_xyxy: FloatArray,
+    ii: IntArray,
+    jj: IntArray,
+    same: npt.NDArray[np.bool_] | None = None,
+) -> tuple[IntArray, IntArray, FloatArray]:
+    """The candidate pairs ``(ii, jj)`` whose boxes overlap (and, given ``same``, share a
+    code), with their IoU, in the candidates' order."""
     a, b = a_xyxy[ii], b_xyxy[jj]
     w = np.minimum(a[:, 2], b[:, 2])
     w -= np.maximum(a[:, 0], b[:, 0])
@@ -108,6 +106,8 @@ def _overlap_pairs_one(
     h -= np.maximum(a[:, 1], b[:, 1])
     ok = w > 0
     ok &= h > 0
+    if same is not None:
+        ok &= same
     ii, jj, a, b = ii[ok], jj[ok], a[ok], b[ok]
     inter = w[ok]
     inter *= h[ok]
