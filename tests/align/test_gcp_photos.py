@@ -332,3 +332,19 @@ def test_toledo_gcps_move_the_alignment_onto_the_surveyed_frame(
     rep = gcp_report(al)
     assert rep.summary("control")["horizontal_rmse_m"] < 0.3
     assert rep.flagged == ()
+
+
+def test_pair_matches_do_not_depend_on_what_ran_before(sim: SimPhotos, pairs) -> None:  # type: ignore[no-untyped-def]
+    """OpenCV's RANSAC draws from one process-wide generator: left as an earlier test
+    left it (seed 2 here), the GCP solve of this photo set diverged to 7 m. match_pairs
+    seeds it, so the matches are those of a fresh process."""
+    import cv2
+
+    cv2.setRNGSeed(2)
+    rng = np.random.default_rng(0)
+    cv2.findHomography(rng.random((20, 2)), rng.random((20, 2)), cv2.RANSAC)
+    again = match_pairs(sim.photos, PARAMS)
+    assert [(p.i, p.j) for p in again] == [(p.i, p.j) for p in pairs]
+    for a, b in zip(again, pairs, strict=True):
+        assert np.array_equal(a.kp_i, b.kp_i) and np.array_equal(a.kp_j, b.kp_j)
+        assert np.array_equal(a.H_i_to_j, b.H_i_to_j)

@@ -247,6 +247,9 @@ def _decode(path: Path, scale: float) -> Image:
 
 # ----- pair matches -----------------------------------------------------------------------
 
+#: The seed of OpenCV's generator for the pairs' RANSAC (see :func:`match_pairs`).
+RANSAC_SEED = 0
+
 
 def candidate_pairs(photos: PhotoSet, overlap_frac: float) -> list[tuple[int, int]]:
     """Pairs ``i < j`` whose GPS positions are close enough for their photos to overlap."""
@@ -258,8 +261,14 @@ def candidate_pairs(photos: PhotoSet, overlap_frac: float) -> list[tuple[int, in
 
 
 def match_pairs(photos: PhotoSet, params: PhotoAlignParams | None = None) -> list[PairMatches]:
-    """SIFT + ratio test + RANSAC homography between every overlapping pair."""
+    """SIFT + ratio test + RANSAC homography between every overlapping pair.
+
+    OpenCV's RANSAC draws from one process-wide generator; it is seeded here
+    (``RANSAC_SEED``) so that a photo set's matches, and so its alignment, do not depend
+    on what else the process ran before.
+    """
     p = params or PhotoAlignParams()
+    cv2.setRNGSeed(RANSAC_SEED)
     sift = cv2.SIFT_create(nfeatures=p.sift_features)  # type: ignore[attr-defined]
     kps: list[tuple[FloatArray, npt.NDArray[np.float32]]] = []
     for img in photos.images:
