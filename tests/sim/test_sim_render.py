@@ -123,3 +123,78 @@ def test_video_writer_output_decodes_with_pyav(tmp_path: Path) -> None:
         frames = [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
     assert len(frames) == 10
     assert abs(float(frames[5].mean()) - 100.0) < 3.0
+
+
+def _interrupted_writer(path: Path, at_event: int, abort: bool) -> dict[str, object]:
+    """Write frames, raise KeyboardInterrupt at the ``at_event``-th traced Python event.
+
+    The events counted are the calls, lines and returns inside :meth:`VideoWriter.write`
+    (and the threading and queue code it runs), in the frame after the queue has filled:
+    a Ctrl-C can land at any of them. Runs in its own thread (``sys.settrace`` traces only
+    that one), so that a hang shows as a thread still alive rather than a stuck test.
+    """
+    import sys
+    import threading
+    from types import FrameType
+
+    box: dict[str, object] = {}
+
+    def body() -> None:
+        vw = VideoWriter(path, 64, 48, 30.0)
+        img = np.zeros((48, 64, 3), np.uint8)
+        seen = 0
+
+        def trace(frame: FrameType, event: str, _arg: object) -> object:
+            nonlocal seen
+            name = frame.f_code.co_filename
+            if name.endswith(("threading.py", "queue.py", "render.py")):
+                seen += 1
+                if seen == at_event:
+                    sys.settrace(None)
+                    box["at"] = f"{frame.f_code.co_name}:{frame.f_lineno} {event}"
+                    raise KeyboardInterrupt
+            return trace
+
+        try:
+            for k in range(12):
+                if k == 8:
+                    sys.settrace(trace)
+                vw.write(img)
+            sys.settrace(None)
+            box["raised"] = None
+        except BaseException as e:  # the test looks at which one
+            box["raised"] = type(e).__name__
+        finally:
+            sys.settrace(None)
+            if abort:
+                vw.abort()
+            else:
+                vw.close()
+        box["encoder_alive"] = vw._thread is not None and vw._thread.is_alive()
+
+    t = threading.Thread(target=body, daemon=True)
+    t.start()
+    t.join(10)
+    box["hung"] = t.is_alive()
+    return box
+
+
+@pytest.mark.parametrize("abort", [False, True], ids=["close", "abort"])
+def test_video_writer_survives_ctrl_c_anywhere_in_write(tmp_path: Path, abort: bool) -> None:
+    """A KeyboardInterrupt at any point of ``write`` propagates as itself, and ``close``
+    (or ``abort``) then returns with the encoder thread stopped.
+
+    With a ``queue.Queue`` hand-off an interrupt inside its ``threading.Condition`` code
+    left the lock held (``close`` then waited for ever: ``simulate`` hung after Ctrl-C)
+    or released twice (``RuntimeError: release unlocked lock``).
+    """
+    for n in range(1, 500):
+        box = _interrupted_writer(tmp_path / f"v{n}.mp4", n, abort)
+        assert not box["hung"], box
+        assert not box["encoder_alive"], box
+        if box["raised"] is None:  # past the last event of write: every point was tried
+            break
+        assert box["raised"] == "KeyboardInterrupt", box
+    else:  # pragma: no cover
+        pytest.fail("write never ran to the end")
+    assert n > 1

@@ -308,6 +308,10 @@ def object_boxes_px(cam: Camera, obj: ObjectStates) -> FloatArray:
     return np.concatenate([px.min(axis=1), px.max(axis=1)], axis=1)
 
 
+#: Frames that may wait for the encoder thread of a threaded :class:`VideoWriter`.
+QUEUED_FRAMES = 4
+
+
 class VideoWriter:
     """Encode RGB frames to H.264 (libx264, yuv420p) with PyAV.
 
@@ -328,6 +332,16 @@ class VideoWriter:
         rendering the next frame overlaps encoding this one; bench/sim.py measures the
         gain. Frames are copied into the encoder's own buffer by :meth:`write`, so the
         renderer may reuse its array at once.
+
+    Notes
+    -----
+    A Ctrl-C lands in the calling thread at any bytecode, so the hand-off to the encoder
+    thread uses only :class:`queue.SimpleQueue` (C: a ``put`` or ``get`` happens whole or
+    not at all) and never :class:`queue.Queue`, whose ``put`` waits in Python code
+    (``threading.Condition``): a ``KeyboardInterrupt`` there could leave the queue's lock
+    held or released twice, and :meth:`close` then waited for ever on the interrupted
+    path (``simulate`` hung after Ctrl-C under load). At most :data:`QUEUED_FRAMES` frames
+    wait for the encoder: :meth:`write` takes a free slot from a second queue first.
     """
 
     def __init__(
@@ -350,12 +364,17 @@ class VideoWriter:
         self._s.width, self._s.height = width, height
         self._s.pix_fmt = "yuv420p"
         self._s.options = {"crf": str(crf), "preset": preset}
-        self._q: queue.Queue[av.VideoFrame | None] | None = None
+        self._frames: queue.SimpleQueue[av.VideoFrame | None] | None = None
+        self._slots: queue.SimpleQueue[None] | None = None
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
+        self._aborted = False
         self._closed = False
         if threaded:
-            self._q = queue.Queue(maxsize=4)
+            self._frames = queue.SimpleQueue()
+            self._slots = queue.SimpleQueue()
+            for _ in range(QUEUED_FRAMES):
+                self._slots.put(None)
             self._thread = threading.Thread(target=self._work, name="sim-h264", daemon=True)
             self._thread.start()
 
@@ -364,42 +383,59 @@ class VideoWriter:
             self._c.mux(pkt)
 
     def _work(self) -> None:
-        if self._q is None:  # pragma: no cover - only started with a queue
+        if self._frames is None or self._slots is None:  # pragma: no cover - threaded only
             return
         while True:
-            frame = self._q.get()
+            frame = self._frames.get()
             if frame is None:
                 return
-            if self._error is None:
-                try:
+            try:
+                if self._error is None and not self._aborted:
                     self._encode(frame)
-                except BaseException as e:  # re-raised in the caller's thread
-                    self._error = e
+            except BaseException as e:  # re-raised in the caller's thread
+                self._error = e
+            finally:
+                self._slots.put(None)
 
     def write(self, rgb: Image) -> None:
         """Encode one frame (queued for the encoder thread when ``threaded``)."""
         if self._error is not None:
             raise self._error
         frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
-        if self._q is not None:
-            self._q.put(frame)
+        if self._frames is not None and self._slots is not None:
+            # An interrupt between the two calls only loses a slot; the writer is
+            # then being aborted anyway.
+            self._slots.get()
+            self._frames.put(frame)
         else:
             self._encode(frame)
 
     def close(self) -> None:
         """Wait for queued frames, flush the encoder and close the file."""
+        self._finish(flush=True)
+
+    def abort(self) -> None:
+        """Stop after an error or Ctrl-C: drop the queued frames, skip the flush, close.
+
+        The file is left incomplete (its caller removes it). Nothing here waits on more
+        than the frame being encoded, and an error of the encoder is not raised.
+        """
+        self._aborted = True
+        self._finish(flush=False)
+
+    def _finish(self, flush: bool) -> None:
         if self._closed:
             return
         self._closed = True
-        if self._q is not None and self._thread is not None:
-            self._q.put(None)
+        if self._frames is not None and self._thread is not None:
+            self._frames.put(None)  # unbounded: never blocks
             self._thread.join()
         try:
-            if self._error is None:
+            if flush and self._error is None:
                 self._encode(None)
         finally:
             self._c.close()
-        if self._error is not None:
+        if flush and self._error is not None:
             raise self._error
 
     def __enter__(self) -> VideoWriter:
@@ -411,4 +447,7 @@ class VideoWriter:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
-        self.close()
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()

@@ -347,9 +347,14 @@ def _write_flight(
                 writer.write(renderer.render(pose, objs, float(t_rel[k]), k))
             if on_frame is not None:
                 on_frame(k + 1, n_frames)
-    finally:
+    except BaseException:
+        # Ctrl-C or an error: the folder is removed, so the queued frames and the
+        # encoder's flush are dropped rather than waited for.
         if writer is not None:
-            writer.close()
+            writer.abort()
+        raise
+    if writer is not None:
+        writer.close()
     write_footprints(gt, TrueFootprints(np.arange(n_frames), corners.reshape(-1, 4, 2)))
     obj = np.vstack(rows) if rows else np.zeros((0, 12))
     write_objects(
