@@ -13,8 +13,15 @@ lanes take the same decoded chunks of 30 frames in turn, the order rotating
   the region frame, so it goes through the same reprojection as a real one;
 * ``ortho-sift``: OrthoimageSIFT on every 5th frame, against the error-free basemap at
   the processing resolution (its orthoimage is built as in ``bench/align_speed.py``);
-* ``fast+gcp``: no reference, 5 simulated GCPs (``skyquery.sim.gcp``: well spread over
-  the flown ground, marked in every frame that shows them with 1 px of noise at 1080p).
+* ``fast+gcp-online``: no reference, 5 simulated GCPs (``skyquery.sim.gcp``: well spread
+  over the flown ground, marked in every frame that shows them with 1 px of noise at
+  1080p), each frame moved onto the points it shows as it is aligned
+  (:mod:`skyquery.align.reference_gcp`);
+* ``fast+gcp``: the same GCPs, the fast method without them keeping three key frames a
+  second, then the key-frame bundle adjustment to them after the flight
+  (:mod:`skyquery.align.gcp_adjust`, what ``skyquery align --gcp`` runs); its time is the
+  forward pass's per-chunk time, and the adjustment's seconds are reported apart and in
+  ``ms_per_frame_with_adjust``.
 
 The reference's one-time cost (reading the GeoTIFF into the region frame, extracting its
 features) is timed apart and not in any lane, as the paper leaves out the orthoimage's
@@ -22,7 +29,8 @@ construction. Errors are per frame against the true poses; ``fast+ref`` is compa
 ``ortho-sift`` on the same frames (every 5th). The speed ratio is the median over chunks
 of OrthoimageSIFT's time per frame over ``fast+ref``'s.
 
-Tuned on the ``tune`` split (world seed 1, flight seed 211: the anchor's observation weight);
+Tuned on the ``tune`` split (world seed 1, flight seed 211: the anchor's observation weight,
+and the GCP adjustment's key-frame spacing and pair overlap);
 the targets are read on the ``report`` split (world seeds 2 and 3, flight seeds 212, 213),
 pooled over its flights.
 
@@ -50,6 +58,7 @@ import _align
 from _align import (
     AREA_A,
     START_T,
+    accuracy,
     finish,
     interleaved,
     make_aligner,
@@ -61,6 +70,7 @@ from _align import (
 )
 from _common import target
 from skyquery.align import AlignParams, FastAligner
+from skyquery.align.gcp_adjust import GcpAdjustParams, KeyFrames, adjust_to_gcps
 from skyquery.align.gcp_file import GcpList
 from skyquery.align.ortho import orthoimage
 from skyquery.align.reference import ReferenceMatcher, ReferenceParams, extract_features
@@ -80,7 +90,7 @@ SCALE = 0.25
 CHUNK = 30
 ORTHO_EVERY = 5
 N_GCPS, GCP_NOISE_PX = 5, 1.0
-LANES = ("fast", "fast+ref", "ortho-sift", "fast+gcp")
+LANES = ("fast", "fast+ref", "ortho-sift", "fast+gcp-online", "fast+gcp")
 
 
 def use_world(seed: int) -> World:
@@ -110,6 +120,21 @@ def reference(
     }
 
 
+class KeyedAligner:
+    """A fast aligner that also keeps the key frames of the GCP adjustment."""
+
+    def __init__(self, aligner: FastAligner, keys: KeyFrames) -> None:
+        self.aligner, self.keys = aligner, keys
+
+    def push(self, k: int, t: float, img: Any, fix: Any) -> Any:
+        out = self.aligner.push(k, t, img, fix)
+        self.keys.offer(out, img)
+        return out
+
+    def close(self) -> None:
+        self.aligner.close()
+
+
 def one_flight(split: str, world_seed: int, seed: int, secs: float) -> dict[str, Any]:
     """Render, encode, decode one first flight and run the four lanes interleaved."""
     w = use_world(world_seed)
@@ -136,15 +161,29 @@ def one_flight(split: str, world_seed: int, seed: int, secs: float) -> dict[str,
 
         params = AlignParams(scale=SCALE)
         matcher = ReferenceMatcher(ref["features"], ReferenceParams())
+        vg = VideoGcps.from_gcp_list(gcps)
+        gp = GcpAdjustParams()
+        keyed = KeyedAligner(FastAligner(intr, params), KeyFrames(gp.key_every_s, SCALE))
         aligners = {
             "fast": make_aligner("fast", fl, SCALE),
             "fast+ref": FastAligner(intr, params, None, matcher),
             "ortho-sift": make_aligner("ortho-sift", fl, SCALE),
-            "fast+gcp": FastAligner(intr, params, None, None, VideoGcps.from_gcp_list(gcps)),
+            "fast+gcp-online": FastAligner(intr, params, None, None, vg),
+            "fast+gcp": keyed,
         }
         out, raw = interleaved(fl, aligners, decoded(), CHUNK, every={"ortho-sift": ORTHO_EVERY})
+        adj = adjust_to_gcps(raw["fast+gcp"].outputs, keyed.keys, intr, vg, w.region, gp)
+    g = out["fast+gcp"]
+    g.update(accuracy(fl, adj.frames))
+    g["adjust_s"] = adj.seconds
+    g["ms_per_frame_with_adjust"] = 1000.0 * (g["busy_s"] + adj.seconds) / len(adj.frames)
+    g["adjustment"] = {
+        "key_frames": adj.n_keys, "adjusted": adj.n_adjusted, "pairs": adj.n_pairs,
+        "landmarks": adj.n_landmarks, "control_observations": adj.n_control,
+        "blocks": adj.n_blocks,
+    }  # fmt: skip
     same = out["fast+ref"]["err"][::ORTHO_EVERY][: len(out["ortho-sift"]["err"])]
-    resid = gcp_residuals(raw["fast+gcp"].outputs, intr, gcps)
+    resid = gcp_residuals(adj.frames, intr, gcps)
     row: dict[str, Any] = {
         "split": split,
         "world_seed": world_seed,
@@ -161,6 +200,8 @@ def one_flight(split: str, world_seed: int, seed: int, secs: float) -> dict[str,
         "speed_ortho_over_fast_ref": chunk_ratio(raw["ortho-sift"], raw["fast+ref"]),
         "methods": {m: {k: v for k, v in out[m].items() if k not in ("err", "t")} for m in LANES},
     }
+    online = gcp_residuals(raw["fast+gcp-online"].outputs, intr, gcps)
+    row["online_gcp_residuals_m"] = {r.label: round(r.mean_m, 4) for r in online}
     row["_err"] = {m: out[m]["err"] for m in LANES}
     row["_same"] = same
     row["_raw"] = raw
@@ -191,7 +232,7 @@ def plot(doc: dict[str, Any], path: Path) -> None:
     x = np.arange(len(flights))
     labels = [f"{f['split']}\nworld {f['world_seed']}" for f in flights]
     for j, m in enumerate(LANES):
-        ax[0].bar(x + (j - 1.5) * 0.2, [f["methods"][m]["median_m"] for f in flights], 0.2,
+        ax[0].bar(x + (j - 2) * 0.16, [f["methods"][m]["median_m"] for f in flights], 0.16,
                   label=m)  # fmt: skip
     ax[0].set_yscale("log")
     ax[0].set_xticks(x, labels)
@@ -254,7 +295,10 @@ def main() -> None:
     doc = {
         "tuned_on": [{"world_seed": w, "flight_seed": f} for _, w, f in TUNE],
         "reported_on": [{"world_seed": w, "flight_seed": f} for _, w, f in REPORT],
-        "tuned": "ReferenceParams.weight (30 -> 1000) on the tune flight; nothing else",
+        "tuned": "On the tune flight only: ReferenceParams.weight (30 -> 1000); "
+        "GcpAdjustParams.key_every_s (1/3, 1/2, 2/3, 1 s -> 2/3: 0.053, 0.075, 0.077, "
+        "0.138 m at 48.8, 4.1, 2.5, 2.9 s matching) and overlap_frac (0.4, 0.6, 0.8 -> 0.4: "
+        "the same error, fewer pairs). Nothing else",
         "report": rep,
         "flights": rows,
         "reference_resolution_m": REF_RES_M,

@@ -177,6 +177,7 @@ def bundle_adjust(
     yaw0_rad: FloatArray,
     params: PhotoAlignParams | None = None,
     control: ControlPoints | None = None,
+    prior_scale: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Solve ``(x, y, h, yaw)`` per photo, landmarks ``(x, y)`` and distortion ``(k1, k2)``.
 
@@ -186,7 +187,9 @@ def bundle_adjust(
     reprojection error; ``pixel_sigma_px``), the GPS position and the EXIF height minus
     the photo's, and, with ``control``, each control point observation's ray at the
     point's height minus the surveyed point over the camera's height above it
-    (``control.sigma_px``, full-resolution pixels).
+    (``control.sigma_px``, full-resolution pixels). ``prior_scale`` (N,) multiplies each
+    photo's GPS and height standard deviations (a photo whose position is already known
+    gets a small one).
 
     For given poses the best landmark is the mean of its keypoints' ground points, so
     the landmarks are eliminated (variable projection): the solver sees only the
@@ -215,6 +218,8 @@ def bundle_adjust(
         sparse.csr_matrix((np.ones(len(pk)), (np.arange(len(pk)), lk)), shape=(len(pk), L)) @ A
     ).tocsr()
     gps, alt = photos.gps_xy_m, photos.alt_m
+    ps = np.ones(n) if prior_scale is None else np.asarray(prior_scale, dtype=np.float64)
+    sig_g, sig_h = p.gps_sigma_m * ps, p.height_sigma_m * ps
     nk = 2 if p.fit_distortion else 0
     n_par = 4 * n + nk
 
@@ -249,8 +254,8 @@ def bundle_adjust(
         pose, _ = unpack(z)
         g = ground(z)
         r_obs = centred(g) / (pose[pk, 2:3] * sig_n)
-        r_gps = (pose[:, :2] - gps) / p.gps_sigma_m
-        r_h = (pose[:, 2] - alt) / p.height_sigma_m
+        r_gps = (pose[:, :2] - gps) / sig_g[:, None]
+        r_h = (pose[:, 2] - alt) / sig_h
         return np.concatenate([r_obs.ravel(), r_gps.ravel(), r_h, control_res(z).ravel()])
 
     def control_jac(z: FloatArray) -> FloatArray:
@@ -301,9 +306,9 @@ def bundle_adjust(
         J_obs[rows, :, cb + 2] -= e / (h * h * sig_n)[:, None]
         J_pri = np.zeros((3 * n, n_par))
         i = np.arange(n)
-        J_pri[2 * i, 4 * i] = 1.0 / p.gps_sigma_m
-        J_pri[2 * i + 1, 4 * i + 1] = 1.0 / p.gps_sigma_m
-        J_pri[2 * n + i, 4 * i + 2] = 1.0 / p.height_sigma_m
+        J_pri[2 * i, 4 * i] = 1.0 / sig_g
+        J_pri[2 * i + 1, 4 * i + 1] = 1.0 / sig_g
+        J_pri[2 * n + i, 4 * i + 2] = 1.0 / sig_h
         return np.vstack([J_obs.reshape(2 * m, n_par), J_pri, control_jac(z)])
 
     x0 = np.concatenate([np.column_stack([gps, alt, yaw0_rad]).ravel(), np.zeros(nk)])

@@ -114,8 +114,8 @@ class PhotoSet:
         EXIF heights above take-off.
     intrinsics : Intrinsics
         The nominal full-resolution camera (no distortion).
-    images : list of (h, w, 3) uint8
-        BGR photos at the processing scale.
+    images : list of (h, w, 3) or (h, w) uint8
+        BGR (or grayscale) photos at the processing scale.
     scale_xy : (2,) array
         Processing-scale size over full size, per axis.
     """

@@ -272,7 +272,8 @@ def match_pairs(photos: PhotoSet, params: PhotoAlignParams | None = None) -> lis
     sift = cv2.SIFT_create(nfeatures=p.sift_features)  # type: ignore[attr-defined]
     kps: list[tuple[FloatArray, npt.NDArray[np.float32]]] = []
     for img in photos.images:
-        k, d = sift.detectAndCompute(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), None)
+        gray = img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+        k, d = sift.detectAndCompute(gray, None)
         xy = np.asarray(cv2.KeyPoint_convert(k), dtype=np.float64).reshape(-1, 2) + 0.5  # type: ignore[attr-defined]
         kps.append((xy, np.zeros((0, 128), np.float32) if d is None else d))
     S = np.diag([*photos.scale_xy, 1.0])

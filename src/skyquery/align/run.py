@@ -20,6 +20,7 @@ import numpy as np
 from skyquery.align.baselines import DirectGeoRef, OrthoimageSIFT
 from skyquery.align.fast import FastAligner
 from skyquery.align.frames_table import FramesTable
+from skyquery.align.gcp_adjust import GcpAdjustment, GcpAdjustParams, KeyFrames, adjust_to_gcps
 from skyquery.align.gcp_file import GcpList
 from skyquery.align.global_ import GlobalGroups
 from skyquery.align.ortho import orthoimage
@@ -48,7 +49,8 @@ class FlightAlignment:
     for the caller to keep. ``reference`` counts, with a reference, the key frames
     matched to it (``matched``) of those tried (``tried``), and the seconds spent
     matching (``match_s``). ``gcps`` are, with ground control points, each point's
-    residual under the final poses (control and check points).
+    residual under the final poses (control and check points), and ``gcp_adjustment``
+    what the key-frame adjustment to them saw (:mod:`skyquery.align.gcp_adjust`).
     """
 
     frames: list[FramePose]
@@ -56,6 +58,7 @@ class FlightAlignment:
     groups: GlobalGroups | None
     reference: dict[str, float] | None = None
     gcps: list[GcpResidual] | None = None
+    gcp_adjustment: GcpAdjustment | None = None
 
 
 def align_params(method: str, scale: float) -> AlignParams:
@@ -75,6 +78,7 @@ def align_flight(
     reference: Callable[[], ReferenceFeatures | None] | None = None,
     reference_params: ReferenceParams | None = None,
     gcps: GcpList | None = None,
+    gcp_params: GcpAdjustParams | None = None,
     sample_fps: float | None = None,
     on_start: Callable[[int], None] | None = None,
     on_frame: Callable[[FramePose], None] | None = None,
@@ -101,8 +105,12 @@ def align_flight(
         How the reference is matched.
     gcps : GcpList, optional
         Ground control points (rows on frames of the flight: ``video.mp4:FRAME`` or
-        ``frames/NNNNNN.jpg``); the fast methods anchor to them
-        (:mod:`skyquery.align.reference_gcp`).
+        ``frames/NNNNNN.jpg``). The fast methods align the flight as without them,
+        keeping key frames, then adjust every pose to them in a key-frame bundle
+        adjustment (:mod:`skyquery.align.gcp_adjust`); ``on_frame`` sees the poses
+        before that adjustment.
+    gcp_params : GcpAdjustParams, optional
+        Settings of that adjustment.
     sample_fps : float, optional
         Align only this many frames per second.
     on_start, on_frame : callable, optional
@@ -123,7 +131,9 @@ def align_flight(
     if reference is not None:
         feats = reference()
         matcher = ReferenceMatcher(feats, reference_params) if feats is not None else None
-    aligner = _make(method, fd, params, global_groups, world_of_seed, matcher, video_gcps)
+    aligner = _make(method, fd, params, global_groups, world_of_seed, matcher)
+    gp = gcp_params or GcpAdjustParams()
+    keys = KeyFrames(gp.key_every_s, params.scale) if video_gcps is not None else None
     frames: list[FramePose] = []
     with open_frames(media, fps=flight.fps or None) as src:
         info = src.info
@@ -135,6 +145,8 @@ def align_flight(
             fix = fixes_for_frames(tel, flight.region, [t])[0]
             pose = aligner.push(fr.frame_idx, t, fr.image, fix)
             frames.append(pose)
+            if keys is not None:
+                keys.offer(pose, fr.image)
             if on_frame is not None:
                 on_frame(pose)
     aligner.close()
@@ -146,9 +158,13 @@ def align_flight(
             "tried": float(matcher.n_tried),
             "match_s": float(aligner.timings.get("reference", 0.0)),
         }
+    adjustment = None
+    if keys is not None and video_gcps is not None:
+        adjustment = adjust_to_gcps(frames, keys, flight.camera, video_gcps, flight.region, gp)
+        frames = adjustment.frames
     table = FramesTable.from_frames(frames, flight.camera)
     resid = gcp_residuals(frames, flight.camera, gcps) if gcps is not None else None
-    return FlightAlignment(frames, table, groups, stats, resid)
+    return FlightAlignment(frames, table, groups, stats, resid, adjustment)
 
 
 def _make(
@@ -158,7 +174,6 @@ def _make(
     global_groups: Callable[[], GlobalGroups | None] | None,
     world_of_seed: Callable[[int], Any] | None,
     matcher: ReferenceMatcher | None = None,
-    gcps: VideoGcps | None = None,
 ) -> Aligner:
     flight = fd.flight
     if method == "direct":
@@ -166,7 +181,7 @@ def _make(
     if method == "ortho-sift":
         return _ortho(flight, fd, params, world_of_seed)
     groups = global_groups() if global_groups is not None else None
-    return FastAligner(flight.camera, params, groups, matcher, gcps)
+    return FastAligner(flight.camera, params, groups, matcher)
 
 
 def _ortho(

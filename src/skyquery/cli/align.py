@@ -88,8 +88,9 @@ def register(app: typer.Typer) -> None:
         With --reference ORTHO.tif (or a region reference in the store) the fast method
         matches its key frames to the orthophoto and takes its coordinates; the features
         are extracted once per region and cached in --store (that one-time cost is
-        printed apart). With --gcp gcp_list.txt the frames that show control points are
-        moved onto them; each point's residual is printed, far-off ones flagged.
+        printed apart). With --gcp gcp_list.txt the flight is aligned, then every pose
+        is adjusted to the control points in a bundle adjustment of its key frames
+        (three a second); each point's residual is printed, far-off ones flagged.
 
         Example:
 
@@ -171,6 +172,13 @@ def register(app: typer.Typer) -> None:
             typer.echo(
                 f"reference: {int(rs['matched'])} of {int(rs['tried'])} key frames matched "
                 f"({rs['match_s']:.2f} s matching)"
+            )
+        if res.gcp_adjustment is not None:
+            ga = res.gcp_adjustment
+            typer.echo(
+                f"GCP adjustment: {ga.n_adjusted} of {ga.n_keys} key frames adjusted to "
+                f"{ga.n_control} control observations ({ga.n_landmarks} landmarks, "
+                f"{ga.seconds:.1f} s)"
             )
         if res.gcps is not None:
             _print_gcps(res.gcps)
