@@ -23,6 +23,11 @@ lanes take the same decoded chunks of 30 frames in turn, the order rotating
   forward pass's per-chunk time, and the adjustment's seconds are reported apart and in
   ``ms_per_frame_with_adjust``.
 
+Every lane gets the decoded frames as ``skyquery align`` decodes them: luma only
+(``open_frames(...).iter_frames(gray=True)``, the video's Y plane stretched to full range),
+since every aligner works on gray. The decoding itself is not in any lane's time; its cost
+per frame, to BGR and to luma, is measured on the same video and reported beside.
+
 The reference's one-time cost (reading the GeoTIFF into the region frame, extracting its
 features) is timed apart and not in any lane, as the paper leaves out the orthoimage's
 construction. Errors are per frame against the true poses; ``fast+ref`` is compared with
@@ -135,6 +140,14 @@ class KeyedAligner:
         self.aligner.close()
 
 
+def decode_ms_per_frame(video: Path, gray: bool) -> float:
+    """Milliseconds per frame to decode the whole video to BGR or to luma."""
+    c = time.perf_counter()
+    with open_frames(video) as src:
+        n = sum(1 for _ in src.iter_frames(gray=gray))
+    return 1000.0 * (time.perf_counter() - c) / n
+
+
 def one_flight(split: str, world_seed: int, seed: int, secs: float) -> dict[str, Any]:
     """Render, encode, decode one first flight and run the four lanes interleaved."""
     w = use_world(world_seed)
@@ -153,9 +166,16 @@ def one_flight(split: str, world_seed: int, seed: int, secs: float) -> dict[str,
             for _, _, img, _ in fl.frames():
                 vw.write(img)
 
+        # Alternated, three times each: the median of each.
+        runs = [(g, decode_ms_per_frame(video, g)) for _ in range(3) for g in (False, True)]
+        decode_ms = {
+            name: float(np.median([ms for g, ms in runs if g is gray]))
+            for name, gray in (("bgr24", False), ("luma", True))
+        }
+
         def decoded() -> Iterator[tuple[int, float, np.ndarray, Any]]:
             with open_frames(video) as src:
-                for fr in src.iter_frames():
+                for fr in src.iter_frames(gray=True):  # what skyquery align decodes
                     k = fr.frame_idx
                     yield k, float(fl.t[k]), fr.image, fl.fixes[k]
 
@@ -193,6 +213,7 @@ def one_flight(split: str, world_seed: int, seed: int, secs: float) -> dict[str,
         "reference": {k: v for k, v in ref.items() if k != "features"},
         "key_frames_matched": matcher.n_matched,
         "key_frames_tried": matcher.n_tried,
+        "decode_ms_per_frame": decode_ms,
         "gcp_frames": len({g.frame for g in rows}),
         "gcp_residuals_m": {r.label: round(r.mean_m, 4) for r in resid},
         "gcp_flagged": [r.label for r in resid if r.flagged],
@@ -310,6 +331,11 @@ def main() -> None:
             "its lane runs.",
             "The simulator's orthoimage has no cars and the same light as the video; a "
             "real reference differs in season and light (docs/align_reference.md).",
+            "The lanes get luma frames (what skyquery align decodes since this run). With "
+            "BGR frames, each aligner converting them to gray itself, the same bench "
+            "measured ortho-sift / fast+ref 9.55x (commit f751b78), every median error "
+            "within 2 cm of this run's. Decoding to luma costs what decoding to BGR costs "
+            "(decode_ms_per_frame), so what the aligners save the pipeline saves.",
         ],
     }
     finish("align_anchor", args.quick, targets, doc, plot, c0)

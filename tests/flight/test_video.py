@@ -66,6 +66,34 @@ def test_sample_5_of_30_fps(video: Path) -> None:
     assert frames[0].image.shape == (H, W, 3) and frames[0].image.dtype == np.uint8
 
 
+def test_gray_frames_are_the_luma_of_the_bgr_ones(video: Path) -> None:
+    """gray=True yields the stretched Y plane: BGR-to-gray of the BGR frame to 2 DN."""
+    with VideoSource(video) as src:
+        bgr = list(src.iter_frames(sample_fps=5))
+    with VideoSource(video) as src:
+        gray = list(src.iter_frames(sample_fps=5, gray=True))
+    assert [f.frame_idx for f in gray] == [f.frame_idx for f in bgr]
+    for g, b in zip(gray, bgr, strict=True):
+        assert g.image.shape == (H, W) and g.image.dtype == np.uint8
+        ref = cv2.cvtColor(b.image, cv2.COLOR_BGR2GRAY).astype(int)
+        assert np.abs(g.image.astype(int) - ref).max() <= 2
+    # Full range, not the limited 16-235: the bar is bright, the ground dark, as encoded.
+    assert abs(int(np.median(gray[0].image)) - 40) <= 2
+    assert [int(np.flatnonzero(f.image.mean(axis=0) > 135)[0]) for f in gray] == [
+        (2 * i) % W for i in range(0, 60, 6)
+    ]
+
+
+def test_gray_frames_of_an_image_folder(tmp_path: Path) -> None:
+    """An image folder's gray frames are OpenCV's grayscale reading of its images."""
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / f"{i:06d}.png"), _frame_image(i))
+    with ImageFolderSource(tmp_path, fps=5) as src:
+        g = [f.image for f in src.iter_frames(gray=True)]
+    assert [im.shape for im in g] == [(H, W)] * 3
+    np.testing.assert_array_equal(g[1], cv2.cvtColor(_frame_image(1), cv2.COLOR_BGR2GRAY))
+
+
 def test_seek_reads_the_right_frame(video: Path) -> None:
     """read(k) seeks and decodes frame k, also between key frames and backwards."""
     with VideoSource(video) as src:

@@ -140,7 +140,8 @@ def align_flight(
         step = 1 if sample_fps is None else max(info.fps / sample_fps, 1.0)
         if on_start is not None:
             on_start(int(info.frame_count / step))
-        for fr in src.iter_frames(sample_fps=sample_fps):
+        # Luma only: every aligner works on gray, and decoding to it skips a colour conversion.
+        for fr in src.iter_frames(sample_fps=sample_fps, gray=True):
             t = flight.start_t + fr.t_s
             fix = fixes_for_frames(tel, flight.region, [t])[0]
             pose = aligner.push(fr.frame_idx, t, fr.image, fix)

@@ -3,7 +3,11 @@
 Both sources yield :class:`Frame` tuples ``(frame_idx, t_s, image)`` where
 ``frame_idx`` is the index in the *original* stream (so a 5 fps sample of a
 30 fps video yields indices 0, 6, 12, ...), ``t_s`` is seconds since the first
-frame, and ``image`` is an ``H x W x 3`` uint8 array in OpenCV's BGR order.
+frame, and ``image`` is an ``H x W x 3`` uint8 array in OpenCV's BGR order, or with
+``gray=True`` an ``H x W`` uint8 luma image: what the aligners use. A video's luma is
+its decoded Y plane, stretched from the limited (16-235) to the full range, so it equals
+OpenCV's BGR-to-gray of the BGR frame to a DN or two at a fraction of the cost: no
+colour conversion of the whole frame, neither in the decoder nor after it.
 
 A missing, unreadable or corrupt input raises :class:`~skyquery.errors.VideoError`
 with one line naming the file; a video that breaks part-way raises it naming the
@@ -28,6 +32,34 @@ import numpy.typing as npt
 from skyquery.errors import VideoError
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp")
+
+#: Pixel formats whose first plane is 8-bit luma; the ``yuvj`` ones are full range.
+_YUV8 = frozenset({"yuv420p", "yuv422p", "yuv444p", "nv12", "nv21", "yuv411p", "yuv410p"})
+_YUVJ8 = frozenset({"yuvj420p", "yuvj422p", "yuvj444p", "yuvj411p"})
+#: PyAV's ``color_range`` of full-range (JPEG) video.
+_RANGE_FULL = 2
+#: Limited-range luma (16-235) to full range (0-255), rounded and clipped.
+_LIMITED_TO_FULL = np.clip(np.round((np.arange(256) - 16.0) * 255.0 / 219.0), 0, 255).astype(
+    np.uint8
+)
+
+
+def luma(frame: Any) -> npt.NDArray[np.uint8]:
+    """A decoded PyAV frame's luma as full-range 8-bit gray (H, W).
+
+    The Y plane itself for 8-bit YUV formats (stretched from the limited range unless the
+    video says it is full range); other formats go through FFmpeg's conversion.
+    """
+    name = frame.format.name
+    if name not in _YUV8 and name not in _YUVJ8:
+        return np.asarray(frame.to_ndarray(format="gray"), dtype=np.uint8)
+    p = frame.planes[0]
+    y = np.frombuffer(p, np.uint8).reshape(p.height, p.line_size)[:, : p.width]
+    if name in _YUVJ8 or getattr(frame, "color_range", 0) == _RANGE_FULL:
+        return np.ascontiguousarray(y)
+    import cv2  # local: OpenCV's table lookup is over 10x numpy's indexing on a frame
+
+    return np.asarray(cv2.LUT(y, _LIMITED_TO_FULL), dtype=np.uint8)
 
 
 class Frame(NamedTuple):
@@ -57,7 +89,11 @@ class FrameSource(Protocol):
     def info(self) -> VideoInfo: ...
 
     def iter_frames(
-        self, sample_fps: float | None = None, start_s: float = 0.0, end_s: float | None = None
+        self,
+        sample_fps: float | None = None,
+        start_s: float = 0.0,
+        end_s: float | None = None,
+        gray: bool = False,
     ) -> Iterator[Frame]: ...
 
     def read(self, frame_idx: int) -> Frame: ...
@@ -188,9 +224,16 @@ class VideoSource:
             ) from e
 
     def iter_frames(
-        self, sample_fps: float | None = None, start_s: float = 0.0, end_s: float | None = None
+        self,
+        sample_fps: float | None = None,
+        start_s: float = 0.0,
+        end_s: float | None = None,
+        gray: bool = False,
     ) -> Iterator[Frame]:
-        """Decode frames in order, keeping a ``sample_fps`` sampling within ``[start_s, end_s)``."""
+        """Decode frames in order, keeping a ``sample_fps`` sampling within ``[start_s, end_s)``.
+
+        ``gray``: yield luma images (:func:`luma`) instead of BGR.
+        """
         _check_sample_fps(sample_fps)
         fps = self._info.fps
         first_idx = max(0, math.ceil(start_s * fps - 1e-9))
@@ -202,7 +245,7 @@ class VideoSource:
                 break
             if sample_fps is not None and not sample_mask([idx], fps, sample_fps)[0]:
                 continue
-            yield Frame(idx, idx / fps, frame.to_ndarray(format="bgr24"))
+            yield Frame(idx, idx / fps, luma(frame) if gray else frame.to_ndarray(format="bgr24"))
 
     def read(self, frame_idx: int) -> Frame:
         """Seek to one frame and decode it."""
@@ -253,18 +296,25 @@ class ImageFolderSource:
     def close(self) -> None:
         """Nothing to release; here for the FrameSource protocol."""
 
-    def _load(self, i: int) -> npt.NDArray[np.uint8]:
+    def _load(self, i: int, gray: bool = False) -> npt.NDArray[np.uint8]:
         import cv2  # local: OpenCV only decodes the images here
 
-        img = cv2.imread(str(self.files[i]), cv2.IMREAD_COLOR)
+        img = cv2.imread(str(self.files[i]), cv2.IMREAD_GRAYSCALE if gray else cv2.IMREAD_COLOR)
         if img is None:
             raise VideoError(f"image {self.files[i]} is not a readable image")
         return np.asarray(img, dtype=np.uint8)
 
     def iter_frames(
-        self, sample_fps: float | None = None, start_s: float = 0.0, end_s: float | None = None
+        self,
+        sample_fps: float | None = None,
+        start_s: float = 0.0,
+        end_s: float | None = None,
+        gray: bool = False,
     ) -> Iterator[Frame]:
-        """Load images in order, keeping a ``sample_fps`` sampling within ``[start_s, end_s)``."""
+        """Load images in order, keeping a ``sample_fps`` sampling within ``[start_s, end_s)``.
+
+        ``gray``: yield grayscale images (OpenCV's conversion) instead of BGR.
+        """
         _check_sample_fps(sample_fps)
         fps = self._info.fps
         idx = np.arange(len(self.files))
@@ -273,7 +323,7 @@ class ImageFolderSource:
         if end_s is not None:
             keep &= t < end_s - 1e-9
         for i in idx[keep]:
-            yield Frame(int(i), float(i) / fps, self._load(int(i)))
+            yield Frame(int(i), float(i) / fps, self._load(int(i), gray))
 
     def read(self, frame_idx: int) -> Frame:
         """Load one image by index."""
