@@ -74,6 +74,10 @@ def test_sigint_during_simulate_leaves_no_flight_directory(tmp_path) -> None:  #
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # A shell starts background jobs with SIGINT ignored, and the child would inherit
+        # that (Ctrl-C must not reach a background job): give it the default, as a
+        # terminal's foreground command has.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 60
     # Wait until the flight is being written (its hidden folder exists), then interrupt.
