@@ -3,6 +3,7 @@ on the captured flight, and see its matrix on the map with a legend and a time s
 
 from __future__ import annotations
 
+import re
 import shutil
 from typing import Any
 
@@ -110,6 +111,9 @@ def test_typo_error_then_fixed_program_runs_into_a_heatmap(
     assert row.locator(".on-map").is_checked()
     assert "counts" in page.inner_text(".leaflet-control-layers-overlays")
     page.wait_for_selector("#jobs li[data-state='done']")
+    # The notice counts the flights as the CLI does: new ones, and all it ran over.
+    notice = page.inner_text("#notice")
+    assert re.fullmatch(r"density: ran on [01] new flights? \(1 in all\)", notice), notice
     # The cells are drawn: the lowest and the highest value's colours are on the canvas.
     page.wait_for_function("document.querySelector('.leaflet-overlay-pane canvas') !== null")
     colours = canvas_colours(ui)

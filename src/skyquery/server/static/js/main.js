@@ -316,8 +316,10 @@ class App {
       }
     }
     if (job.id === this.pendingRun) {
+      // As the CLI says it: a rerun over flights it has seen reads "0 new flights (1 in all)".
       const n = job.result?.new_flights ?? 0;
-      this.say(`${job.program}: ran on ${n} new flight${n === 1 ? "" : "s"}`, "info");
+      const all = job.result?.flights ?? n;
+      this.say(`${job.program}: ran on ${n} new flight${n === 1 ? "" : "s"} (${all} in all)`, "info");
     }
   }
 
