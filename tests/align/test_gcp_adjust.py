@@ -101,6 +101,28 @@ def test_a_long_flight_in_blocks_is_adjusted_as_well_as_in_one(
     assert float(np.median(_err(flight, res.frames))) < 0.25
 
 
+def test_one_point_alone_does_not_turn_the_flight_about_it(
+    flight: Any, forward: tuple[list[Any], KeyFrames], region: Any
+) -> None:
+    """Only gcp2, in 5 key frames at the end: one point fixes no heading, so nothing is
+    adjusted. (Solved on it, in blocks of 16 the flight turned about it to a 2.20 m median
+    against the fast poses' 1.86 m; in one block of 50 it reached 0.75 m.)"""
+    out, keys = forward
+    gl = _gcps(flight)
+    late = GcpList("local", tuple(g for g in gl.gcps if (g.frame or 0) >= 70))
+    seen = {g.label for g in late.gcps if g.frame in set(keys.frame_idx)}
+    assert seen == {"gcp2"}
+    vg = VideoGcps.from_gcp_list(late)
+    res = adjust_to_gcps(out, keys, flight.intr, vg, region, _params())
+    assert res.n_adjusted == 0 and res.n_blocks == 0 and res.n_control == 5
+    assert [f.pose for f in res.frames] == [f.pose for f in out]
+    # With two points (from frame 50 on: gcp2 and gcp4) the whole flight is adjusted.
+    two = GcpList("local", tuple(g for g in gl.gcps if (g.frame or 0) >= 50))
+    res = adjust_to_gcps(out, keys, flight.intr, VideoGcps.from_gcp_list(two), region, _params())
+    assert res.n_adjusted == 50
+    assert float(np.median(_err(flight, res.frames))) < 0.1
+
+
 def test_without_control_points_in_key_frames_the_poses_stay(
     flight: Any, forward: tuple[list[Any], KeyFrames], region: Any
 ) -> None:
@@ -153,6 +175,7 @@ def test_blocks_cover_the_key_frames_with_the_stated_overlap() -> None:
         ({"key_every_s": 0.0}, r"key_every_s must be a finite number > 0, got 0.0"),
         ({"max_keys": 10, "block_overlap": 5}, r"block_overlap must be in \[0, max_keys / 2\)"),
         ({"min_control": 0}, r"min_control must be an integer >= 1, got 0"),
+        ({"min_points": 0}, r"min_points must be an integer >= 1, got 0"),
         ({"hold_s": -1.0}, r"hold_s must be >= 0, got -1.0"),
     ],
 )

@@ -27,9 +27,11 @@ square. The key frames a block shares with the one before enter it as priors at 
 adjusted poses, held to a few centimetres, so the control points' datum carries on
 through blocks that show none; each key frame takes its pose from the block in which it
 lies most central. A block with neither such key frames nor ``min_control`` control
-observations (the flight before its first control point) is not adjusted: its frames keep
-the fast poses, except within ``hold_s`` of an adjusted key frame, whose correction still
-holds there (the GPS error drifts over minutes).
+observations of at least ``min_points`` points (the flight before its first points) is not
+adjusted: one point fixes a position, not a heading, and a block solved on one turns about
+it and ends worse than the fast poses. Its frames keep the fast poses, except within
+``hold_s`` of an adjusted key frame, whose correction still holds there (the GPS error
+drifts over minutes).
 
 Examples
 --------
@@ -78,8 +80,10 @@ class GcpAdjustParams:
         Standard deviations of the fast poses' position and height as priors.
     gcp_sigma_px : float
         Standard deviation of a control point's marked pixel (full-resolution pixels).
-    min_control : int
-        Fewest control observations in a block's key frames for it to be adjusted.
+    min_control, min_points : int
+        Fewest control observations, and fewest distinct points among them, in a block's
+        key frames for it to be adjusted on its own (a block that shares key frames with
+        an adjusted one is adjusted whatever it shows).
     hold_s : float
         How long an adjusted key frame's correction holds for frames of blocks that were
         not adjusted.
@@ -93,10 +97,11 @@ class GcpAdjustParams:
     height_sigma_m: float = 2.0
     gcp_sigma_px: float = 1.0
     min_control: int = 3
+    min_points: int = 2
     hold_s: float = 20.0
 
     def __post_init__(self) -> None:
-        for name in ("max_keys", "min_control"):
+        for name in ("max_keys", "min_control", "min_points"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ParamError(f"GcpAdjustParams.{name} must be an integer >= 1, got {v!r}")
@@ -239,11 +244,15 @@ def _blocks(n: int, size: int, overlap: int) -> list[tuple[int, int]]:
 CHAINED_PRIOR_SCALE = 0.02
 
 
-def _control_rows(g: FrameGcps | None) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """A key frame's control observations: pixels (N, 2), ground (N, 2), heights (N,)."""
+#: A key frame's control observations: pixels (N, 2), ground (N, 2), heights (N,), labels.
+ControlRows = tuple[FloatArray, FloatArray, FloatArray, tuple[str, ...]]
+
+
+def _control_rows(g: FrameGcps | None) -> ControlRows:
+    """The control observations of a key frame (none without ``g``)."""
     if g is None:
-        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
-    return g.uv_px, g.xyz_m[:, :2], g.xyz_m[:, 2]
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), ()
+    return g.uv_px, g.xyz_m[:, :2], g.xyz_m[:, 2], g.labels
 
 
 def _solve_block(
@@ -251,7 +260,7 @@ def _solve_block(
     idx: IndexArray,
     fwd: FloatArray,
     solved: FloatArray,
-    control: list[tuple[FloatArray, FloatArray, FloatArray]],
+    control: list[ControlRows],
     intr: Intrinsics,
     region: Region,
     p: GcpAdjustParams,
@@ -260,12 +269,14 @@ def _solve_block(
 
     Key frames adjusted in the block before are priors at their adjusted poses with a
     small standard deviation, so a block's datum carries into the next; a block with
-    neither those nor ``min_control`` control observations is not solved (None).
+    neither those nor ``min_control`` control observations of ``min_points`` points is not
+    solved (None).
     """
     ki = [int(i) for i in idx]
     chained = np.isfinite(solved[idx, 0])
     n_ctl = sum(len(control[i][0]) for i in ki)
-    if n_ctl < p.min_control and not chained.any():
+    n_pts = len({lb for i in ki for lb in control[i][3]})
+    if (n_ctl < p.min_control or n_pts < p.min_points) and not chained.any():
         return None, 0, 0
     P = np.where(chained[:, None], solved[idx], fwd[idx])
     img = keys.images[ki[0]]
