@@ -262,20 +262,9 @@ def bundle_adjust(
         pose, k = unpack(z)
         f = 1.0 + k[0] * cr2 + k[1] * cr2 * cr2
         xu, yu = cxd * f, cyd * f
-        depth, yaw = pose[cp, 2] - c_dz, pose[cp, 3]
-        s, c = np.sin(yaw), np.cos(yaw)
-        D = np.zeros((mc, 2, n_par))
+        depth = pose[cp, 2] - c_dz
         rc, cb = np.arange(mc), 4 * cp
-        D[rc, 0, cb] = 1.0
-        D[rc, 1, cb + 1] = 1.0
-        D[rc, 0, cb + 2] = s * xu - c * yu
-        D[rc, 1, cb + 2] = -c * xu - s * yu
-        D[rc, 0, cb + 3] = depth * (c * xu + s * yu)
-        D[rc, 1, cb + 3] = depth * (s * xu - c * yu)
-        for j, t in enumerate((cr2, cr2 * cr2)[:nk]):
-            dxu, dyu = cxd * t, cyd * t
-            D[:, 0, 4 * n + j] = depth * (s * dxu - c * dyu)
-            D[:, 1, 4 * n + j] = depth * (-c * dxu - s * dyu)
+        D = _ray_jacobian(cp, xu, yu, cxd, cyd, cr2, depth, pose[cp, 3], n_par, nk)
         e = ray_ground_xy(cxy, pose[cp], k, c_dz) - c_xy
         J = D / (depth * sig_c)[:, None, None]
         J[rc, :, cb + 2] -= e / (depth * depth * sig_c)[:, None]
@@ -287,20 +276,9 @@ def bundle_adjust(
         pose, k = unpack(z)
         f = 1.0 + k[0] * r2 + k[1] * r2 * r2
         xu, yu = xd * f, yd * f
-        h, yaw = pose[pk, 2], pose[pk, 3]
-        s, c = np.sin(yaw), np.cos(yaw)
-        D = np.zeros((m, 2, n_par))
+        h = pose[pk, 2]
         cb = 4 * pk
-        D[rows, 0, cb] = 1.0
-        D[rows, 1, cb + 1] = 1.0
-        D[rows, 0, cb + 2] = s * xu - c * yu
-        D[rows, 1, cb + 2] = -c * xu - s * yu
-        D[rows, 0, cb + 3] = h * (c * xu + s * yu)
-        D[rows, 1, cb + 3] = h * (s * xu - c * yu)
-        for j, t in enumerate((r2, r2 * r2)[:nk]):
-            dxu, dyu = xd * t, yd * t
-            D[:, 0, 4 * n + j] = h * (s * dxu - c * dyu)
-            D[:, 1, 4 * n + j] = h * (-c * dxu - s * dyu)
+        D = _ray_jacobian(pk, xu, yu, xd, yd, r2, h, pose[pk, 3], n_par, nk)
         e = centred(ground(z))
         J_obs = centred(D) / (h * sig_n)[:, None, None]
         J_obs[rows, :, cb + 2] -= e / (h * h * sig_n)[:, None]
@@ -318,6 +296,38 @@ def bundle_adjust(
     pose[:, 3] = wrap_angle_rad(pose[:, 3])
     lm = np.asarray((A @ ground(z)), dtype=np.float64)
     return pose, lm, np.asarray(k, dtype=np.float64)
+
+
+def _ray_jacobian(
+    photo: IndexArray,
+    xu: FloatArray,
+    yu: FloatArray,
+    xd: FloatArray,
+    yd: FloatArray,
+    r2: FloatArray,
+    depth: FloatArray,
+    yaw: FloatArray,
+    n_par: int,
+    nk: int,
+) -> FloatArray:
+    """d(ground point)/d(unknowns) of rays (M, 2, n_par): the photo's ``(x, y, h, yaw)`` and
+    the ``nk`` distortion terms (last), for undistorted rays ``(xu, yu)`` of distorted
+    ``(xd, yd)`` (``r2`` their squared radius) at ``depth`` below the camera."""
+    s, c = np.sin(yaw), np.cos(yaw)
+    D = np.zeros((len(photo), 2, n_par))
+    rows, cb = np.arange(len(photo)), 4 * photo
+    D[rows, 0, cb] = 1.0
+    D[rows, 1, cb + 1] = 1.0
+    D[rows, 0, cb + 2] = s * xu - c * yu
+    D[rows, 1, cb + 2] = -c * xu - s * yu
+    D[rows, 0, cb + 3] = depth * (c * xu + s * yu)
+    D[rows, 1, cb + 3] = depth * (s * xu - c * yu)
+    k0 = n_par - nk
+    for j, t in enumerate((r2, r2 * r2)[:nk]):
+        dxu, dyu = xd * t, yd * t
+        D[:, 0, k0 + j] = depth * (s * dxu - c * dyu)
+        D[:, 1, k0 + j] = depth * (-c * dxu - s * dyu)
+    return D
 
 
 def _huber_lm(
