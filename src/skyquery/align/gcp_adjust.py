@@ -335,19 +335,21 @@ def _apply(
     ck = corr[ok]
     # Unwrap the heading corrections so that interpolation does not cross +-pi.
     ck[:, 3] = np.unwrap(ck[:, 3])
+    # All frames at once: each frame's nearest adjusted key frame and the interpolation.
+    t = np.array([f.t for f in frames], dtype=np.float64)
+    j = np.searchsorted(tk, t)
+    near = np.minimum(
+        np.abs(t - tk[np.minimum(j, len(tk) - 1)]), np.abs(t - tk[np.maximum(j - 1, 0)])
+    )
+    c = np.column_stack([np.interp(t, tk, ck[:, m]) for m in range(4)])
+    yaw = wrap_angle_rad([f.pose.yaw_rad if f.pose is not None else 0.0 for f in frames] + c[:, 3])
     out = []
-    for f in frames:
-        if f.pose is None:
-            out.append(f)
-            continue
-        j = int(np.searchsorted(tk, f.t))
-        near = min(abs(f.t - tk[min(j, len(tk) - 1)]), abs(f.t - tk[max(j - 1, 0)]))
-        if near > hold_s:
-            out.append(f)
-            continue
-        c = [float(np.interp(f.t, tk, ck[:, m])) for m in range(4)]
+    for i, f in enumerate(frames):
         q = f.pose
-        yaw = float(wrap_angle_rad(q.yaw_rad + c[3]))
-        pose = Pose(q.x_m + c[0], q.y_m + c[1], q.h_m + c[2], yaw)
+        if q is None or near[i] > hold_s:
+            out.append(f)
+            continue
+        pose = Pose(q.x_m + float(c[i, 0]), q.y_m + float(c[i, 1]), q.h_m + float(c[i, 2]),
+                    float(yaw[i]))  # fmt: skip
         out.append(replace(f, pose=pose, H_img_to_world=pose_homography(intr, pose)))
     return out

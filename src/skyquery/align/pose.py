@@ -142,9 +142,10 @@ def fit_nadir_pose(
 
 
 def ground_points(
-    xn: FloatArray, yn: FloatArray, pose: Pose, ground_h_m: float = 0.0
+    xn: FloatArray, yn: FloatArray, pose: Pose, ground_h_m: float | FloatArray = 0.0
 ) -> FloatArray:
-    """Where normalised pixels of a nadir pose meet the plane at ``ground_h_m`` (N, 2)."""
+    """Where normalised pixels of a nadir pose meet the plane at ``ground_h_m`` (N, 2): one
+    height for all, or one per pixel (N,)."""
     ex, ey = ray_components(xn, yn, pose.yaw_rad)
     D = pose.h_m - ground_h_m
     return np.column_stack([pose.x_m + D * ex, pose.y_m + D * ey])

@@ -108,12 +108,7 @@ def gcp_pose(
 ) -> GcpFix:
     """The pose that puts the frame's control points on their surveyed positions."""
     xn = intr.pixel_to_normalized(g.uv_px)
-    pred = np.vstack(
-        [
-            ground_points(xn[k : k + 1, 0], xn[k : k + 1, 1], pose, g.xyz_m[k, 2])
-            for k in range(len(xn))
-        ]
-    )
+    pred = ground_points(xn[:, 0], xn[:, 1], pose, g.xyz_m[:, 2])
     d = g.xyz_m[:, :2] - pred
     med = np.median(d, axis=0)
     keep = np.hypot(*(d - med).T) <= max_spread_m if len(d) >= 3 else np.ones(len(d), bool)
@@ -262,12 +257,7 @@ class GcpOffset:
     ) -> tuple[float, float, float] | None:
         """Add a frame's observations; the offset ``(dx_m, dy_m, dyaw_rad)`` or None."""
         xn = intr.pixel_to_normalized(g.uv_px)
-        p = np.vstack(
-            [
-                ground_points(xn[k : k + 1, 0], xn[k : k + 1, 1], prior, float(g.xyz_m[k, 2]))
-                for k in range(len(xn))
-            ]
-        )
+        p = ground_points(xn[:, 0], xn[:, 1], prior, g.xyz_m[:, 2])
         lever = p - (prior.x_m, prior.y_m)
         d = g.xyz_m[:, :2] - p
         jl = np.column_stack([-lever[:, 1], lever[:, 0]])
