@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from _common import StageClock
 from skyquery.engine.dataframes import Frame
 from skyquery.engine.project import Project
 from skyquery.engine.runner import RunParams
@@ -177,14 +178,7 @@ def run_chain(
         A flight stopped with an error (the bench's flights are all valid).
     """
     ex = TimedInProcess()
-    first: dict[str, float] = {}
-    last: dict[str, float] = {}
-
-    def tick(stage: str, done: int, total: int) -> None:
-        now = time.perf_counter()
-        first.setdefault(stage, now)
-        last[stage] = now
-
+    tick = StageClock()
     t0 = time.perf_counter()
     rep = process_flights(
         list(dirs), store,
@@ -195,7 +189,7 @@ def run_chain(
     wall = time.perf_counter() - t0
     if rep.failed:
         raise RuntimeError(f"{cfg.label}: {rep.failed[0].error}")
-    engine = last.get("engine", 0.0) - first.get("engine", 0.0)
+    engine = tick.span_s("engine")
     return ChainRun(rep.outputs, n_frames, ex.seconds["align_job"], ex.seconds["detect_job"],
                     engine, wall)  # fmt: skip
 

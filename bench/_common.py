@@ -31,6 +31,23 @@ _COMPARE = {
 }
 
 
+class StageClock:
+    """A pipeline progress callback that keeps when each stage first and last reported."""
+
+    def __init__(self) -> None:
+        self.first: dict[str, float] = {}
+        self.last: dict[str, float] = {}
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        now = time.perf_counter()
+        self.first.setdefault(stage, now)
+        self.last[stage] = now
+
+    def span_s(self, stage: str) -> float:
+        """Seconds from a stage's first report to its last (0 for a stage never seen)."""
+        return self.last.get(stage, 0.0) - self.first.get(stage, 0.0)
+
+
 def target(name: str, value: float, goal: float, unit: str, compare: str = "<=") -> dict[str, Any]:
     """One entry of a results file's ``"targets"`` list, with ``met`` computed."""
     if compare not in _COMPARE:

@@ -36,7 +36,7 @@ import pyarrow.parquet as pq
 from rich.console import Console
 from rich.table import Table
 
-from _common import results_path, target, write_results
+from _common import StageClock, results_path, target, write_results
 from skyquery.engine import parse_project
 from skyquery.pipeline.executors import make_executor
 from skyquery.pipeline.process import STAGES, process_flights
@@ -110,14 +110,7 @@ def run_once(kind: str, flights: list[Path], model: Path, work: Path) -> dict[st
     with Catalog.open(store) as cat:
         register_model(cat, "car_model", model, "car")
     project = parse_project([(PROGRAM.name, PROGRAM.read_text())])
-    first: dict[str, float] = {}
-    last: dict[str, float] = {}
-
-    def tick(stage: str, done: int, total: int) -> None:
-        now = time.perf_counter()
-        first.setdefault(stage, now)
-        last[stage] = now
-
+    tick = StageClock()
     t0 = time.perf_counter()
     ex = make_executor(kind, workers=2)
     try:
@@ -131,9 +124,11 @@ def run_once(kind: str, flights: list[Path], model: Path, work: Path) -> dict[st
     return {
         "kind": kind,
         "wall_s": wall,
-        "stage_span_s": {s: last[s] - first[s] for s in STAGES if s in first},
+        "stage_span_s": {s: tick.span_s(s) for s in STAGES if s in tick.first},
         # When each stage ran, in seconds from the run's start (they overlap).
-        "stage_window_s": {s: [first[s] - t0, last[s] - t0] for s in STAGES if s in first},
+        "stage_window_s": {
+            s: [tick.first[s] - t0, tick.last[s] - t0] for s in STAGES if s in tick.first
+        },
         "engine_new": rep.engine_new,
         "tables": tables(store, out),
     }
