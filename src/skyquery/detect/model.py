@@ -80,16 +80,23 @@ class ChangeAwareNet(nn.Module):
         return self.head(self.features(x - 0.5))
 
 
-def focal_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+def focal_loss(
+    logits: torch.Tensor, target: torch.Tensor, weight: torch.Tensor | None = None
+) -> torch.Tensor:
     """CenterNet's penalty-reduced focal loss on a Gaussian-splatted target in [0, 1].
 
     Cells at an object centre (target 1) pull towards 1; their neighbours are penalised
     less the closer they are, so a peak one cell off costs little. Normalised by the
-    number of objects.
+    number of objects. ``weight`` (same shape, 0 or 1) leaves out the cells it zeroes:
+    ignore zones, such as unlabelled cars baked into an orthophoto, where neither a peak
+    nor its absence is known to be right.
     """
     p = torch.sigmoid(logits).clamp(1e-4, 1 - 1e-4)
     pos = target.ge(0.999).float()
     neg_w = (1 - target).pow(4)
+    if weight is not None:
+        pos = pos * weight
+        neg_w = neg_w * weight
     pos_loss = torch.log(p) * (1 - p).pow(2) * pos
     neg_loss = torch.log(1 - p) * p.pow(2) * neg_w * (1 - pos)
     n = pos.sum().clamp(min=1.0)

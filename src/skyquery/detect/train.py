@@ -10,7 +10,9 @@ centres. :func:`train` fits :class:`ChangeAwareNet` on random crops of them:
   that the network learns shapes and change, not the simulator's textures; and frame
   dropout (an older frame replaced by I_j, :data:`FRAME_DROPOUT`), so that it still finds
   an object whose change the stack does not show;
-* CenterNet's focal loss on a Gaussian of each centre, at the cell resolution;
+* CenterNet's focal loss on a Gaussian of each centre, at the cell resolution, leaving
+  out the cells of a sample's ignore zones (unlabelled objects, such as the cars baked
+  into an orthophoto; validation drops them too);
 * validation AP (centre within 1 m) on held-out frames after every epoch; the best epoch's
   weights are kept, and training stops after ``patience`` epochs without improvement.
 
@@ -27,7 +29,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,7 +37,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from skyquery.arrays import Float32Array, FloatArray, Image, IntArray
+from skyquery.arrays import BoolArray, Float32Array, FloatArray, Image, IntArray
 from skyquery.detect.data import Annotations
 from skyquery.detect.evaluate import centre_ap
 from skyquery.detect.registry import ModelInfo, write_model_dir
@@ -150,6 +152,9 @@ class Sample:
     centres_px: FloatArray
     flight: str = ""
     frame_idx: int = 0
+    #: Ignore zones, (K, 3) ``x_px, y_px, radius_px`` (processing pixels): unlabelled
+    #: objects the loss and the validation leave out (cars baked into an orthophoto).
+    ignore_px: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
 @dataclass
@@ -173,12 +178,14 @@ def collect(
     annotated: set[int],
     params: TrainParams,
     flight: str = "",
+    ignore_px: Mapping[int, FloatArray] | None = None,
 ) -> list[Sample]:
     """Stacks of up to ``params.max_frames`` annotated frames of one flight.
 
     ``frames`` yields ``(frame_idx, t, image, H_img_to_world)`` in order; every frame goes
     through the stacker (so recent and long-term frames are right), and only evenly spaced
-    annotated ones are kept.
+    annotated ones are kept. ``ignore_px`` gives a frame's ignore zones, (K, 3)
+    ``x_px, y_px, radius_px`` in its full-resolution pixels.
     """
     ann = annotations.of_class(params.cls)
     by_frame = ann.by_frame()
@@ -195,7 +202,9 @@ def collect(
             continue
         xy = by_frame.get(fi, np.zeros((0, 2)))
         xy = xy[np.all(np.isfinite(xy), axis=1)] * np.array(s.scale)
-        out.append(Sample(s.image, xy, flight, fi))
+        ign = np.asarray((ignore_px or {}).get(fi, np.zeros((0, 3))), np.float64).reshape(-1, 3)
+        ign = ign * np.array([s.scale[0], s.scale[1], (s.scale[0] + s.scale[1]) / 2])
+        out.append(Sample(s.image, xy, flight, fi, ign))
     return out
 
 
@@ -214,10 +223,30 @@ def _gaussian_target(centres: FloatArray, h: int, w: int, cell: int, sigma: floa
     return tgt
 
 
+def _loss_weight(ignore: FloatArray, h: int, w: int, cell: int) -> Float32Array:
+    """1 per cell, 0 for the cells whose centre lies in an ignore zone (``x, y, r`` px)."""
+    wt = np.ones((h, w), np.float32)
+    if len(ignore) == 0:
+        return wt
+    gy, gx = np.mgrid[0:h, 0:w]
+    for x, y, r in ignore:
+        wt[np.hypot((gx + 0.5) * cell - x, (gy + 0.5) * cell - y) <= r] = 0.0
+    return wt
+
+
+def in_zones(xy: FloatArray, zones: FloatArray) -> BoolArray:
+    """True for the (N, 2) points inside any (K, 3) ``x, y, r`` zone."""
+    if len(zones) == 0 or len(xy) == 0:
+        return np.zeros(len(xy), bool)
+    d = np.hypot(xy[:, None, 0] - zones[None, :, 0], xy[:, None, 1] - zones[None, :, 1])
+    return np.asarray((d <= zones[None, :, 2]).any(axis=1), bool)
+
+
 def augment(
     sample: Sample, crop: int, rng: np.random.Generator, positive: bool
-) -> tuple[Image, FloatArray]:
-    """A random augmented crop of a sample and its centres (see the module docstring).
+) -> tuple[Image, FloatArray, FloatArray]:
+    """A random augmented crop of a sample, its centres and its ignore zones (see the
+    module docstring).
 
     Only a window around the crop's centre (large enough for any rotation at the largest
     scale) is warped, never the whole stack: a crop costs the same whatever the frame size.
@@ -257,7 +286,10 @@ def augment(
     out += noise
     xy = sample.centres_px
     xy = xy @ M[:, :2].T + M[:, 2] if len(xy) else xy
-    return np.clip(out, 0, 255).astype(np.uint8), xy
+    ign = sample.ignore_px
+    if len(ign):
+        ign = np.column_stack([ign[:, :2] @ M[:, :2].T + M[:, 2], ign[:, 2] * scale])
+    return np.clip(out, 0, 255).astype(np.uint8), xy, ign
 
 
 def warp_crop(img: Image, M: FloatArray, crop: int) -> Image:
@@ -340,11 +372,15 @@ def validation_ap(det: Any, samples: Sequence[Sample], m_per_px: float) -> float
     pf, pxy, ps, tf, txy = [], [], [], [], []
     for k, s in enumerate(samples):
         x, y, sc = det.detect_batch(s.image[None])[0]
+        keep = ~in_zones(np.column_stack([x, y]), s.ignore_px)
+        x, y, sc = x[keep], y[keep], sc[keep]
         pf.append(np.full(len(x), k))
         pxy.append(np.column_stack([x, y]) * m_per_px)
         ps.append(sc)
-        tf.append(np.full(len(s.centres_px), k))
-        txy.append(s.centres_px.reshape(-1, 2) * m_per_px)
+        c = s.centres_px.reshape(-1, 2)
+        c = c[~in_zones(c, s.ignore_px)]
+        tf.append(np.full(len(c), k))
+        txy.append(c * m_per_px)
     r = centre_ap(
         np.concatenate(pf), np.concatenate(pxy), np.concatenate(ps),
         np.concatenate(tf), np.concatenate(txy),
@@ -401,6 +437,7 @@ def train(
     )  # fmt: skip
     det = Detector(info, TorchBackend(net), PeakParams(min_score=0.02))
     crop, cell = params.crop_px, 4
+    has_ignore = any(len(s.ignore_px) for s in tr)
     res = TrainResult(Path(out))
     best_state: dict[str, Any] | None = None
     t0 = time.perf_counter()
@@ -423,16 +460,18 @@ def train(
             for g in opt.param_groups:
                 g["lr"] = lr
             step += 1
-            xs, ys = [], []
+            xs, ys, ws = [], [], []
             for _ in range(params.batch_size):
                 s = tr[int(rng.integers(len(tr)))]
-                img, xy = augment(s, crop, rng, positive=rng.random() < 0.6)
+                img, xy, ign = augment(s, crop, rng, positive=rng.random() < 0.6)
                 xs.append(img)
                 ys.append(_gaussian_target(xy, crop // cell, crop // cell, cell, sigma))
+                ws.append(_loss_weight(ign, crop // cell, crop // cell, cell))
             x = torch.from_numpy(np.stack(xs)).permute(0, 3, 1, 2).float().div_(255.0)
             x = x.contiguous(memory_format=torch.channels_last)
             y = torch.from_numpy(np.stack(ys))[:, None]
-            loss = focal_loss(net(x), y)
+            wt = torch.from_numpy(np.stack(ws))[:, None] if has_ignore else None
+            loss = focal_loss(net(x), y, wt)
             opt.zero_grad()
             loss.backward()
             opt.step()
