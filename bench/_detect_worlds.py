@@ -106,7 +106,9 @@ def toledo_world(work: Path) -> World | None:
         "image_resolution_m": _TOL_RES_M, "anchor_lon": -83.55, "anchor_lat": 41.65,
         "resolution_m": 0.05, "detail": 1.0, "pad_xy_m": [-30.0, 20.0],
     }  # fmt: skip
-    return _ortho_world(work, "toledo_lot", base, toledo_stalls())
+    # An office lot: at the flights' start (08:26 local time there) 75 % of its stalls are
+    # taken, against 15 % for a shop's; the training set needs the cars.
+    return _ortho_world(work, "toledo_lot", base, toledo_stalls(), lot_kind="office")
 
 
 def dense_world(seed: int) -> World:
@@ -159,7 +161,11 @@ def baked_cars_xy() -> np.ndarray:
 
 
 def _ortho_world(
-    work: Path, name: str, base: dict[str, object], stalls: list[list[list[float]]]
+    work: Path,
+    name: str,
+    base: dict[str, object],
+    stalls: list[list[list[float]]],
+    lot_kind: str = "retail",
 ) -> World:
     """An orthophoto world file with a stalls layer and one lot around them, loaded."""
 
@@ -180,7 +186,7 @@ def _ortho_world(
     wf = work / f"{name}.json"
     wf.write_text(json.dumps({
         **base, "layers": {"spots": str(spots), "lots": str(lots)}, "layers_crs": "local",
-        "lot_kind": "retail",
+        "lot_kind": lot_kind,
     }, indent=1))  # fmt: skip
     return load_world(wf)
 

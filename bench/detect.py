@@ -409,28 +409,63 @@ def _report(rows: list[dict[str, Any]], longterm: list[dict[str, Any]], onnx: di
     )
     ca_c = _pick(rows, "car", "change-aware", "ap_heldout")
     ped_ca_rows = [r for r in rows if r["cls"] == "pedestrian" and r["kind"] == "change-aware"]
-    fast_ok = [r for r in ped_ca_rows if r["ap_all"] >= sf_p["ap_all"] + 0.10]
-    fps_at_ap = max(
-        (r["fps_1080p"] for r in fast_ok), default=max(r["fps_1080p"] for r in ped_ca_rows)
+    # The ablation: the same network at the same processing resolution, with and without
+    # the two older frames. Each resolution's gain; the headline is the best resolution's.
+    same_res = {
+        r["m_per_px"]: r["ap_all"]
+        - _pick([q for q in rows if q["m_per_px"] == r["m_per_px"]], "pedestrian", "single-frame")[
+            "ap_all"
+        ]
+        for r in ped_ca_rows
+    }
+    gain_res = max(same_res, key=lambda k: same_res[k])
+    # The speed target holds at the resolution that holds the AP gain: the fastest
+    # resolution whose gain reaches 0.10, else the one with the largest gain.
+    ok = [r for r in ped_ca_rows if same_res[r["m_per_px"]] >= 0.10]
+    at = (
+        max(ok, key=lambda r: r["fps_1080p"])
+        if ok
+        else max(ped_ca_rows, key=lambda r: same_res[r["m_per_px"]])
     )
     lt_car = {r["long_term_source"]: r for r in longterm if r["cls"] == "car"}
     lt_stopped = lt_car.get("earlier flight", {}).get("ap_stopped", 0.0)
     train_min = max(r["train_s"] for r in ped_ca_rows) / 60
-    gain = ca_p["ap_all"] - sf_p["ap_all"]
+    gp = [r for r in rows if r["cls"] == "pedestrian" and r["kind"] == "general-purpose"]
     targets = [
-        target("pedestrian AP gain, change-aware over single-frame", gain, 0.10, "AP", ">="),
+        target(
+            "pedestrian AP gain, change-aware over single-frame at the same processing "
+            f"resolution (best: {gain_res} m/px)", same_res[gain_res], 0.10, "AP", ">=",
+        ),
+        target(
+            "pedestrian AP gain, best change-aware over best single-frame (any resolutions: "
+            f"{ca_p['m_per_px']} vs {sf_p['m_per_px']} m/px)",
+            ca_p["ap_all"] - sf_p["ap_all"], 0.10, "AP", ">=",
+        ),
         target(
             "car AP on the held-out flights (parked included; the lower of world "
-            f"{TEST_WORLD} and the orthophoto world)",
-            ca_c["ap_heldout"],
-            0.90,
-            "AP",
-            ">=",
+            f"{TEST_WORLD} and the orthophoto world)", ca_c["ap_heldout"], 0.90, "AP", ">=",
         ),
-        target("frames/s at 1920x1080 (pedestrians, 2 threads)", fps_at_ap, 15.0, "1/s", ">="),
+        target(
+            f"frames/s at 1920x1080 (pedestrians, 2 threads, {at['m_per_px']} m/px)",
+            at["fps_1080p"], 15.0, "1/s", ">=",
+        ),
         target("pedestrian model training time", train_min, 20.0, "min", "<="),
         target("stopped-car AP, I_k from an hour earlier", lt_stopped, 0.90, "AP", ">="),
-    ]
+    ]  # fmt: skip
+    if gp:
+        g = gp[0]
+        targets += [
+            target(
+                "pedestrian AP, best change-aware minus the general-purpose detector "
+                f"({g['arch']}, {g['train_s']:.0f} s of training)",
+                ca_p["ap_all"] - g["ap_all"], 0.0, "AP", ">",
+            ),
+            target(
+                "inference speed, change-aware (at the gain's resolution) over the "
+                "general-purpose detector, 1080p", at["fps_1080p"] / g["fps_1080p"], 5.0, "x",
+                ">=",
+            ),
+        ]  # fmt: skip
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     marks = {"change-aware": "o-", "single-frame": "s--", "background": "^:"}
     for ax, cls in zip(axes, classes, strict=True):
