@@ -53,6 +53,13 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest -q -n 2
 
+# The general-purpose detector baseline's own environment (bench/detect.py uses it when
+# present): torch 2.14.1 with torchvision, which do not import beside the main torch.
+.venv-tv/.installed: bench/requirements-general.txt
+	@test -x .venv-tv/bin/python || $(PY) -m venv .venv-tv
+	.venv-tv/bin/python -m pip install --quiet -r bench/requirements-general.txt
+	@touch .venv-tv/.installed
+
 bench: $(STAMP)
 	@for f in bench/*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
 

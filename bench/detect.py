@@ -48,6 +48,7 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _detect_general_run as general_run
 from _common import results_path, target, write_results
 from _detect_worlds import (
     AUK_ROUTE,
@@ -176,6 +177,50 @@ def score(
     return out
 
 
+def general_row(
+    cls: str,
+    flights: dict[str, Path],
+    train_names: list[str],
+    truth: dict[str, dict[str, np.ndarray]],
+    H: dict[str, dict[int, np.ndarray]],
+    work: Path,
+    budget_s: float,
+    quick: bool,
+) -> dict[str, Any]:
+    """Train, run and time the general-purpose detector (torchvision, in .venv-tv)."""
+    gw = work / "general"
+    gw.mkdir(parents=True, exist_ok=True)
+    zones = {"train_ortho": zones_px(flights["train_ortho"], toledo_zones_m())} if (
+        "train_ortho" in train_names) else {}  # fmt: skip
+    data = general_run.training_npz(
+        {k: flights[k] for k in train_names}, cls, gw / f"{cls}_train.npz",
+        max_frames=60 if quick else 150, zones=zones,
+    )  # fmt: skip
+    t0 = time.perf_counter()
+    tr = general_run.train(data, gw / f"{cls}_model", budget_s)
+    train_s = time.perf_counter() - t0
+    cols = general_run.detect(gw / f"{cls}_model", flights["test"], cls, gw)
+    sc: dict[str, Any] = score(cols, truth["test"], flights["test"], cls)
+    if cls == "car" and "test_ortho" in flights:
+        co = general_run.detect(gw / f"{cls}_model", flights["test_ortho"], cls, gw)
+        so = score(co, truth["test_ortho"], flights["test_ortho"], cls, baked_mask)
+        sc |= {f"ortho_{k}": v for k, v in so.items()}
+    fps = general_run.fps_1080p(gw / f"{cls}_model", flights["test"], cls, gw)
+    fd = read_flight_dir(flights["test"])
+    H0 = H["test"][min(H["test"])]
+    native = gsd_m(H0, fd.flight.camera.width_px, fd.flight.camera.height_px)
+    row: dict[str, Any] = {
+        "cls": cls, "m_per_px": round(native, 3), "kind": "general-purpose", **sc,
+        "arch": tr["model"], "params": tr["params"], "steps": tr["steps"],
+        "val_ap": tr["best_val_ap"], "train_s": round(tr["train_seconds"], 1),
+        "train_wall_s": round(train_s, 1), "budget_s": budget_s,
+        "flight_detect_s": round(float(cols["seconds"]), 1),
+        "fps_1080p": round(fps, 2), "ms_per_frame_1080p": round(1000 / fps, 1),
+    }  # fmt: skip
+    row["ap_heldout"] = min(row["ap_all"], row.get("ortho_ap_all", row["ap_all"]))
+    return row
+
+
 def zones_px(flight: Path, zones_m: np.ndarray) -> dict[int, np.ndarray]:
     """Ignore zones (local x, y, radius in metres) in each frame's pixels (true poses)."""
     fd = read_flight_dir(flight)
@@ -298,6 +343,9 @@ def main() -> None:
     rows: list[dict[str, Any]] = []
     best_models: dict[str, Path] = {}
     timing_frames = hd_frames(flights["test"], H["test"], 12 if quick else 16)
+    gp_why = general_run.available()
+    if gp_why is not None:
+        print(f"general-purpose detector skipped: {gp_why}", flush=True)
     for cls, res_list in resolutions.items():
         for res in res_list:
             # One torch thread: the machine is shared, and two threads that wait on each
@@ -351,6 +399,9 @@ def main() -> None:
                 best = _pick(rows, cls, kind, "ap_heldout")["ap_heldout"]
                 if kind == "change-aware" and row["ap_heldout"] >= best:
                     best_models[cls] = out
+        if gp_why is None:
+            rows.append(general_row(cls, flights, train_names, truth, H, work, 3 * budget_s, quick))
+            print(rows[-1], flush=True)
     # I_k from the same flight vs from the flight an hour earlier, best change-aware models.
     longterm = []
     for cls in resolutions:
@@ -371,7 +422,12 @@ def main() -> None:
     print("backends:", onnx)
     sdd = sdd_check(best_models["car"])
     print("SDD:", sdd)
-    _report(rows, longterm, onnx, sdd, quick, time.perf_counter() - t_start, list(resolutions))
+    gp_note = (
+        f"skipped: {gp_why}" if gp_why else
+        "torchvision, from scratch, in .venv-tv, 3x our training budget (bench/_detect_general.py)"
+    )  # fmt: skip
+    _report(rows, longterm, onnx, sdd, quick, time.perf_counter() - t_start, list(resolutions),
+            gp_note)  # fmt: skip
 
 
 def _ann(flight: Path) -> Any:
@@ -397,7 +453,7 @@ def _pick(rows: list[dict[str, Any]], cls: str, kind: str, key: str = "ap_all") 
 
 def _report(rows: list[dict[str, Any]], longterm: list[dict[str, Any]], onnx: dict[str, float],
             sdd: dict[str, Any] | None, quick: bool, total_s: float,
-            classes: list[str]) -> None:  # fmt: skip
+            classes: list[str], gp_note: str) -> None:  # fmt: skip
     import matplotlib
 
     matplotlib.use("Agg")
@@ -467,7 +523,9 @@ def _report(rows: list[dict[str, Any]], longterm: list[dict[str, Any]], onnx: di
             ),
         ]  # fmt: skip
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    marks = {"change-aware": "o-", "single-frame": "s--", "background": "^:"}
+    marks = {
+        "change-aware": "o-", "single-frame": "s--", "background": "^:", "general-purpose": "D",
+    }  # fmt: skip
     for ax, cls in zip(axes, classes, strict=True):
         for kind, m in marks.items():
             rr = sorted(
@@ -500,7 +558,7 @@ def _report(rows: list[dict[str, Any]], longterm: list[dict[str, Any]], onnx: di
     fig.savefig(results_path("detect", ".png"), dpi=120)
     out = write_results(
         "detect", quick=quick, targets=targets, rows=rows, long_term=longterm,
-        fps_1080p_by_backend=onnx, sdd_real_image=sdd,
+        fps_1080p_by_backend=onnx, sdd_real_image=sdd, general_purpose=gp_note,
         tuned_on=f"world seed {TRAIN_WORLD} (flights 1, 2)",
         reported_on=f"world seed {TEST_WORLD} (flight seed 5)", total_s=round(total_s, 1),
     )  # fmt: skip
