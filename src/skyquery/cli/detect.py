@@ -1,4 +1,4 @@
-"""``skyquery detect train|register|run|image``: train, name, run and try detectors."""
+"""``skyquery detect train|import|register|run|image``: train, bring, name, run, try models."""
 
 from __future__ import annotations
 
@@ -115,6 +115,53 @@ def register(app: typer.Typer) -> None:
         with Catalog.open(store) as cat:
             register_model(cat, name, model_dir, info.cls)
         typer.echo(f"registered {name} = {model_dir.resolve()} ({info.kind}, {info.cls})")
+
+    @grp.command("import")
+    def import_cmd(
+        model_file: Path = typer.Argument(..., help="An ONNX model or Ultralytics .pt weights."),
+        out: Path = typer.Option(..., "--out", help="The model directory to write."),
+        cls: str = typer.Option(..., "--class", help="The class it detects (car, pedestrian)."),
+        size_m: float = typer.Option(..., "--size-m", help="Box side of one object, metres."),
+        m_per_px: float = typer.Option(
+            ...,
+            "--m-per-px",
+            help="The ground resolution the model expects (frames are rescaled to it).",
+        ),
+        source_class: str | None = typer.Option(
+            None,
+            "--source-class",
+            help="Ultralytics: the model's own name for the class "
+            "(default: the COCO name, person for pedestrian).",
+        ),
+    ) -> None:
+        """Bring your own detector: make a model directory of an ONNX model (per-cell scores,
+        see docs/detect.md) or of Ultralytics YOLO weights (needs the ultralytics package).
+
+        Examples:
+
+          skyquery detect import mine.onnx --out models/mine --class car --size-m 4.5 --m-per-px 0.2
+
+          skyquery detect import yolov8n.pt --out models/yolo --class pedestrian --size-m 0.6 --m-per-px 0.05
+        """  # noqa: E501
+        from skyquery.detect.baselines import import_onnx, import_ultralytics
+
+        if not (math.isfinite(size_m) and size_m > 0):
+            raise ParamError(f"expected --size-m > 0 (metres), got {size_m:g}")
+        if not (math.isfinite(m_per_px) and m_per_px > 0):
+            raise ParamError(f"expected --m-per-px > 0 (metres per pixel), got {m_per_px:g}")
+        suffix = model_file.suffix.lower()
+        if suffix == ".onnx":
+            import_onnx(model_file, out, cls=cls, size_m=(size_m, size_m), m_per_px=m_per_px)
+        elif suffix == ".pt":
+            import_ultralytics(
+                model_file, out, cls=cls, size_m=(size_m, size_m), m_per_px=m_per_px,
+                source_class=source_class,
+            )  # fmt: skip
+        else:
+            raise ParamError(
+                f"expected an .onnx model or Ultralytics .pt weights, got {model_file.name!r}"
+            )
+        typer.echo(f"wrote {out} ({'onnx' if suffix == '.onnx' else 'ultralytics'}, {cls})")
 
     @grp.command("run")
     def run_cmd(

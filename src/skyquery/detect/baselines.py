@@ -9,6 +9,12 @@
 * **Bring your own** (kind ``"onnx"``): an ONNX model that maps a float32 (N, C, H, W)
   batch in [0, 1] (BGR, C = 3 or 9) to per-cell probabilities (N, 1, H / cell, W / cell);
   :func:`import_onnx` makes a model directory of it, so it is registered and run like ours.
+* **Bring your own Ultralytics weights** (kind ``"ultralytics"``): a YOLO ``.pt`` file, run
+  through the ``ultralytics`` package where the user has installed it (it is AGPL: never a
+  SkyQuery dependency, and nothing here imports it until such a model is loaded). Its boxes
+  of the chosen class become per-cell scores (:func:`boxes_to_cells`: the best score of the
+  boxes centred in each cell), so peaks, world polygons and the store are the same as ours.
+  :func:`import_ultralytics` checks the weights and the class and writes the directory.
 """
 
 from __future__ import annotations
@@ -19,8 +25,14 @@ from typing import Any
 
 import numpy as np
 
-from skyquery.arrays import Float32Array, Image
-from skyquery.detect.registry import MODEL_ONNX, ModelDirError, ModelInfo, write_model_dir
+from skyquery.arrays import Float32Array, FloatArray, Image
+from skyquery.detect.registry import (
+    MODEL_ONNX,
+    MODEL_YOLO,
+    ModelDirError,
+    ModelInfo,
+    write_model_dir,
+)
 
 #: Colour difference (8-bit levels) at which background subtraction scores 1 - 1/e.
 CHANGE_SCALE_DN = 25.0
@@ -71,13 +83,84 @@ class OnnxBackend:
         return y
 
 
+def boxes_to_cells(
+    xy_px: FloatArray, score: FloatArray, h: int, w: int, cell_px: int
+) -> Float32Array:
+    """Per-cell scores (h / cell, w / cell) from box centres: each cell's best score."""
+    out = np.zeros((h // cell_px, w // cell_px), np.float32)
+    if len(score) == 0:
+        return out
+    c = np.floor(np.asarray(xy_px, np.float64) / cell_px).astype(np.int64)
+    ok = (c[:, 0] >= 0) & (c[:, 0] < out.shape[1]) & (c[:, 1] >= 0) & (c[:, 1] < out.shape[0])
+    np.maximum.at(out, (c[ok, 1], c[ok, 0]), np.asarray(score, np.float32)[ok])
+    return out
+
+
+def _ultralytics_yolo(path: Path) -> Any:
+    """Ultralytics' YOLO model of ``path``, or one error line saying what is missing."""
+    try:
+        from ultralytics import YOLO
+    except ImportError:
+        raise ModelDirError(
+            f"expected the ultralytics package to run {path} (pip install ultralytics; it is "
+            "AGPL-licensed and not a SkyQuery dependency), found it not installed"
+        ) from None
+    try:
+        return YOLO(str(path))
+    except Exception as e:  # ultralytics raises many types for a bad file
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ModelDirError(f"expected Ultralytics weights at {path}, got a file it cannot "
+                            f"load ({first})") from None  # fmt: skip
+
+
+def _class_id(names: Any, wanted: str, path: Path) -> int:
+    """The id of class ``wanted`` among a YOLO model's ``names`` ({id: name} or a list)."""
+    table = dict(names) if isinstance(names, dict) else dict(enumerate(names))
+    for k, v in table.items():
+        if str(v) == wanted:
+            return int(k)
+    have = sorted(map(str, table.values()))
+    raise ModelDirError(f"expected class {wanted!r} among the classes of {path}, got {have}")
+
+
+class UltralyticsBackend:
+    """A user's YOLO weights through the ultralytics package, as per-cell scores."""
+
+    def __init__(self, path: Path, source_class: str, cell_px: int) -> None:
+        self.model = _ultralytics_yolo(path)
+        self.class_id = _class_id(self.model.names, source_class, path)
+        self.cell_px = cell_px
+
+    def heatmaps(self, batch: Image) -> Float32Array:
+        """Scores of a (N, H, W, C) uint8 batch (its current frame, BGR as Ultralytics takes
+        numpy images)."""
+        n, h, w = batch.shape[:3]
+        frames = [np.ascontiguousarray(b[..., :3]) for b in batch]
+        results = self.model.predict(frames, verbose=False, conf=0.01, imgsz=(h, w))
+        out = np.zeros((n, h // self.cell_px, w // self.cell_px), np.float32)
+        for k, r in enumerate(results):
+            b = r.boxes
+            cls = np.asarray(b.cls.cpu().numpy() if hasattr(b.cls, "cpu") else b.cls)
+            xywh = np.asarray(b.xywh.cpu().numpy() if hasattr(b.xywh, "cpu") else b.xywh)
+            conf = np.asarray(b.conf.cpu().numpy() if hasattr(b.conf, "cpu") else b.conf)
+            m = cls.astype(np.int64) == self.class_id
+            out[k] = boxes_to_cells(xywh[m, :2], conf[m], h, w, self.cell_px)
+        return out
+
+
 def backend_for(info: ModelInfo, model_dir: Path) -> Any:
-    """The backend of a weightless or ONNX model directory."""
+    """The backend of a weightless, ONNX or Ultralytics model directory."""
     if info.kind == "background":
         return BackgroundBackend(info.cell_px)
     if info.kind == "onnx":
         return OnnxBackend(model_dir / MODEL_ONNX)
-    raise ModelDirError(f"expected a background or onnx model in {model_dir}, got {info.kind}")
+    if info.kind == "ultralytics":
+        return UltralyticsBackend(
+            model_dir / MODEL_YOLO, info.source_class or info.cls, info.cell_px
+        )
+    raise ModelDirError(
+        f"expected a background, onnx or ultralytics model in {model_dir}, got {info.kind}"
+    )
 
 
 def background_model(out: str | Path, cls: str, size_m: tuple[float, float], m_per_px: float,
@@ -126,4 +209,35 @@ def import_onnx(
     info = ModelInfo(
         kind="onnx", cls=cls, size_m=size_m, m_per_px=m_per_px, cell_px=cell_px, in_channels=ch
     )
+    return write_model_dir(d, info)
+
+
+#: Our class names in COCO's labels (what Ultralytics' stock models use).
+COCO_NAMES = {"pedestrian": "person", "cyclist": "bicycle", "car": "car"}
+
+
+def import_ultralytics(
+    pt_path: str | Path,
+    out: str | Path,
+    *,
+    cls: str,
+    size_m: tuple[float, float],
+    m_per_px: float,
+    source_class: str | None = None,
+    cell_px: int = 4,
+) -> Path:
+    """Make a model directory of Ultralytics YOLO weights (loaded once to check them and
+    the class: ``source_class``, by default ``cls`` in COCO's labels)."""
+    src = Path(pt_path)
+    if not src.is_file():
+        raise ModelDirError(f"expected an Ultralytics .pt file at {src}, got a missing path")
+    wanted = source_class or COCO_NAMES.get(cls, cls)
+    _class_id(_ultralytics_yolo(src).names, wanted, src)
+    d = Path(out)
+    d.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(src, d / MODEL_YOLO)
+    info = ModelInfo(
+        kind="ultralytics", cls=cls, size_m=size_m, m_per_px=m_per_px, cell_px=cell_px,
+        in_channels=3, source_class=wanted,
+    )  # fmt: skip
     return write_model_dir(d, info)

@@ -6,6 +6,8 @@ A model directory holds::
                    stack's dt_s and long_gap_s, the network's width, the training metrics
     weights.pt     the network's state dict (kinds "change-aware" and "single-frame")
     model.onnx     a user's own network (kind "onnx", see :mod:`skyquery.detect.baselines`)
+    yolo.pt        a user's Ultralytics weights (kind "ultralytics"; run only where the
+                   ultralytics package is installed, never a dependency of SkyQuery)
 
 Kind "background" (classical background subtraction) has no weights. :func:`read_model_dir`
 checks everything and raises :class:`ModelDirError` with one line naming the directory and
@@ -29,6 +31,7 @@ FORMAT_VERSION = 2
 MODEL_JSON = "model.json"
 WEIGHTS_PT = "weights.pt"
 MODEL_ONNX = "model.onnx"
+MODEL_YOLO = "yolo.pt"
 
 #: Detector kinds, and the weights file each one needs (None: none).
 KINDS: dict[str, str | None] = {
@@ -36,6 +39,7 @@ KINDS: dict[str, str | None] = {
     "single-frame": WEIGHTS_PT,
     "background": None,
     "onnx": MODEL_ONNX,
+    "ultralytics": MODEL_YOLO,
 }
 
 
@@ -70,6 +74,9 @@ class ModelInfo:
         suppression never reaches that far. None: the smaller side of ``size_m``.
     metrics : dict
         Training metrics (validation AP per epoch, best epoch, seconds).
+    source_class : str or None
+        A brought-in detector's own name for ``cls`` (``'person'`` in COCO's labels);
+        None for ours.
     """
 
     kind: str
@@ -83,6 +90,7 @@ class ModelInfo:
     long_gap_s: float = 20.0
     spacing_m: float | None = None
     metrics: dict[str, Any] = field(default_factory=dict)
+    source_class: str | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
