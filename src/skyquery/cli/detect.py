@@ -11,6 +11,9 @@ import typer
 from skyquery.cli.progress import progress_bar
 from skyquery.errors import ParamError
 
+#: Frames between two writes of ``detect run`` into the store (all in one transaction).
+WRITE_EVERY_FRAMES = 256
+
 
 def register(app: typer.Typer) -> None:
     """Add the ``detect`` command group to ``app``."""
@@ -170,14 +173,27 @@ def register(app: typer.Typer) -> None:
         store: Path = typer.Option(..., "--store", help="The project's DuckDB catalog."),
         batch: int = typer.Option(8, "--batch", help="Frames per inference batch."),
         threads: int = typer.Option(2, "--threads", help="CPU threads for the network."),
+        min_score: float = typer.Option(
+            0.05, "--min-score", help="Lowest peak score kept (rows below it are not stored)."
+        ),
     ) -> None:
         """Detect objects in every aligned frame of a flight; writes the detections table.
+
+        Detections stream into the store every WRITE_EVERY_FRAMES frames, inside one
+        transaction: memory stays bounded on any flight, and a run that fails or is
+        stopped leaves the model's earlier rows as they were.
 
         Example:
 
           skyquery detect run sim-4cff3496d0 --model car_model --store project.duckdb
         """
-        from skyquery.detect.infer import detect_flight, load_detector, store_columns
+        from skyquery.detect.infer import (
+            PeakParams,
+            concat_columns,
+            iter_detect_flight,
+            load_detector,
+            store_columns,
+        )
         from skyquery.flight import read_flight_dir
         from skyquery.pipeline.context import flight_dir
         from skyquery.store import Catalog
@@ -185,8 +201,12 @@ def register(app: typer.Typer) -> None:
 
         if batch < 1 or threads < 1:
             raise ParamError(f"expected --batch and --threads >= 1, got {batch} and {threads}")
+        if not 0 <= min_score < 1:
+            raise ParamError(f"expected --min-score in [0, 1), got {min_score:g}")
         with Catalog.open(store) as cat:
-            det = load_detector(model_dir(cat, model), threads=threads)
+            det = load_detector(
+                model_dir(cat, model), threads=threads, peaks=PeakParams(min_score=min_score)
+            )
             det.name = model
             frames = cat.get_frames(flight)
             if len(frames) == 0:
@@ -198,13 +218,34 @@ def register(app: typer.Typer) -> None:
             if d is None:
                 raise ParamError(f"expected the video of flight {flight!r}, the store has none")
             fd = read_flight_dir(d)
-            with progress_bar() as bar:
+            n_rows = 0
+            with progress_bar() as bar, cat.transaction() as cur:
                 task = bar.add_task(f"detect ({model})", total=len(frames))
-                cols = detect_flight(
-                    fd, frames, det, batch_size=batch, on_frame=lambda n: bar.advance(task, n)
-                )
-            cat.put_detections(flight, store_columns(cols), model=model)
-        typer.echo(f"{len(cols['score'])} detections of {det.info.cls} in {len(frames)} frames")
+                parts: list[dict[str, np.ndarray]] = []
+                frames_in = 0
+                first = True
+
+                def flush() -> None:
+                    nonlocal first, n_rows, frames_in
+                    cols = store_columns(concat_columns(parts))
+                    cat.put_detections(flight, cols, model=model, replace=first, cur=cur)
+                    n_rows += len(cols["score"])
+                    first, frames_in = False, 0
+                    parts.clear()
+
+                def advance(n: int) -> None:
+                    nonlocal frames_in
+                    frames_in += n
+                    bar.advance(task, n)
+
+                for part in iter_detect_flight(fd, frames, det, batch_size=batch,
+                                               on_frame=advance):  # fmt: skip
+                    parts.append(part)
+                    if frames_in >= WRITE_EVERY_FRAMES:
+                        flush()
+                if parts or first:
+                    flush()
+        typer.echo(f"{n_rows} detections of {det.info.cls} in {len(frames)} frames")
 
     @grp.command("image")
     def image_cmd(

@@ -26,7 +26,7 @@ from typing import Any, Protocol
 
 import cv2
 import numpy as np
-import shapely
+import numpy.typing as npt
 
 from skyquery.arrays import Float32Array, FloatArray, Image
 from skyquery.detect.registry import ModelInfo, read_model_info, read_weights
@@ -300,20 +300,21 @@ def net_backend(net: Any, threads: int | None, backend: str = "auto") -> Backend
 DetectionColumns = dict[str, Any]
 
 
-def boxes_world(
-    stack: Stack, x_px: FloatArray, y_px: FloatArray, info: ModelInfo
-) -> tuple[FloatArray, Any]:
-    """World centres (N, 2) and box polygons of centres in a stack's pixels."""
-    n = len(x_px)
-    hw, hh = info.size_m[0] / info.m_per_px / 2, info.size_m[1] / info.m_per_px / 2
-    corners = np.stack(
-        [np.column_stack([x_px + ax * hw, y_px + ay * hh])
-         for ax, ay in ((-1, -1), (1, -1), (1, 1), (-1, 1))], axis=1,
-    )  # fmt: skip
-    world = apply_h(stack.H_proc_to_world, corners.reshape(-1, 2)).reshape(n, 4, 2)
-    centres = apply_h(stack.H_proc_to_world, np.column_stack([x_px, y_px]))
-    polys = shapely.polygons(world) if n else np.zeros(0, dtype=object)
-    return centres, polys
+#: Bytes of one box polygon as WKB: byte order, type, ring count, point count, 5 points.
+BOX_WKB_BYTES = 1 + 4 + 4 + 4 + 5 * 16
+
+
+def box_wkb(corners: FloatArray) -> npt.NDArray[np.uint8]:
+    """(N, 4, 2) box corners as (N, 93) uint8 rows of little-endian WKB polygons (the ring
+    closed), built in NumPy: a detection's polygon without a Python object per row (a
+    shapely polygon costs about 415 bytes; this costs 93)."""
+    n = len(corners)
+    out = np.empty((n, BOX_WKB_BYTES), np.uint8)
+    out[:, 0] = 1  # little-endian
+    out[:, 1:13] = np.frombuffer(np.array([3, 1, 5], "<u4").tobytes(), np.uint8)
+    ring = np.concatenate([corners, corners[:, :1]], axis=1).astype("<f8")
+    out[:, 13:] = ring.reshape(n, 10).view(np.uint8).reshape(n, 80)
+    return out
 
 
 def _columns(
@@ -321,17 +322,22 @@ def _columns(
 ) -> DetectionColumns:
     x, y, s = peaks
     info = det.info
-    centres, polys = boxes_world(stack, x, y, info)
-    b = shapely.bounds(polys) if len(x) else np.zeros((0, 4))
+    n = len(x)
     sx, sy = stack.scale
     hw, hh = info.size_m[0] / info.m_per_px / 2, info.size_m[1] / info.m_per_px / 2
-    n = len(x)
+    corners = np.stack(
+        [np.column_stack([x + ax * hw, y + ay * hh])
+         for ax, ay in ((-1, -1), (1, -1), (1, 1), (-1, 1))], axis=1,
+    ).reshape(n, 4, 2)  # fmt: skip
+    world = apply_h(stack.H_proc_to_world, corners.reshape(-1, 2)).reshape(n, 4, 2)
+    centres = apply_h(stack.H_proc_to_world, np.column_stack([x, y])).reshape(n, 2)
+    b = np.column_stack([world.min(axis=1), world.max(axis=1)]) if n else np.zeros((0, 4))
     return {
         "frame_idx": np.full(n, stack.frame_idx, np.int64), "t": np.full(n, stack.t),
         "cls": np.full(n, info.cls, object), "score": s,
         "x_m": centres[:, 0], "y_m": centres[:, 1],
         "xmin_m": b[:, 0], "ymin_m": b[:, 1], "xmax_m": b[:, 2], "ymax_m": b[:, 3],
-        "polygon": polys,
+        "polygon_wkb": box_wkb(world),
         "xmin_px": (x - hw) / sx, "ymin_px": (y - hh) / sy,
         "xmax_px": (x + hw) / sx, "ymax_px": (y + hh) / sy,
         "model": np.full(n, det.name, object),
@@ -345,7 +351,8 @@ def concat_columns(parts: Sequence[DetectionColumns]) -> DetectionColumns:
         return {
             "frame_idx": np.zeros(0, np.int64), "t": z, "cls": np.zeros(0, object), "score": z,
             "x_m": z, "y_m": z, "xmin_m": z, "ymin_m": z, "xmax_m": z, "ymax_m": z,
-            "polygon": np.zeros(0, object), "xmin_px": z, "ymin_px": z, "xmax_px": z,
+            "polygon_wkb": np.zeros((0, BOX_WKB_BYTES), np.uint8), "xmin_px": z, "ymin_px": z,
+            "xmax_px": z,
             "ymax_px": z, "model": np.zeros(0, object),
         }  # fmt: skip
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
@@ -363,25 +370,35 @@ def batched(items: Iterable[Stack], size: int) -> Iterator[list[Stack]]:
         yield buf
 
 
+def iter_detect_stacks(
+    det: Detector,
+    items: Iterable[Stack],
+    batch_size: int = 8,
+    on_frame: Callable[[int], None] | None = None,
+) -> Iterator[DetectionColumns]:
+    """Detections of a stream of stacks, one set of columns per batch (streaming)."""
+    if batch_size < 1:
+        raise ParamError(f"expected batch_size >= 1, got {batch_size}")
+    for batch in batched(items, batch_size):
+        shapes = {b.image.shape for b in batch}
+        groups = [batch] if len(shapes) == 1 else [[b] for b in batch]
+        parts: list[DetectionColumns] = []
+        for g in groups:
+            peaks = det.detect_batch(np.stack([b.image for b in g]))
+            parts.extend(_columns(b, p, det) for b, p in zip(g, peaks, strict=True))
+        if on_frame is not None:
+            on_frame(len(batch))
+        yield concat_columns(parts)
+
+
 def detect_stacks(
     det: Detector,
     items: Iterable[Stack],
     batch_size: int = 8,
     on_frame: Callable[[int], None] | None = None,
 ) -> DetectionColumns:
-    """Detections of a stream of stacks, batch by batch."""
-    if batch_size < 1:
-        raise ParamError(f"expected batch_size >= 1, got {batch_size}")
-    parts: list[DetectionColumns] = []
-    for batch in batched(items, batch_size):
-        shapes = {b.image.shape for b in batch}
-        groups = [batch] if len(shapes) == 1 else [[b] for b in batch]
-        for g in groups:
-            peaks = det.detect_batch(np.stack([b.image for b in g]))
-            parts.extend(_columns(b, p, det) for b, p in zip(g, peaks, strict=True))
-        if on_frame is not None:
-            on_frame(len(batch))
-    return concat_columns(parts)
+    """Detections of a stream of stacks, batch by batch, as one set of columns."""
+    return concat_columns(list(iter_detect_stacks(det, items, batch_size, on_frame)))
 
 
 def detect_frames(
@@ -432,12 +449,29 @@ def detect_flight(
     ``frames`` is the alignment's :class:`~skyquery.align.frames_table.FramesTable` (the
     estimated poses; frames it lacks are skipped).
     """
+    return concat_columns(list(iter_detect_flight(
+        fd, frames, det, batch_size=batch_size, sample_fps=sample_fps, memory=memory,
+        on_frame=on_frame,
+    )))  # fmt: skip
+
+
+def iter_detect_flight(
+    fd: Any,
+    frames: Any,
+    det: Detector,
+    *,
+    batch_size: int = 8,
+    sample_fps: float | None = None,
+    memory: LongTermMemory | None = None,
+    on_frame: Callable[[int], None] | None = None,
+) -> Iterator[DetectionColumns]:
+    """:func:`detect_flight` one batch at a time: memory stays bounded on any flight."""
     from skyquery.detect.data import flight_frames, homographies
 
     H_of = homographies(fd, frames)
-    return detect_frames(
-        det, flight_frames(fd, H_of, sample_fps), batch_size=batch_size, memory=memory,
-        on_frame=on_frame,
+    yield from iter_detect_stacks(
+        det, stacks(flight_frames(fd, H_of, sample_fps), det.stack_params, memory),
+        batch_size, on_frame,
     )  # fmt: skip
 
 

@@ -628,6 +628,14 @@ def _as_arrow_column(v: Any, typ: pa.DataType, name: str, what: str) -> pa.Array
         if pa.types.is_fixed_size_list(typ):
             a = np.asarray(v, dtype=np.float64).reshape(-1, 9)
             return pa.FixedSizeListArray.from_arrays(pa.array(a.ravel(), pa.float64()), 9)
+        if pa.types.is_binary(typ) and isinstance(v, np.ndarray) and v.dtype == np.uint8:
+            # (N, k) bytes, one fixed-size value per row (box polygons as WKB, built in
+            # NumPy): straight from the buffer, no Python object per row.
+            a = np.ascontiguousarray(v.reshape(len(v), -1))
+            fixed = pa.FixedSizeBinaryArray.from_buffers(
+                pa.binary(a.shape[1]), len(a), [None, pa.py_buffer(a.tobytes())]
+            )
+            return fixed.cast(typ)
         if pa.types.is_binary(typ) or pa.types.is_string(typ):
             return pa.array(np.asarray(v, dtype=object), typ)
         return pa.array(np.asarray(v), typ)
