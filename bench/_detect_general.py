@@ -148,12 +148,13 @@ class GeneralParams:
     upscale: float = 1.0
     image_mean: tuple[float, float, float] = (0.5, 0.5, 0.5)
     image_std: tuple[float, float, float] = (0.25, 0.25, 0.25)
-    crop_px: int = 384
+    crop_px: int = 256
     batch: int = 4
     lr: float = 1e-3
     weight_decay: float = 1e-4
     warmup_fraction: float = 0.05
     object_crops: float = 0.5
+    jitter: bool = True
     detections_per_img: int = 300
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -333,7 +334,11 @@ def _to_tensor(img: np.ndarray) -> torch.Tensor:
 
 
 class CropSampler:
-    """Random training crops with their boxes, half of them around an object."""
+    """Random training crops with their boxes, half of them around an object.
+
+    With ``jitter``, as our trainer does: a scale of 0.8 to 1.25, a gain (0.75 to 1.25) and
+    an offset (up to 25 levels) per colour channel, a blur 40 % of the time, sensor noise.
+    """
 
     def __init__(
         self, images: np.ndarray, boxes: np.ndarray, box_image: np.ndarray,
@@ -342,9 +347,10 @@ class CropSampler:
         self.images, self.boxes, self.box_image, self.p, self.rng = images, boxes, box_image, p, rng
         self.centres = box_centres(boxes)
 
-    def crop(self) -> tuple[np.ndarray, np.ndarray]:
+    def crop(self, c: int) -> tuple[np.ndarray, np.ndarray]:
+        """A ``c`` px square crop (at most the image's side) and its boxes, turned at random."""
         n, h, w = self.images.shape[:3]
-        c = min(self.p.crop_px, h, w)
+        c = min(c, h, w)
         if len(self.boxes) and self.rng.random() < self.p.object_crops:
             k = int(self.rng.integers(len(self.boxes)))
             i = int(self.box_image[k])
@@ -369,13 +375,39 @@ class CropSampler:
             img, b = img.transpose(1, 0, 2), b[:, [1, 0, 3, 2]]
         return img, b.reshape(-1, 4).astype(np.float32)
 
+    def sample(self) -> tuple[torch.Tensor, np.ndarray]:
+        """One training crop as a (3, crop, crop) tensor in [0, 1], and its boxes."""
+        import torch
+        from torchvision.transforms.functional import gaussian_blur
+
+        c, rng = self.p.crop_px, self.rng
+        if not self.p.jitter:
+            img, b = self.crop(c)
+            return _to_tensor(img), b
+        scale = float(np.exp(rng.uniform(np.log(0.8), np.log(1.25))))
+        img, b = self.crop(round(c / scale))
+        t = _to_tensor(img)
+        out = min(c, round(t.shape[-1] * scale))
+        if out != t.shape[-1]:
+            b = b * np.float32(out / t.shape[-1])
+            t = torch.nn.functional.interpolate(
+                t[None], size=(out, out), mode="bilinear", align_corners=False, antialias=True
+            )[0]
+        gain = torch.from_numpy(rng.uniform(0.75, 1.25, 3).astype(np.float32))
+        bias = torch.from_numpy(rng.uniform(-25, 25, 3).astype(np.float32) / 255)
+        t = t * gain[:, None, None] + bias[:, None, None]
+        if rng.random() < 0.4:
+            t = gaussian_blur(t, [5, 5], [float(rng.uniform(0.3, 1.2))] * 2)
+        noise = rng.standard_normal(t.shape, dtype=np.float32) * np.float32(rng.uniform(0, 6) / 255)
+        return (t + torch.from_numpy(noise)).clamp_(0.0, 1.0), b
+
     def batch(self) -> tuple[list[torch.Tensor], list[dict[str, torch.Tensor]]]:
         import torch
 
         imgs, targets = [], []
         for _ in range(self.p.batch):
-            img, b = self.crop()
-            imgs.append(_to_tensor(img))
+            t, b = self.sample()
+            imgs.append(t)
             targets.append(
                 {"boxes": torch.from_numpy(b), "labels": torch.ones(len(b), dtype=torch.int64)}
             )
@@ -447,7 +479,7 @@ def cmd_train(a: argparse.Namespace) -> dict[str, Any]:
         fpn_channels=a.fpn_channels, head_convs=a.head_convs, upscale=a.upscale,
         image_mean=tuple(float(v) for v in sample.mean(axis=0) / 255),  # type: ignore[arg-type]
         image_std=tuple(float(v) for v in sample.std(axis=0) / 255),  # type: ignore[arg-type]
-        crop_px=a.crop_px, batch=a.batch, lr=a.lr,
+        crop_px=a.crop_px, batch=a.batch, lr=a.lr, jitter=not a.no_jitter,
     )  # fmt: skip
     model = build(p)
     n_params = sum(int(t.numel()) for t in model.parameters())
@@ -582,9 +614,10 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--fpn-channels", type=int, default=64)
     t.add_argument("--head-convs", type=int, default=2, help="FCOS head depth")
     t.add_argument("--upscale", type=float, default=1.0, help="input resampling factor")
-    t.add_argument("--crop-px", type=int, default=384)
+    t.add_argument("--crop-px", type=int, default=256)
     t.add_argument("--batch", type=int, default=4)
     t.add_argument("--lr", type=float, default=1e-3)
+    t.add_argument("--no-jitter", action="store_true", help="flips and turns only")
     d = sub.add_parser("detect", help="detect on the images of an .npz")
     d.add_argument("--model", type=Path, required=True)
     d.add_argument("--data", type=Path, required=True)

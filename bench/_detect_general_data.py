@@ -16,12 +16,19 @@ for cars) at the ground resolution there (about 0.077 m/px at 960 x 540), so it 
 same box the change-aware detector is trained on. Objects whose centre is outside the image
 are left out (bench/detect.py ignores them when scoring); boxes that reach past the border
 are kept whole, so their centre stays the object's.
+
+:func:`run_general` runs a command of bench/_detect_general.py in ``.venv-tv`` and returns
+the JSON line it prints last; :func:`read_detections` reads its ``detect`` output as the
+columns that bench/detect.py's ``score`` takes.
 """
 
 from __future__ import annotations
 
+import json
+import subprocess
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,6 +36,11 @@ from skyquery.detect.data import flight_frames, from_groundtruth, true_cameras
 from skyquery.detect.train import CLASS_DEFAULTS
 from skyquery.flight.io import read_flight_dir
 from skyquery.geo.camera import Camera
+
+ROOT = Path(__file__).resolve().parents[1]
+#: The interpreter of the torchvision environment, and the script it runs.
+TV_PYTHON = ROOT / ".venv-tv" / "bin" / "python"
+GENERAL = ROOT / "bench" / "_detect_general.py"
 
 
 def ground_px_per_m(cam: Camera, uv_px: np.ndarray) -> np.ndarray:
@@ -85,3 +97,31 @@ def general_npz(
         box_image=np.concatenate(box_image) if box_image else np.zeros(0, np.int64),
     )
     return out
+
+
+def run_general(*args: str | Path, timeout_s: float | None = None) -> dict[str, Any]:
+    """Run ``bench/_detect_general.py ARGS`` in ``.venv-tv``; its last stdout line, parsed."""
+    if not TV_PYTHON.is_file():
+        raise FileNotFoundError(f"expected the torchvision environment at {TV_PYTHON}, got none")
+    r = subprocess.run(
+        [str(TV_PYTHON), str(GENERAL), *map(str, args)], capture_output=True, text=True,
+        timeout=timeout_s,
+    )  # fmt: skip
+    if r.returncode != 0:
+        raise RuntimeError(
+            f"_detect_general.py {args[0]} failed ({r.returncode}): {r.stderr[-2000:]}"
+        )
+    out: dict[str, Any] = json.loads(r.stdout.strip().splitlines()[-1])
+    return out
+
+
+def read_detections(path: Path) -> dict[str, np.ndarray]:
+    """A ``detect`` output as ``frame_idx``, ``xmin_px`` .. ``ymax_px``, ``score``, ``flight``."""
+    with np.load(path) as z:
+        cols = {
+            "frame_idx": z["frame_idx"].astype(np.int64), "xmin_px": z["x0"], "ymin_px": z["y0"],
+            "xmax_px": z["x1"], "ymax_px": z["y1"], "score": z["score"],
+        }  # fmt: skip
+        if "flight" in z.files:
+            cols["flight"] = z["flight"].astype(np.int64)
+    return cols

@@ -1,4 +1,7 @@
-"""bench/_detect_general.py: its centre AP on hand-made cases, and (with .venv-tv) a real run."""
+"""bench/_detect_general.py: its centre AP on hand-made cases, and (with .venv-tv) a real run.
+
+Also bench/_detect_general_data.py: the boxes of a simulated flight, and reading detections.
+"""
 
 from __future__ import annotations
 
@@ -11,10 +14,14 @@ from typing import Any
 import numpy as np
 import pytest
 
+from skyquery.detect.data import from_groundtruth
 from skyquery.detect.evaluate import centre_ap as skyquery_centre_ap
+from skyquery.flight.groundtruth import groundtruth_dir, read_poses
+from skyquery.flight.io import read_flight_dir
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
 import _detect_general as general
+import _detect_general_data as gdata
 
 ROOT = Path(__file__).resolve().parents[2]
 TV_PYTHON = ROOT / ".venv-tv" / "bin" / "python"
@@ -89,6 +96,71 @@ def test_centre_ap_equals_skyquery_centre_ap() -> None:
         assert ours == pytest.approx(ref, abs=1e-12)
 
 
+# ------------------------------------------------------------------ the data helper
+
+
+@pytest.fixture(scope="module")
+def small_flight(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 6 s survey flight over the small city at 480 x 270, 5 frames/s (seed 3)."""
+    from skyquery.sim.simulate import SimulateParams, simulate
+
+    out = tmp_path_factory.mktemp("general") / "f1"
+    simulate(
+        SimulateParams(
+            world=ROOT / "examples/worlds/city_small.json",
+            route=str(ROOT / "examples/worlds/routes/survey_200m.json"),
+            out=out, minutes=0.1, seed=3, scale=0.25, fps=5.0,
+        )
+    )  # fmt: skip
+    return out
+
+
+def test_general_npz_boxes_are_true_centres_at_ground_scale(
+    small_flight: Path, tmp_path: Path
+) -> None:
+    """Car boxes: the true in-image centres, 3.6 m wide at altitude / focal length m/px."""
+    fd = read_flight_dir(small_flight)
+    cam = fd.flight.camera
+    path = gdata.general_npz([small_flight, small_flight], "car", tmp_path / "c.npz", 4)
+    with np.load(path) as z:
+        d = {k: z[k] for k in z.files}
+    assert d["images"].shape == (8, cam.height_px, cam.width_px, 3)
+    assert d["flight"].tolist() == [0] * 4 + [1] * 4
+    assert d["frame_idx"][:4].tolist() == d["frame_idx"][4:].tolist()
+    ann = from_groundtruth(small_flight, cam).of_class("car")
+    fi = d["frame_idx"][d["box_image"]]
+    for f in np.unique(d["frame_idx"]):
+        m = (ann.frame_idx == f) & (ann.x_px >= 0) & (ann.x_px < cam.width_px)
+        m &= (ann.y_px >= 0) & (ann.y_px < cam.height_px)
+        got = general.box_centres(d["boxes"][(fi == f) & (d["box_image"] < 4)])
+        np.testing.assert_allclose(got, np.column_stack([ann.x_px[m], ann.y_px[m]]), atol=1e-3)
+    assert len(d["boxes"]) > 0
+    poses = read_poses(groundtruth_dir(small_flight))
+    h_m = poses.h_m[np.searchsorted(poses.frame_idx, fi)]
+    side = d["boxes"][:, 2] - d["boxes"][:, 0]
+    np.testing.assert_allclose(side, 3.6 * cam.K[0, 0] / h_m, rtol=0.05)
+    np.testing.assert_allclose(d["boxes"][:, 3] - d["boxes"][:, 1], side, rtol=1e-6)
+
+
+def test_general_npz_rejects_unknown_class(small_flight: Path, tmp_path: Path) -> None:
+    """A class with no default box size is refused, naming the known ones."""
+    with pytest.raises(ValueError, match=r"expected a class of .*'car'.*, got 'bus'"):
+        gdata.general_npz([small_flight], "bus", tmp_path / "b.npz")
+
+
+def test_read_detections_renames_columns(tmp_path: Path) -> None:
+    """A detect output reads as the xmin_px .. ymax_px columns of bench/detect.py's score."""
+    np.savez(
+        tmp_path / "d.npz", frame_idx=np.array([3, 4]), x0=np.array([1.0, 2.0]),
+        y0=np.array([5.0, 6.0]), x1=np.array([9.0, 8.0]), y1=np.array([7.0, 9.5]),
+        score=np.array([0.9, 0.2]), flight=np.array([0, 1]), seconds=np.float64(1.5),
+    )  # fmt: skip
+    c = gdata.read_detections(tmp_path / "d.npz")
+    assert sorted(c) == ["flight", "frame_idx", "score", "xmax_px", "xmin_px", "ymax_px", "ymin_px"]
+    assert c["xmin_px"].tolist() == [1.0, 2.0] and c["ymax_px"].tolist() == [7.0, 9.5]
+    assert c["frame_idx"].dtype == np.int64 and c["flight"].tolist() == [0, 1]
+
+
 # ------------------------------------------------------------------ with .venv-tv
 
 
@@ -125,12 +197,7 @@ def _squares(n: int, seed: int, side: int = 12, size: int = 128) -> dict[str, An
 
 
 def _run(*args: str) -> dict[str, Any]:
-    r = subprocess.run(
-        [str(TV_PYTHON), str(SCRIPT), *args], capture_output=True, text=True, timeout=300
-    )
-    assert r.returncode == 0, r.stderr[-3000:]
-    out: dict[str, Any] = json.loads(r.stdout.strip().splitlines()[-1])
-    return out
+    return gdata.run_general(*args, timeout_s=300)
 
 
 def test_trains_and_finds_squares(tmp_path: Path) -> None:
