@@ -119,11 +119,20 @@ def training_npz(
     return out
 
 
+#: The detector and its settings, chosen on the training flights' validation images (world
+#: seeds 7, 17, 3 and Toledo; never the reported flights): FCOS (ResNet-18 FPN) on 256 px
+#: crops reached validation AP 0.970 (pedestrians) and 0.977 (cars) in 360 s of CPU, where
+#: 384 px crops gave 0.964, the input upscaled twice 0.944, and RetinaNet 0.764.
+GENERAL_ARGS = ("--arch", "fcos", "--crop-px", "256")
+
+
 def train(data: Path, out: Path, budget_s: float, seed: int = 0) -> dict[str, Any]:
-    """Train from scratch for ``budget_s`` seconds on one thread (as ours trains)."""
+    """Train from scratch for ``budget_s`` seconds of the process's CPU time on one thread
+    (ours gets the same number of wall-clock seconds, so on a busy machine the baseline gets
+    the larger share)."""
     return _call(
         "train", "--data", str(data), "--out", str(out), "--budget-s", str(budget_s),
-        "--seed", str(seed), "--threads", "1",
+        "--seed", str(seed), "--threads", "1", "--clock", "cpu", *GENERAL_ARGS,
     )  # fmt: skip
 
 
