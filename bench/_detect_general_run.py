@@ -119,10 +119,10 @@ def training_npz(
     return out
 
 
-#: The detector and its settings, chosen on the training flights' validation images (world
-#: seeds 7, 17, 3 and Toledo; never the reported flights): FCOS (ResNet-18 FPN) on 256 px
-#: crops reached validation AP 0.970 (pedestrians) and 0.977 (cars) in 360 s of CPU, where
-#: 384 px crops gave 0.964, the input upscaled twice 0.944, and RetinaNet 0.764.
+#: The detector and its settings, chosen by validation AP on the last fifth of two training
+#: flights over world seed 7 (never the reported worlds): FCOS (ResNet-18 FPN) on 256 px
+#: crops reached 0.970 (pedestrians) and 0.977 (cars) in 360 s of CPU, where 384 px crops
+#: gave 0.964, the input upscaled twice 0.944, and RetinaNet 0.764 (pedestrians).
 GENERAL_ARGS = ("--arch", "fcos", "--crop-px", "256")
 
 
