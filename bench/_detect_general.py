@@ -265,13 +265,19 @@ def _retinanet(p: GeneralParams) -> Any:
 
 
 def _frcnn_mobilenet(p: GeneralParams) -> Any:
+    from functools import partial
+
+    import torch
     from torchvision.models import mobilenet_v3_large
     from torchvision.models.detection import FasterRCNN
     from torchvision.models.detection.anchor_utils import AnchorGenerator
     from torchvision.models.detection.backbone_utils import _mobilenet_extractor
 
     # torchvision's own builder fixes anchors of 32 to 512 px; these boxes are 8 to 47 px.
-    body = _mobilenet_extractor(mobilenet_v3_large(weights=None), True, 6)
+    # MobileNetV3's BatchNorm momentum (0.01) is for long runs: in a few hundred steps its
+    # running statistics would stay near their initial values, and eval mode would use them.
+    bn = partial(torch.nn.BatchNorm2d, eps=0.001, momentum=0.1)
+    body = _mobilenet_extractor(mobilenet_v3_large(weights=None, norm_layer=bn), True, 6)
     side = p.box_px * p.upscale
     sizes = ((side / 2, side, side * 2),) * 3
     return FasterRCNN(

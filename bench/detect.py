@@ -205,7 +205,7 @@ def general_row(
         co = general_run.detect(gw / f"{cls}_model", flights["test_ortho"], cls, gw)
         so = score(co, truth["test_ortho"], flights["test_ortho"], cls, baked_mask)
         sc |= {f"ortho_{k}": v for k, v in so.items()}
-    fps = general_run.fps_1080p(gw / f"{cls}_model", flights["test"], cls, gw)
+    fps = general_run.fps_1080p(gw / f"{cls}_model", flights["test"], cls, gw, n=8)
     fd = read_flight_dir(flights["test"])
     H0 = H["test"][min(H["test"])]
     native = gsd_m(H0, fd.flight.camera.width_px, fd.flight.camera.height_px)
