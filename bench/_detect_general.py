@@ -15,24 +15,26 @@ and talks to the bench through ``.npz`` files (bench/_detect_general_data.py wri
 ``train`` reads ``images`` uint8 (N, H, W, 3), ``boxes`` float32 (M, 4) ``x0, y0, x1, y1``
 pixels and ``box_image`` int64 (M,); it holds out the last 20 % of the images (by index),
 trains for ``--budget-s`` seconds of training (evaluation excluded, and reported apart;
-wall time, or with ``--clock cpu`` the process's CPU time),
-evaluates the held-out AP every ``--eval-every-s`` and keeps the best weights in
-``DIR/model.pt`` (state dict and the :class:`GeneralParams` that rebuild it), with the
-history in ``DIR/metrics.json``. ``detect`` writes ``frame_idx`` (and ``flight`` when the
+wall time, or with ``--clock cpu`` the process's CPU time), evaluates the AP on
+``--val-images`` of the held-out images (evenly spaced) every ``--eval-every-s``, keeps the
+best weights in ``DIR/model.pt`` (state dict and the :class:`GeneralParams` that rebuild
+it) and scores them on all held-out images at the end, with the history in
+``DIR/metrics.json``. ``detect`` writes ``frame_idx`` (and ``flight`` when the
 input has it), ``x0, y0, x1, y1`` (pixels of the input images), ``score`` and ``seconds``.
 ``time`` upscales the first ``--n`` images to 1920 x 1080 and times each frame end to end
 (the tensor conversion and the resampling to the resolution the model was trained at
 included), as bench/detect.py times our detector. Each command prints one JSON line last.
 
-The detector (``--arch``, default FCOS) is a ResNet-18 FPN from torchvision, every layer
-trainable, nothing pretrained. It is fitted to these small objects: the pyramid starts at
-the first stride at or under a quarter of the median box side (stride 4 for 8 px
-pedestrians, 8 for 47 px cars) and stops two levels above it (later ResNet stages are not
-computed), FCOS's point sizes equal the strides, so every box lands on the finest level and
-its centre sampling spans a few cells; torchvision's transform does not rescale (the
-resampling is fixed, ``--upscale``); crops are drawn around objects half of the time, flipped
-and turned by the eight symmetries of a nadir view. AdamW, a linear warm-up and a cosine over
-the time budget.
+The detector (``--arch``) is FCOS (the default) or RetinaNet on a ResNet-18 FPN, or Faster
+R-CNN on MobileNetV3, from torchvision, every layer trainable and nothing pretrained. It is
+fitted to these small objects: the pyramid starts at the first stride at or under a quarter
+of the median box side (stride 4 for 8 px pedestrians, 8 for 47 px cars) and has three
+ResNet levels (later stages are not computed) plus a pooled one; FCOS's point sizes equal
+the strides, so every box lands on the finest level, and RetinaNet's anchors there are the
+box size; torchvision's transform does not rescale (the resampling is fixed, ``--upscale``).
+Crops of 256 px are drawn around objects half of the time, flipped and turned by the eight
+symmetries of a nadir view (``--jitter`` adds our trainer's scale, colour, blur and noise).
+AdamW, a linear warm-up and a cosine over the time budget.
 
 Scoring (:func:`centre_ap`, plain NumPy, importable without torch): within each image,
 detections are taken highest score first and each hits the nearest unmatched truth whose
@@ -154,7 +156,7 @@ class GeneralParams:
     weight_decay: float = 1e-4
     warmup_fraction: float = 0.05
     object_crops: float = 0.5
-    jitter: bool = True
+    jitter: bool = False
     detections_per_img: int = 300
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -283,6 +285,10 @@ def _frcnn_mobilenet(p: GeneralParams) -> Any:
     return FasterRCNN(
         body, num_classes=2, rpn_anchor_generator=AnchorGenerator(sizes, ((0.5, 1.0, 2.0),) * 3),
         box_score_thresh=0.05, box_detections_per_img=p.detections_per_img,
+        # Fewer proposals and sampled regions than the defaults (2000 and 512 per image):
+        # their box head is most of a step's time on a CPU.
+        rpn_pre_nms_top_n_train=1000, rpn_post_nms_top_n_train=500,
+        rpn_pre_nms_top_n_test=1000, rpn_post_nms_top_n_test=500, box_batch_size_per_image=128,
     )  # fmt: skip
 
 
@@ -342,8 +348,9 @@ def _to_tensor(img: np.ndarray) -> torch.Tensor:
 class CropSampler:
     """Random training crops with their boxes, half of them around an object.
 
-    With ``jitter``, as our trainer does: a scale of 0.8 to 1.25, a gain (0.75 to 1.25) and
-    an offset (up to 25 levels) per colour channel, a blur 40 % of the time, sensor noise.
+    Always flipped and turned; with ``jitter`` also, as our trainer does, a scale of 0.8 to
+    1.25, a gain (0.75 to 1.25) and an offset (up to 25 levels) per colour channel, a blur
+    40 % of the time and sensor noise.
     """
 
     def __init__(
@@ -485,7 +492,7 @@ def cmd_train(a: argparse.Namespace) -> dict[str, Any]:
         fpn_channels=a.fpn_channels, head_convs=a.head_convs, upscale=a.upscale,
         image_mean=tuple(float(v) for v in sample.mean(axis=0) / 255),  # type: ignore[arg-type]
         image_std=tuple(float(v) for v in sample.std(axis=0) / 255),  # type: ignore[arg-type]
-        crop_px=a.crop_px, batch=a.batch, lr=a.lr, jitter=not a.no_jitter,
+        crop_px=a.crop_px, batch=a.batch, lr=a.lr, jitter=a.jitter,
     )  # fmt: skip
     model = build(p)
     n_params = sum(int(t.numel()) for t in model.parameters())
@@ -623,7 +630,7 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--crop-px", type=int, default=256)
     t.add_argument("--batch", type=int, default=4)
     t.add_argument("--lr", type=float, default=1e-3)
-    t.add_argument("--no-jitter", action="store_true", help="flips and turns only")
+    t.add_argument("--jitter", action="store_true", help="scale, colour, blur, noise too")
     d = sub.add_parser("detect", help="detect on the images of an .npz")
     d.add_argument("--model", type=Path, required=True)
     d.add_argument("--data", type=Path, required=True)

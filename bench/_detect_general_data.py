@@ -17,9 +17,10 @@ same box the change-aware detector is trained on. Objects whose centre is outsid
 are left out (bench/detect.py ignores them when scoring); boxes that reach past the border
 are kept whole, so their centre stays the object's.
 
-:func:`run_general` runs a command of bench/_detect_general.py in ``.venv-tv`` and returns
-the JSON line it prints last; :func:`read_detections` reads its ``detect`` output as the
-columns that bench/detect.py's ``score`` takes.
+:data:`GENERAL_TRAIN_ARGS` holds the architecture of each class (chosen on the training
+world's held-out frames); :func:`run_general` runs a command of bench/_detect_general.py in
+``.venv-tv`` and returns the JSON line it prints last; :func:`read_detections` reads its
+``detect`` output as the columns that bench/detect.py's ``score`` takes.
 """
 
 from __future__ import annotations
@@ -41,6 +42,13 @@ ROOT = Path(__file__).resolve().parents[1]
 #: The interpreter of the torchvision environment, and the script it runs.
 TV_PYTHON = ROOT / ".venv-tv" / "bin" / "python"
 GENERAL = ROOT / "bench" / "_detect_general.py"
+#: Extra ``train`` arguments per class: FCOS finds the 8 px pedestrians on its stride-4 level,
+#: where RetinaNet's anchors of the box size overlap them too little; on 47 px cars
+#: RetinaNet does better.
+GENERAL_TRAIN_ARGS: dict[str, tuple[str, ...]] = {
+    "pedestrian": ("--arch", "fcos"),
+    "car": ("--arch", "retinanet"),
+}
 
 
 def ground_px_per_m(cam: Camera, uv_px: np.ndarray) -> np.ndarray:
