@@ -27,6 +27,8 @@ _OWN_KEYS = frozenset({"name", "how", "when_utc", "quick", "cores", "machine", "
 _COMPARE = {
     "<=": lambda v, g: v <= g,
     ">=": lambda v, g: v >= g,
+    "<": lambda v, g: v < g,
+    ">": lambda v, g: v > g,
     "==": lambda v, g: v == g,
 }
 

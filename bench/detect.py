@@ -91,6 +91,7 @@ TRAIN_WORLD, TEST_WORLD = 7, 11
 RESOLUTIONS = {"pedestrian": (0.08, 0.12), "car": (0.15, 0.25)}
 MOVING_MPS = 0.3
 TIMING_REPEATS = 3
+GP_NOTE = "torchvision, from scratch, in .venv-tv, 3x our training time (bench/_detect_general.py)"
 
 
 def make_flight(
@@ -299,7 +300,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short flights and training")
     ap.add_argument("--work", type=Path, default=None, help="keep flights in this folder")
+    ap.add_argument(
+        "--from-log", type=Path, default=None,
+        help="write the results from the rows a finished run printed (its report step failed)",
+    )  # fmt: skip
+    ap.add_argument("--run-s", type=float, default=None, help="with --from-log: the run's time")
+    ap.add_argument("--run-how", default="", help="with --from-log: the run's command and time")
     args = ap.parse_args()
+    if args.from_log is not None:
+        _report_from_log(args.from_log, args.run_s, args.quick, args.run_how)
+        return
     quick = args.quick
     # Flights of 30 s (150 frames each at 5 frames/s) in both modes: on the shared
     # 2-core machine rendering and aligning longer ones would not fit the bench's time.
@@ -422,12 +432,39 @@ def main() -> None:
     print("backends:", onnx)
     sdd = sdd_check(best_models["car"])
     print("SDD:", sdd)
-    gp_note = (
-        f"skipped: {gp_why}" if gp_why else
-        "torchvision, from scratch, in .venv-tv, 3x our training budget (bench/_detect_general.py)"
-    )  # fmt: skip
+    gp_note = f"skipped: {gp_why}" if gp_why else GP_NOTE
     _report(rows, longterm, onnx, sdd, quick, time.perf_counter() - t_start, list(resolutions),
             gp_note)  # fmt: skip
+
+
+def _report_from_log(log: Path, run_s: float | None, quick: bool, run_how: str) -> None:
+    """Results from a run's printed rows: one dict per line (rows, then the long-term
+    rows), then ``backends: {...}`` and ``SDD: {...}`` (see main)."""
+    import ast
+
+    def parse(text: str) -> Any:
+        return ast.literal_eval(text.replace("nan", "None"))
+
+    def nan(d: dict[str, Any]) -> dict[str, Any]:
+        return {k: float("nan") if v is None else v for k, v in d.items()}
+
+    rows, longterm, onnx, sdd, gp_note = [], [], {}, None, ""
+    for line in log.read_text().splitlines():
+        if line.startswith("{"):
+            d = nan(parse(line))
+            (longterm if "long_term_source" in d else rows).append(d)
+        elif line.startswith("backends: "):
+            onnx = parse(line.removeprefix("backends: "))
+        elif line.startswith("SDD: "):
+            sdd = parse(line.removeprefix("SDD: "))
+        elif line.startswith("general-purpose detector skipped: "):
+            gp_note = "skipped: " + line.removeprefix("general-purpose detector skipped: ")
+    if not gp_note:
+        gp_note = GP_NOTE
+    classes = list(dict.fromkeys(r["cls"] for r in rows))
+    source = f"{log}: the rows printed by {run_how}" if run_how else str(log)
+    _report(rows, longterm, onnx, sdd, quick, run_s or float("nan"), classes, gp_note,
+            rebuilt_from=source)  # fmt: skip
 
 
 def _ann(flight: Path) -> Any:
@@ -453,7 +490,8 @@ def _pick(rows: list[dict[str, Any]], cls: str, kind: str, key: str = "ap_all") 
 
 def _report(rows: list[dict[str, Any]], longterm: list[dict[str, Any]], onnx: dict[str, float],
             sdd: dict[str, Any] | None, quick: bool, total_s: float,
-            classes: list[str], gp_note: str) -> None:  # fmt: skip
+            classes: list[str], gp_note: str, rebuilt_from: str | None = None,
+            ) -> None:  # fmt: skip
     import matplotlib
 
     matplotlib.use("Agg")
@@ -545,7 +583,8 @@ def _report(rows: list[dict[str, Any]], longterm: list[dict[str, Any]], onnx: di
                 ax.annotate(
                     f"{r['m_per_px']} m/px", (r["ms_per_frame_1080p"], r["ap_all"]), fontsize=7
                 )
-        ax.set_xlabel("time per 1920x1080 frame, ms (2 threads)")
+        ax.set_xscale("log")
+        ax.set_xlabel("time per 1920x1080 frame, ms (2 threads, log scale)")
         ax.set_ylabel("AP (hit within 1 m)")
         ax.set_title(f"{cls}s, held-out world {TEST_WORLD}")
         ax.set_ylim(0, 1)
@@ -559,6 +598,7 @@ def _report(rows: list[dict[str, Any]], longterm: list[dict[str, Any]], onnx: di
     out = write_results(
         "detect", quick=quick, targets=targets, rows=rows, long_term=longterm,
         fps_1080p_by_backend=onnx, sdd_real_image=sdd, general_purpose=gp_note,
+        **({"rebuilt_from_log": rebuilt_from} if rebuilt_from else {}),
         tuned_on=f"world seed {TRAIN_WORLD} (flights 1, 2)",
         reported_on=f"world seed {TEST_WORLD} (flight seed 5)", total_s=round(total_s, 1),
     )  # fmt: skip

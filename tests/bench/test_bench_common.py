@@ -26,6 +26,10 @@ ROOT = Path(__file__).resolve().parents[2]
         (2.9, 3.0, ">=", False),
         (11, 11, "==", True),
         (10, 11, "==", False),
+        (0.1, 0.0, ">", True),
+        (0.0, 0.0, ">", False),
+        (-0.1, 0.0, "<", True),
+        (0.0, 0.0, "<", False),
     ],
 )
 def test_target_met_for_each_compare_kind(
@@ -47,7 +51,7 @@ def test_target_compares_at_most_by_default() -> None:
     assert target("x", 2.5, 2.0, "s")["met"] is False
 
 
-@pytest.mark.parametrize("compare", ["<", "=", "!=", "ge"])
+@pytest.mark.parametrize("compare", ["=<", "=", "!=", "ge"])
 def test_target_refuses_an_unknown_compare(compare: str) -> None:
     with pytest.raises(ValueError, match="compare must be one of"):
         target("x", 1.0, 1.0, "u", compare)
