@@ -546,15 +546,15 @@ def cmd_train(a: argparse.Namespace) -> dict[str, Any]:
     t0 = time.perf_counter()
     full_ap = evaluate(model, images[n_tr:], boxes[va], box_image[va] - n_tr, a.hit_px)
     eval_s += time.perf_counter() - t0
+    fpn = p.arch != "frcnn_mobilenet"
     metrics = {
-        "model": f"{p.arch}_resnet18_fpn" if p.arch != "frcnn_mobilenet" else p.arch,
-        "params": n_params, "config": asdict(p), "pyramid_layers": list(p.pyramid()),
+        "model": f"{p.arch}_resnet18_fpn" if fpn else p.arch, "params": n_params,
+        "config": asdict(p), "pyramid_layers": list(p.pyramid()) if fpn else None,
         "val_ap": history, "best_val_ap": round(best_ap, 4),
         "best_val_ap_all_held_out": round(full_ap, 4), "val_images": len(val_pick),
         "held_out_images": n_val, "steps": steps, "train_seconds": round(train_s, 1),
         "eval_seconds": round(eval_s, 1), "budget_s": a.budget_s, "clock": a.clock,
-        "threads": a.threads,
-        "seed": a.seed, "hit_px": a.hit_px,
+        "threads": a.threads, "seed": a.seed, "hit_px": a.hit_px,
     }  # fmt: skip
     (a.out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n", encoding="utf-8")
     return {k: v for k, v in metrics.items() if k not in ("config", "val_ap")}

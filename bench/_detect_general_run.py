@@ -123,7 +123,11 @@ def training_npz(
 #: flights over world seed 7 (never the reported worlds): FCOS (ResNet-18 FPN) on 256 px
 #: crops reached 0.970 (pedestrians) and 0.977 (cars) in 360 s of CPU, where 384 px crops
 #: gave 0.964, the input upscaled twice 0.944, and RetinaNet 0.764 (pedestrians).
-GENERAL_ARGS = ("--arch", "fcos", "--crop-px", "256")
+#: ``--jitter`` (our trainer's scale, colour, blur and noise) was the script's default when
+#: the committed full run trained (13:56 UTC); it is off by default since 906aa8f, and
+#: ``_detect_general_data.GENERAL_TRAIN_ARGS`` (RetinaNet for cars) came later still: neither
+#: is in a full run yet, so this keeps what produced bench/results/detect.json.
+GENERAL_ARGS = ("--arch", "fcos", "--crop-px", "256", "--jitter")
 
 
 def train(data: Path, out: Path, budget_s: float, seed: int = 0) -> dict[str, Any]:

@@ -201,7 +201,7 @@ def _run(*args: str) -> dict[str, Any]:
 
 
 def test_trains_and_finds_squares(tmp_path: Path) -> None:
-    """Trained 20 s from scratch on 24 noise images, it finds held-out squares (AP > 0.5)."""
+    """Trained 20 s from scratch on 24 noise images, it finds held-out squares (AP > 0.8)."""
     why = _tv_ready()
     if why is not None:
         pytest.skip(why)
@@ -210,7 +210,7 @@ def test_trains_and_finds_squares(tmp_path: Path) -> None:
     np.savez(tmp_path / "test.npz", **test)
     res = _run(
         "train", "--data", str(tmp_path / "train.npz"), "--out", str(tmp_path / "m"),
-        "--budget-s", "20", "--seed", "0", "--threads", "1", "--crop-px", "128",
+        "--budget-s", "20", "--clock", "cpu", "--seed", "0", "--threads", "1", "--crop-px", "128",
         "--eval-every-s", "10", "--val-images", "0",
     )  # fmt: skip
     metrics = json.loads((tmp_path / "m" / "metrics.json").read_text())
@@ -231,7 +231,7 @@ def test_trains_and_finds_squares(tmp_path: Path) -> None:
         d["frame_idx"], pred_xy, d["score"], test["box_image"],
         general.box_centres(test["boxes"]), hit_px=4.0,
     )  # fmt: skip
-    assert ap > 0.5
+    assert ap > 0.8
     t = _run("time", "--model", str(tmp_path / "m"), "--data", str(tmp_path / "test.npz"),
              "--n", "2", "--threads", "1")  # fmt: skip
     assert float(t["fps_1080p"]) > 0
