@@ -323,7 +323,9 @@ def load(model_dir: Path) -> tuple[Any, GeneralParams]:
     p = GeneralParams(**d)
     model = build(p)
     model.load_state_dict(blob["state_dict"])
-    return model.eval(), p
+    # oneDNN's convolutions run faster on channels-last weights at inference (training steps
+    # do not); the detections are the same.
+    return model.to(memory_format=torch.channels_last).eval(), p
 
 
 # ------------------------------------------------------------------ data
