@@ -50,7 +50,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -158,7 +158,6 @@ class GeneralParams:
     object_crops: float = 0.5
     jitter: bool = False
     detections_per_img: int = 300
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHS:
@@ -316,7 +315,9 @@ def load(model_dir: Path) -> tuple[Any, GeneralParams]:
     if not path.is_file():
         raise FileNotFoundError(f"expected a model at {path}, got a missing path")
     blob = torch.load(path, map_location="cpu", weights_only=True)
-    d = dict(blob["params"])
+    # Fields this version knows (a model saved by an older one may carry others).
+    known = {f.name for f in fields(GeneralParams)}
+    d = {k: v for k, v in blob["params"].items() if k in known}
     for k in ("layers", "image_mean", "image_std"):
         if d.get(k) is not None:
             d[k] = tuple(d[k])
