@@ -54,9 +54,20 @@ def test_sigint_during_simulate_leaves_no_flight_directory(tmp_path) -> None:  #
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
+    # A shell starts background jobs with SIGINT ignored, and the child would inherit that
+    # (Ctrl-C must not reach a background job): a launcher gives it the default, as a
+    # terminal's foreground command has, then execs the command (the default survives
+    # exec). Not preexec_fn: forking a process with threads (an xdist worker after the
+    # browser tests) and running Python before exec can deadlock the child.
+    launcher = (
+        "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+        "os.execv(sys.executable, [sys.executable, *sys.argv[1:]])"
+    )
     proc = subprocess.Popen(
         [
             sys.executable,
+            "-c",
+            launcher,
             "-m",
             "skyquery.cli.entry",
             "simulate",
@@ -74,10 +85,6 @@ def test_sigint_during_simulate_leaves_no_flight_directory(tmp_path) -> None:  #
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        # A shell starts background jobs with SIGINT ignored, and the child would inherit
-        # that (Ctrl-C must not reach a background job): give it the default, as a
-        # terminal's foreground command has.
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 60
     # Wait until the flight is being written (its hidden folder exists), then interrupt.
