@@ -44,10 +44,10 @@ TV_PYTHON = ROOT / ".venv-tv" / "bin" / "python"
 GENERAL = ROOT / "bench" / "_detect_general.py"
 #: Extra ``train`` arguments per class: FCOS finds the 8 px pedestrians on its stride-4 level,
 #: where RetinaNet's anchors of the box size overlap them too little; on 47 px cars
-#: RetinaNet does better.
+#: RetinaNet does better, and the scale and colour jitter helps it (it slows pedestrians).
 GENERAL_TRAIN_ARGS: dict[str, tuple[str, ...]] = {
     "pedestrian": ("--arch", "fcos"),
-    "car": ("--arch", "retinanet"),
+    "car": ("--arch", "retinanet", "--jitter"),
 }
 
 
