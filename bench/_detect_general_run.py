@@ -15,7 +15,6 @@ bench/detect.py times ours.
 
 from __future__ import annotations
 
-import json
 import subprocess
 import tempfile
 from collections.abc import Mapping
@@ -25,7 +24,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from _detect_general_data import general_npz
+from _detect_general_data import general_npz, read_detections, run_general
 
 ROOT = Path(__file__).resolve().parents[1]
 TV_PYTHON = ROOT / ".venv-tv" / "bin" / "python"
@@ -44,18 +43,6 @@ def available() -> str | None:
     if r.returncode:
         return f"{TV_PYTHON} cannot import torchvision: {r.stderr.strip().splitlines()[-1:]}"
     return None
-
-
-def _call(*args: str) -> dict[str, Any]:
-    """Run one command of the script; its last stdout line is its JSON result."""
-    r = subprocess.run(
-        [str(TV_PYTHON), str(SCRIPT), *args], capture_output=True, text=True, check=False
-    )
-    if r.returncode:
-        tail = (r.stderr.strip().splitlines() or ["(no output)"])[-1]
-        raise RuntimeError(f"_detect_general.py {args[0]} failed: {tail}")
-    out: dict[str, Any] = json.loads(r.stdout.strip().splitlines()[-1])
-    return out
 
 
 def inpaint_zones(image: np.ndarray, zones_px: np.ndarray) -> np.ndarray:
@@ -134,7 +121,7 @@ def train(data: Path, out: Path, budget_s: float, seed: int = 0) -> dict[str, An
     """Train from scratch for ``budget_s`` seconds of the process's CPU time on one thread
     (ours gets the same number of wall-clock seconds, so on a busy machine the baseline gets
     the larger share)."""
-    return _call(
+    return run_general(
         "train", "--data", str(data), "--out", str(out), "--budget-s", str(budget_s),
         "--seed", str(seed), "--threads", "1", "--clock", "cpu", *GENERAL_ARGS,
     )  # fmt: skip
@@ -144,14 +131,10 @@ def detect(model: Path, flight: Path, cls: str, work: Path) -> dict[str, np.ndar
     """Detections of every frame of ``flight`` as bench/detect.py's detection columns."""
     data = general_npz([flight], cls, work / f"{flight.name}_{cls}_test.npz")
     dets = work / f"{flight.name}_{cls}_dets.npz"
-    _call("detect", "--model", str(model), "--data", str(data), "--out", str(dets),
-          "--threads", "2")  # fmt: skip
+    run_general("detect", "--model", model, "--data", data, "--out", dets, "--threads", "2")
     with np.load(dets) as d:
-        return {
-            "frame_idx": d["frame_idx"].astype(np.int64),
-            "xmin_px": d["x0"], "ymin_px": d["y0"], "xmax_px": d["x1"], "ymax_px": d["y1"],
-            "score": d["score"], "seconds": np.float64(d["seconds"]),
-        }  # fmt: skip
+        seconds = np.float64(d["seconds"])
+    return {**read_detections(dets), "seconds": seconds}
 
 
 def fps_1080p(model: Path, flight: Path, cls: str, work: Path, n: int = 16) -> float:
@@ -160,8 +143,8 @@ def fps_1080p(model: Path, flight: Path, cls: str, work: Path, n: int = 16) -> f
     if not data.is_file():
         general_npz([flight], cls, data)
     runs = [
-        _call("time", "--model", str(model), "--data", str(data), "--n", str(n),
-              "--threads", "2")["fps_1080p"]
+        run_general("time", "--model", model, "--data", data, "--n", str(n),
+                    "--threads", "2")["fps_1080p"]
         for _ in range(TIMING_REPEATS)
     ]  # fmt: skip
     return float(max(runs))

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skyquery.detect.train import in_zones
 from skyquery.sim.drone import Route
 from skyquery.sim.world import World, WorldParams
 from skyquery.sim.worldfile import load_world
@@ -202,8 +203,4 @@ def aukerman_world(work: Path) -> World | None:
 
 def baked_mask(xy: np.ndarray) -> np.ndarray:
     """True for (N, 2) local points within :data:`BAKED_RADIUS_M` of a baked-in car."""
-    b = baked_cars_xy()
-    if not len(xy):
-        return np.zeros(0, bool)
-    d = np.hypot(xy[:, None, 0] - b[None, :, 0], xy[:, None, 1] - b[None, :, 1])
-    return np.asarray((d <= BAKED_RADIUS_M).any(axis=1), bool)
+    return in_zones(np.asarray(xy, np.float64).reshape(-1, 2), auk_zones_m())
