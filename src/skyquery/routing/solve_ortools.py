@@ -20,7 +20,7 @@ arc cost is the scaled distance, which only breaks ties between equal prizes (se
 Optionally the search starts from given routes (``initial``, e.g. PyVRP's), read with
 ``ReadAssignmentFromRoutes``; the ``"best"`` solver uses that.
 
-Each search runs in a forked child that is killed at a hard deadline (``deadline_s``,
+Each search runs in a worker process that is killed at a hard deadline (``deadline_s``,
 :mod:`skyquery.routing.watchdog`), because OR-Tools can loop forever inside a
 local-search operator. A stopped start gives no routes; the other starts and the
 insertion pass still make the plan.
@@ -31,6 +31,7 @@ What each of these measured, and what did not help: ``docs/routing.md``.
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import numpy as np
 from ortools.constraint_solver import pywrapcp, routing_enums_pb2
@@ -123,19 +124,20 @@ def solve_ortools(
 def _guarded_search(
     sp: ScaledProblem, strategy: str, limit_s: float, initial: list[list[int]] | None
 ) -> list[list[int]]:
-    """:func:`_search` in a child process that is killed ``deadline_s(limit_s)`` later.
+    """:func:`_search` in a worker process that is killed ``deadline_s(limit_s)`` later.
 
     OR-Tools can loop forever inside a local-search operator (see
     :mod:`skyquery.routing.watchdog`); a search that overruns gives no routes, and the
     other starts and :func:`insert_remaining` still make the plan.
     """
-    routes = run_with_deadline(lambda: _search(sp, strategy, limit_s, initial), deadline_s(limit_s))
+    job = partial(_search, sp, strategy, limit_s, initial)
+    routes = run_with_deadline(job, deadline_s(limit_s))
     return routes if routes is not None else [[] for _ in range(sp.n_drones)]
 
 
 def deadline_s(limit_s: float) -> float:
     """How long a search with a ``limit_s`` budget may take before it is stopped: the
-    budget, plus half of it and 0.5 s for the model build and the fork."""
+    budget, plus half of it and 0.5 s for the model build and the pickles."""
     return max(limit_s, 0.0) * 1.5 + 0.5
 
 
