@@ -5,9 +5,11 @@ Each run is ``skyquery loop`` in process (:func:`skyquery.pipeline.loop.run_loop
 simulated drones over the simulated city (world seed 0) running ``parking.sky``, a fresh
 store and folder. With video off, detections are the simulator's true objects with noise
 (every flight still flown over MAVLink); with video on, each flight's 960 x 540 video is
-rendered at 5 fps on landing and goes through ingest, the fast alignment and a registered
-car detector (the classical background-subtraction baseline here: no training, the cost
-per frame of a detector without the network's) before the program's update.
+rendered on landing (at 5 fps unless a run says otherwise) and goes through ingest, the fast
+alignment and the registered car detector: the trained change-aware model of ``make models``
+(:func:`skyquery.detect.demo.demo_models`, cached under ``models/``), and in one run the
+classical background-subtraction baseline for the cost per frame of a detector without the
+network. Each run also reports the parking program's spots F1 against the simulator's truth.
 
 The vehicles' clock runs at the speed-up whatever the loop does, so simulated seconds per
 wall second equal the speed-up as long as the loop keeps up; what the speed-up costs is
@@ -17,13 +19,17 @@ wall second, missions flown and failed, and the share of wall time spent flying 
 is processing, with the drones charging on their pads). A run "holds" a speed-up when no
 mission failed.
 
-Targets: video off, the highest speed-up held >= 20x; video on, the highest held >= 1x
-(the issue's 1x on 2 cores; reported with the speed-ups tried).
+Targets: video off, the highest speed-up held >= 20x; video on (trained detector, 5 fps),
+the highest held >= 1x (the issue's 1x on 2 cores; reported with the speed-ups tried). The
+frame-rate sweep runs at 4x: a frame rate held at 4x is held at 1x, which has four times the
+wall time per simulated second, so the highest one held is a lower bound on the issue's
+"highest frame rate at 1x" (measured at 4x so that the sweep fits in half an hour).
 
-Usage: ``python bench/loop.py [--quick]`` (``--quick``: 2 rounds of 60 s routes per
-speed-up; the full run: 3 rounds of 180 s routes at 20x and 40x with video off, one
-round at 2x and 4x with video on). Writes bench/results/loop.json and
-loop.png.
+Usage: ``python bench/loop.py [--quick]`` (``--quick``: 2 rounds of 60 s routes with video
+off at 20x, one round with video on at 2x; the full run: 3 rounds of 180 s routes at 20x and
+40x with video off; one round each with video on: the trained model at 5 fps and 2x, 4x,
+and at 10 and 20 fps and 4x, the background baseline at 5 fps and 4x). Writes
+bench/results/loop.json and loop.png.
 
 **The scheduling comparison** (``python bench/loop.py --schedule [--quick] [--days D]``):
 the paper's scheduling result through the real loop instead of the scheduling simulation.
@@ -70,28 +76,45 @@ FORECAST_LINE = "rates, counts = ForecastRates(raw, SimpleGaussian)"
 DAY_S = 86400.0
 
 
-def bg_model_store(store: Path, root: Path) -> None:
-    """Register the background-subtraction car detector as ``car_model`` in ``store``."""
-    from skyquery.detect.baselines import background_model
+#: The car detectors a video-on run can register as ``car_model``.
+DETECTORS = ("trained", "background")
+
+
+def car_model_dir(detector: str, root: Path) -> Path:
+    """The model directory of ``detector``: the demo's trained car model (trained once and
+    cached under ``models/``), or the background-subtraction baseline written into ``root``."""
+    if detector == "trained":
+        from skyquery.detect.demo import demo_models
+
+        return demo_models(ROOT / "models")["car"]
+    if detector == "background":
+        from skyquery.detect.baselines import background_model
+
+        return background_model(root / "bg-car", "car", (4.5, 1.9), 0.3)
+    raise SystemExit(f"expected a detector in {DETECTORS}, got {detector!r}")
+
+
+def register_car_model(store: Path, model: Path) -> None:
+    """Register ``model`` as ``car_model`` in ``store``."""
     from skyquery.store import Catalog
     from skyquery.store.models import register_model
 
-    model = background_model(root / "bg-car", "car", (4.5, 1.9), 0.3)
     with Catalog.open(store) as cat:
         register_model(cat, "car_model", model, "car")
 
 
-def one_run(video: bool, speedup: float, rounds: int, route_s: float) -> dict[str, Any]:
+def one_run(video: bool, speedup: float, rounds: int, route_s: float, fps: float = 5.0,
+            detector: str = "trained") -> dict[str, Any]:  # fmt: skip
     """One loop, in a fresh folder; its figures."""
     with tempfile.TemporaryDirectory(prefix="bench-loop-") as tmp:
         root = Path(tmp)
         store = root / "s.duckdb"
         models = {"car_model": "groundtruth"}
         if video:
-            bg_model_store(store, root)
+            register_car_model(store, car_model_dir(detector, root))
             models = {"car_model": "car_model"}
         p = LoopParams(drones=3, rounds=rounds, speedup=speedup, video=video, models=models,
-                       max_route_s=route_s, fps=5.0, video_scale=0.5)  # fmt: skip
+                       max_route_s=route_s, fps=fps, video_scale=0.5)  # fmt: skip
         t0 = time.monotonic()
         s = run_loop(store, root / "loop", p)
         wall = time.monotonic() - t0
@@ -99,6 +122,8 @@ def one_run(video: bool, speedup: float, rounds: int, route_s: float) -> dict[st
     fly = sum(r.get("fly_wall_s", 0.0) for r in st["rounds"])
     return {
         "video": video,
+        "detector": detector if video else "groundtruth",
+        "fps": fps if video else None,
         "speedup": speedup,
         "rounds": s.rounds,
         "flights": s.flights,
@@ -110,7 +135,15 @@ def one_run(video: bool, speedup: float, rounds: int, route_s: float) -> dict[st
         "sim_per_wall": s.sim_s / wall,
         "fly_share": fly / wall if wall > 0 else 0.0,
         "held": not s.failed_missions and s.flights >= 3 * s.rounds,
+        "spots_f1": s.spots_f1,
     }
+
+
+def run_label(r: dict[str, Any]) -> str:
+    """``video off, 20x`` or ``trained, 5 fps, 4x``."""
+    if not r["video"]:
+        return f"video off, {r['speedup']:g}x"
+    return f"{r['detector']}, {r['fps']:g} fps, {r['speedup']:g}x"
 
 
 def plot(runs: list[dict[str, Any]], path: Path) -> None:
@@ -119,13 +152,13 @@ def plot(runs: list[dict[str, Any]], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 3.8))
-    labels = [f"{'video' if r['video'] else 'no video'}\n{r['speedup']:g}x" for r in runs]
+    fig, ax = plt.subplots(figsize=(9, 4.2))
+    labels = [run_label(r).replace(", ", "\n") for r in runs]
     colours = ["tab:green" if r["held"] else "tab:red" for r in runs]
     ax.bar(range(len(runs)), [r["sim_per_wall"] for r in runs], color=colours)
     ax.axhline(20.0, color="k", ls="--", lw=1, label="target, video off (20x)")
     ax.axhline(1.0, color="grey", ls=":", lw=1, label="real time")
-    ax.set_xticks(range(len(runs)), labels)
+    ax.set_xticks(range(len(runs)), labels, fontsize=7)
     ax.set_ylabel("simulated s per wall s")
     ax.set_title("Closed loop, 3 drones (green: no mission failed)")
     ax.legend(fontsize=8)
@@ -326,26 +359,41 @@ def main() -> None:
         return
     rounds, route_s = (2, 60.0) if args.quick else (3, 180.0)
     off = (20.0,) if args.quick else (20.0, 40.0)
-    on = (2.0,) if args.quick else (2.0, 4.0)
+    # Video on: (detector, fps, speed-up), one round each.
+    on = [("trained", 5.0, 2.0)] if args.quick else [
+        ("trained", 5.0, 2.0), ("trained", 5.0, 4.0), ("trained", 10.0, 4.0),
+        ("trained", 20.0, 4.0), ("background", 5.0, 4.0)]  # fmt: skip
     runs = [one_run(False, s, rounds, route_s) for s in off]
-    runs += [one_run(True, s, 1, route_s) for s in on]
+    runs += [one_run(True, s, 1, route_s, fps=f, detector=d) for d, f, s in on]
     table = Table(title="bench/loop: the closed loop, 3 drones")
-    for col in ("video", "speed-up", "rounds", "flights", "failed", "sim s", "wall s",
-                "sim/wall", "flying share"):  # fmt: skip
+    for col in ("run", "rounds", "flights", "failed", "sim s", "wall s", "sim/wall",
+                "flying share", "spots F1"):  # fmt: skip
         table.add_column(col)
     for r in runs:
-        table.add_row("on" if r["video"] else "off", f"{r['speedup']:g}", f"{r['rounds']}",
-                      f"{r['flights']}", f"{len(r['failed'])}", f"{r['sim_s']:.0f}",
-                      f"{r['wall_s']:.0f}", f"{r['sim_per_wall']:.1f}",
-                      f"{r['fly_share']:.0%}")  # fmt: skip
+        f1 = "-" if r["spots_f1"] is None else f"{r['spots_f1']:.3f}"
+        table.add_row(run_label(r), f"{r['rounds']}", f"{r['flights']}", f"{len(r['failed'])}",
+                      f"{r['sim_s']:.0f}", f"{r['wall_s']:.0f}", f"{r['sim_per_wall']:.1f}",
+                      f"{r['fly_share']:.0%}", f1)  # fmt: skip
     Console().print(table)
     held_off = [r["sim_per_wall"] for r in runs if not r["video"] and r["held"]]
-    held_on = [r["sim_per_wall"] for r in runs if r["video"] and r["held"]]
+    trained5 = [r for r in runs if r["video"] and r["detector"] == "trained" and r["fps"] == 5.0]
+    held_on = [r["sim_per_wall"] for r in trained5 if r["held"]]
+    fps_held = [r["fps"] for r in runs if r["video"] and r["detector"] == "trained"
+                and r["speedup"] >= 4.0 and r["held"]]  # fmt: skip
     targets = [
         target("video off: sim s per wall s, held", max(held_off, default=0.0), 20.0, "x", ">="),
-        target("video on: sim s per wall s, held", max(held_on, default=0.0), 1.0, "x", ">="),
+        target(
+            "video on, trained car model at 5 fps: sim s per wall s, held",
+            max(held_on, default=0.0),
+            1.0,
+            "x",
+            ">=",
+        ),
     ]
-    out = write_results("loop", quick=args.quick, targets=targets, runs=runs)
+    extra = {"highest_fps_held_at_4x": max(fps_held, default=None),
+             "fps_note": "the trained model's highest frame rate held at 4x, a lower bound on "
+                         "the highest held at 1x"}  # fmt: skip
+    out = write_results("loop", quick=args.quick, targets=targets, runs=runs, **extra)
     plot(runs, results_path("loop", ".png"))
     print(f"wrote {out}")
 
