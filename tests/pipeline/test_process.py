@@ -138,6 +138,8 @@ def test_process_equals_the_stages_run_one_by_one(
     assert b.pop("stages") == [(f"f{k}", s, key) for k in range(3) for s, key in marks]
     assert len(a["detections"]) > 100 and len(a["frames"]) == 60
     assert a == b
+    # The detection jobs' parts were read into the store and removed, folder and all.
+    assert not (tmp_path / ".process.duckdb.spill").exists()
 
 
 def test_a_second_run_finds_everything_done(

@@ -12,9 +12,11 @@ The stages, per flight, in order:
    co-registration), so a region's alignments form a chain; regions are independent;
 3. **detect**: every registered detector a program names (``ObjectDetection(Video,
    'NAME')``, through ``--model`` aliases), on the flight's frames with the alignment's
-   estimated poses; one model's rows and its mark commit as one
-   (:func:`skyquery.store.stages.commit_detections`). Detection of a flight starts as soon
-   as it is aligned, beside the next alignment;
+   estimated poses. A job writes its detections in parts of :data:`PART_FRAMES` frames
+   beside the store and returns their paths, so memory holds one part on any flight; one
+   model's parts and its mark commit as one transaction
+   (:func:`skyquery.store.stages.commit_detection_parts`). Detection of a flight starts as
+   soon as it is aligned, beside the next alignment;
 4. **engine**: the programs' incremental update over every flight whose stages are all done
    (:func:`skyquery.pipeline.context.run_store`: outputs and operator state together).
 
@@ -33,7 +35,9 @@ on, and their rows are as they would be without it.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import shutil
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,7 +57,7 @@ from skyquery.store import Catalog, ingest_flight_dir
 from skyquery.store.catalog import check_store_path
 from skyquery.store.groups import load_groups
 from skyquery.store.models import registered_models
-from skyquery.store.stages import commit_alignment, commit_detections, done
+from skyquery.store.stages import commit_alignment, commit_detection_parts, done
 
 #: The stages, in order; a progress callback gets one of these names.
 STAGES = ("ingest", "align", "detect", "engine")
@@ -174,23 +178,93 @@ def align_job(
     return res.table, None if res.groups is None else res.groups.to_columns()
 
 
+#: Frames of detections per part that a detection job writes (see :func:`detect_job`).
+PART_FRAMES = 256
+
+
 def detect_job(
     root: str,
     frames: FramesTable,
     model_dir: str,
     batch: int,
     sample_fps: float | None,
-    min_score: float | None = None,
-) -> dict[str, Any]:
-    """One model's detections of a flight (the store's columns), placed with ``frames``;
-    with ``min_score``, only the peaks scoring at least that."""
-    from skyquery.detect.infer import PeakParams, detect_flight, load_detector, store_columns
+    min_score: float | None,
+    spill_dir: str,
+    part_frames: int = PART_FRAMES,
+) -> list[str]:
+    """One model's detections of a flight, placed with ``frames``, written into
+    ``spill_dir`` in parts of ``part_frames`` frames; the parts' paths, in order.
+
+    The job holds one part in memory, whatever the flight's length, and returns only
+    paths, so that a pool worker or a Ray task sends no detections back; the writer reads
+    the parts one at a time (:func:`read_part`) into one transaction. ``spill_dir`` must
+    be a folder both can reach (on a cluster, shared disk, as the flights are). With
+    ``min_score``, only the peaks scoring at least that. At least one part is written,
+    empty when nothing was detected.
+    """
+    import numpy as np
+
+    from skyquery.detect.infer import (
+        PeakParams,
+        concat_columns,
+        iter_detect_flight,
+        load_detector,
+        store_columns,
+    )
 
     peaks = None if min_score is None else PeakParams(min_score=min_score)
     det = load_detector(model_dir, threads=1, peaks=peaks)
-    cols = detect_flight(read_flight_dir(root), frames, det, batch_size=batch,
-                         sample_fps=sample_fps)  # fmt: skip
-    return store_columns(cols)
+    out = Path(spill_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for old in out.glob("part-*.npz"):  # a killed earlier attempt's parts
+        old.unlink()
+    paths: list[str] = []
+    pending: list[dict[str, Any]] = []
+    frames_in = 0
+
+    def count(n: int) -> None:
+        nonlocal frames_in
+        frames_in += n
+
+    def flush() -> None:
+        nonlocal frames_in
+        cols = store_columns(concat_columns(pending))
+        path = out / f"part-{len(paths):05d}.npz"
+        # Strings as fixed-width unicode, so the part loads without pickle.
+        arrays: dict[str, Any] = {}
+        for k, v in cols.items():
+            a = np.asarray(v)
+            arrays[k] = a.astype(str) if a.dtype == object else a
+        np.savez(path, **arrays)
+        paths.append(str(path))
+        pending.clear()
+        frames_in = 0
+
+    for part in iter_detect_flight(read_flight_dir(root), frames, det, batch_size=batch,
+                                   sample_fps=sample_fps, on_frame=count):  # fmt: skip
+        pending.append(part)
+        if frames_in >= part_frames:
+            flush()
+    if pending or not paths:
+        flush()
+    return paths
+
+
+def read_part(path: str | Path) -> dict[str, Any]:
+    """A part written by :func:`detect_job`, as the store's detection columns."""
+    import numpy as np
+
+    with np.load(path, allow_pickle=False) as z:
+        return {k: (z[k].astype(object) if z[k].dtype.kind == "U" else z[k]) for k in z.files}
+
+
+def spill_dir_of(store: Path, flight_id: str, model: str) -> Path:
+    """Where the detection job of ``(flight_id, model)`` writes its parts: beside the
+    store, in a folder named by a digest of the pair (any flight id is a safe name)."""
+    import hashlib
+
+    key = hashlib.sha256(f"{flight_id}\0{model}".encode()).hexdigest()[:16]
+    return store.parent / f".{store.name}.spill" / key
 
 
 def _sim_world(seed: int) -> Any:
@@ -271,7 +345,7 @@ def process_flights(
     with Catalog.open(store) as cat:
         models = detect_models_of(project, params.models, registered_models(cat))
         _ingest(cat, outcomes, tick, one_region=project is not None)
-        _align_and_detect(cat, outcomes, params, models, executor, tick)
+        _align_and_detect(cat, store, outcomes, params, models, executor, tick)
         marks = done(cat)
         stored = [r.id for r in cat.list_flights()]
     report = ProcessReport(outcomes, models)
@@ -329,13 +403,17 @@ def _ingest(
 
 def _align_and_detect(
     cat: Catalog,
+    store: Path,
     outcomes: list[FlightOutcome],
     params: ProcessParams,
     models: tuple[str, ...],
     executor: Executor,
     tick: StageProgress,
 ) -> None:
-    """Align every ingested flight (a chain per region), detecting each once aligned."""
+    """Align every ingested flight (a chain per region), detecting each once aligned.
+
+    Detection jobs write their parts beside ``store`` (:func:`spill_dir_of`); each job's
+    folder is removed once its parts are committed or have failed."""
     marks = done(cat)
     model_dirs = registered_models(cat)
     live = [o for o in outcomes if o.ok and o.flight_id is not None]
@@ -346,7 +424,7 @@ def _align_and_detect(
     tick("align", 0, n_align)
     tick("detect", 0, n_detect)
     counts = {"align": 0, "detect": 0}
-    detections: list[tuple[FlightOutcome, str, Future]] = []
+    detections: list[tuple[FlightOutcome, str, Path, Future]] = []
 
     def step(stage: str, total: int) -> None:
         counts[stage] += 1
@@ -359,10 +437,12 @@ def _align_and_detect(
                 step("detect", n_detect)
                 continue
             table = frames if frames is not None else cat.get_frames(str(o.flight_id))
+            spill = spill_dir_of(store, str(o.flight_id), m)
             fut = executor.submit(detect_job, str(o.path.resolve()), table,
                                   str(model_dirs[m]), params.detect_batch,
-                                  params.detect_sample_fps, params.min_scores.get(m))  # fmt: skip
-            detections.append((o, m, fut))
+                                  params.detect_sample_fps, params.min_scores.get(m),
+                                  str(spill))  # fmt: skip
+            detections.append((o, m, spill, fut))
 
     # Alignments: a chain per region for the fast methods (each flight against the map
     # of the ones before it), all at once otherwise; the store is written in flight order.
@@ -392,12 +472,17 @@ def _align_and_detect(
         except SkyQueryError as e:
             o.error = f"{o.path}: alignment: {e}"
         step("align", n_align)
-    for o, m, fut in detections:
+    for o, m, spill, fut in detections:
         try:
-            cols = fut.result()
+            paths = fut.result()
             if o.ok:
-                commit_detections(cat, str(o.flight_id), m, cols)
+                parts = (read_part(p) for p in paths)
+                commit_detection_parts(cat, str(o.flight_id), m, parts)
                 o.stages["detect"] = "done"
         except SkyQueryError as e:
             o.error = o.error or f"{o.path}: detection ({m}): {e}"
+        finally:
+            shutil.rmtree(spill, ignore_errors=True)
+            with contextlib.suppress(OSError):  # the shared folder, once empty
+                spill.parent.rmdir()
         step("detect", n_detect)

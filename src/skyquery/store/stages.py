@@ -11,7 +11,7 @@ redoes exactly the stages without a mark, and nothing is written twice.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -71,9 +71,25 @@ def commit_detections(
 ) -> int:
     """One model's detections of a flight (replacing that model's earlier rows) and the
     ``('detect', model)`` mark, in one transaction; returns the rows written."""
-    n = len(detections["frame_idx"])
-    cols = {**detections, "model": np.full(n, model, dtype=object)}
+    return commit_detection_parts(cat, flight_id, model, [detections])
+
+
+def commit_detection_parts(
+    cat: Catalog, flight_id: str, model: str, parts: Iterable[Mapping[str, Any]]
+) -> int:
+    """:func:`commit_detections` from the detections in parts (read one at a time, so
+    memory holds one part), all in one transaction: a failure part-way leaves the model's
+    earlier rows and no mark. Returns the rows written."""
+    total = 0
     with cat.transaction() as cur:
-        ids = cat.put_detections(flight_id, cols, replace=True, model=model, cur=cur)
+        first = True
+        for part in parts:
+            n = len(part["frame_idx"])
+            cols = {**part, "model": np.full(n, model, dtype=object)}
+            ids = cat.put_detections(flight_id, cols, replace=first, model=model, cur=cur)
+            total += len(ids)
+            first = False
+        if first:
+            raise ValueError(f"expected at least one part of {model!r} detections, got none")
         _mark(cur, flight_id, "detect", model)
-    return len(ids)
+    return total
