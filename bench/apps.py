@@ -130,7 +130,7 @@ FAST = ChainConfig("fast", 0.25)
 #: ``--tune`` on world seed 0 (bench/results/apps_tune.json) and used on every seed.
 MIN_SCORES = {"car_model": 0.1, "ped_model": 0.2}
 #: The operating points ``--tune`` tries.
-TUNE_CAR = (0.05, 0.1, 0.15, 0.2)
+TUNE_CAR = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)
 TUNE_PED = (0.2, 0.3, 0.4)
 #: The tuning's first pass: detection only (the programs' models, nothing after them).
 DETECT_ONLY = (
@@ -522,6 +522,18 @@ def parse_args() -> argparse.Namespace:
         default=3300.0,
         help="skip grid points that would end after this many seconds",
     )
+    ap.add_argument("--car-model", type=Path, default=None,
+                    help="a car model directory in place of the demo's (e.g. bench/detect.py "
+                    "--work DIR's DIR/models/car_0.15_change-aware)")  # fmt: skip
+    ap.add_argument(
+        "--ped-model",
+        type=Path,
+        default=None,
+        help="a pedestrian model directory in place of the demo's",
+    )
+    ap.add_argument("--min-scores", default=None,
+                    help="CAR,PED: the detectors' operating points in place of MIN_SCORES "
+                    "(the values --tune chose for those models)")  # fmt: skip
     ap.add_argument("--tune", action="store_true",
                     help="choose the detectors' operating points on the first seed "
                     "(writes apps_tune.json)")  # fmt: skip
@@ -550,6 +562,12 @@ def main() -> None:
     grid += [ChainConfig("fast-no-flow", sc) for sc in scales]
     t_start = time.perf_counter()
     models = {k: Path(p) for k, p in demo_models(ROOT / "models").items()}
+    for cls, given in (("car", args.car_model), ("pedestrian", args.ped_model)):
+        if given is not None:
+            models[cls] = given.resolve()
+    if args.min_scores is not None:
+        car, ped = (float(x) for x in args.min_scores.split(","))
+        MIN_SCORES.update({"car_model": car, "ped_model": ped})
     if args.tune:
         with tempfile.TemporaryDirectory(prefix="skyquery-bench-apps-") as tmp:
             res = tune(seeds[0], s, v, models, (args.work or Path(tmp)) / "tune", con)
@@ -617,6 +635,8 @@ def main() -> None:
         "grid": [c.label for c in grid], "seeds": seeds, "report_seed": args.report_seed,
         "tuning_seed": seeds[0], "world": asdict(replace(WorldParams(), seed=-1)),
         "detector_models": {k: str(p.name) for k, p in models.items()},
+        "detector_model_dirs": {k: str(p) for k, p in models.items()},
+        "min_scores": dict(MIN_SCORES),
         "drone_hours": {"grid": grid_flights * v.flight_minutes / 60.0,
                         "fast_chain": v.flights * v.flight_minutes / 60.0,
                         "groundtruth_long": s.hours * s.n_drones},

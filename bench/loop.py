@@ -185,11 +185,20 @@ def policy_program(policy: str, folder: Path) -> Path:
     return path
 
 
+#: The comparison's survey height. The program's cells are 64 m; at 40 m the 63-degree
+#: camera sees 49 x 28 m, a third of a cell, and a visit counted 37 to 39 % of the cell's
+#: parked cars (two rounds, 31 cell visits). At 95 m it sees 117 x 66 m and a visit counted
+#: 89 to 103 % (40 visits): the counts are then measurements of the cell, as the
+#: scheduling experiment's observations are. (EU and US open-category ceiling: 120 m.)
+SCHEDULE_ALT_M = 95.0
+
+
 def schedule_params(days: float, speedup: float) -> LoopParams:
-    """The comparison's loop: 3 drones, 15-minute routes hovering 150 s per cell (video off,
-    a car counts as parked after 120 s watched), position telemetry at 2 Hz."""
+    """The comparison's loop: 3 drones at ``SCHEDULE_ALT_M``, 15-minute routes hovering
+    150 s per cell (video off, a car counts as parked after 120 s watched), position
+    telemetry at 2 Hz."""
     return LoopParams(drones=3, sim_hours=days * 24.0, speedup=speedup, max_route_s=900.0,
-                      dwell_s=150.0, telemetry_hz=2.0)  # fmt: skip
+                      dwell_s=150.0, telemetry_hz=2.0, alt_m=SCHEDULE_ALT_M)  # fmt: skip
 
 
 def schedule_run(policy: str, work: Path, days: float, speedup: float) -> str:
@@ -231,6 +240,44 @@ def run_schedule(work: Path, days: float, speedup: float) -> None:
             time.sleep(2.0)
         for f in futs.values():
             f.result()
+
+
+#: The parking program's cell (``ToMatrix(parked, Count, 64)`` in parking.sky).
+PARKING_CELL_M = 64.0
+
+
+def visit_coverage(folder: Path, st: dict[str, Any]) -> dict[str, float]:
+    """How much of a visited cell's parked cars the program counted, over the rounds.
+
+    For each round, the parking cells with a ``raw`` row in the round's time span: their
+    largest count in the round, summed, against the cars truly parked there at the round's
+    end, summed. A ratio near 1 means that a visit measures the whole cell.
+    """
+    import numpy as np
+
+    from skyquery.geo.grid import Grid
+    from skyquery.pipeline.loop_score import parking_cells, read_matrix, true_counts
+    from skyquery.pipeline.loop_truth import CityTruth
+    from skyquery.sim.world import World, WorldParams
+
+    m = read_matrix(folder / "loop" / "outputs", "raw")
+    world = World(WorldParams(seed=0))
+    city = CityTruth(world, 0)
+    grid = Grid.covering(world.bounds_m, PARKING_CELL_M)
+    parking = set(parking_cells(city, grid).tolist())
+    visits, counted, truth = 0, 0.0, 0.0
+    for r in st["rounds"]:
+        if m is None or r.get("t0_s") is None:
+            continue  # a resumed round has no start time
+        sel = (m.t >= r["t0_s"]) & (m.t <= r["t1_s"])
+        true_now = true_counts(city, grid, r["t1_s"])
+        for c in np.unique(m.cell_id[sel]).tolist():
+            if c in parking:
+                visits += 1
+                counted += float(np.nanmax(m.value[sel & (m.cell_id == c)]))
+                truth += float(true_now[c])
+    return {"cell_visits": visits, "counted": counted, "truth": truth,
+            "ratio": counted / truth if truth > 0 else float("nan")}  # fmt: skip
 
 
 def policy_series(st: dict[str, Any], start_s: float) -> dict[str, Any]:
@@ -300,17 +347,19 @@ def schedule_main(args: argparse.Namespace) -> None:
         if st is None:
             raise SystemExit(f"expected the loop state of {pol} in {work / pol}, got none")
         series[pol] = policy_series(st, start_s)
+        series[pol]["visit_coverage"] = visit_coverage(work / pol, st)
     warmup_day = 1.0 if days >= 2.0 else days / 4.0
     table = Table(title=f"bench/loop --schedule: {days:g} simulated days, 3 drones")
     for col in ("policy", "scored", "mean error", "rounds", "flights", "failed missions",
-                "sim days", "wall s"):  # fmt: skip
+                "sim days", "wall s", "visit counts / truth"):  # fmt: skip
         table.add_column(col)
     means = {}
     for pol, name in POLICIES.items():
         s = series[pol]
         means[pol] = mean_after(s["t_day"], s["error"].get(name, []), warmup_day)
         table.add_row(pol, name, f"{means[pol]:.3f}", f"{s['rounds']}", f"{s['flights']}",
-                      f"{s['failed']}", f"{s['sim_days']:.2f}", f"{s['wall_s']:.0f}")  # fmt: skip
+                      f"{s['failed']}", f"{s['sim_days']:.2f}", f"{s['wall_s']:.0f}",
+                      f"{s['visit_coverage']['ratio']:.2f}")  # fmt: skip
     Console().print(table)
     ratio = means["ForecastRates"] / means["TTLRates"]
     min_days = min(s["sim_days"] for s in series.values())
