@@ -11,7 +11,8 @@ import typer
 from skyquery.cli.progress import progress_bar
 from skyquery.errors import ParamError
 
-#: Frames between two writes of ``detect run`` into the store (all in one transaction).
+#: Frames between two writes of ``detect run`` into the store (all in one transaction);
+#: ``detect.infer.PART_FRAMES``, not imported here so that the CLI starts without OpenCV.
 WRITE_EVERY_FRAMES = 256
 
 
@@ -187,13 +188,7 @@ def register(app: typer.Typer) -> None:
 
           skyquery detect run sim-4cff3496d0 --model car_model --store project.duckdb
         """
-        from skyquery.detect.infer import (
-            PeakParams,
-            concat_columns,
-            iter_detect_flight,
-            load_detector,
-            store_columns,
-        )
+        from skyquery.detect.infer import PeakParams, iter_detect_parts, load_detector
         from skyquery.flight import read_flight_dir
         from skyquery.pipeline.context import flight_dir
         from skyquery.store import Catalog
@@ -221,30 +216,12 @@ def register(app: typer.Typer) -> None:
             n_rows = 0
             with progress_bar() as bar, cat.transaction() as cur:
                 task = bar.add_task(f"detect ({model})", total=len(frames))
-                parts: list[dict[str, np.ndarray]] = []
-                frames_in = 0
-                first = True
-
-                def flush() -> None:
-                    nonlocal first, n_rows, frames_in
-                    cols = store_columns(concat_columns(parts))
-                    cat.put_detections(flight, cols, model=model, replace=first, cur=cur)
+                parts = iter_detect_parts(fd, frames, det, batch_size=batch,
+                                          part_frames=WRITE_EVERY_FRAMES,
+                                          on_frame=lambda n: bar.advance(task, n))  # fmt: skip
+                for k, cols in enumerate(parts):
+                    cat.put_detections(flight, cols, model=model, replace=k == 0, cur=cur)
                     n_rows += len(cols["score"])
-                    first, frames_in = False, 0
-                    parts.clear()
-
-                def advance(n: int) -> None:
-                    nonlocal frames_in
-                    frames_in += n
-                    bar.advance(task, n)
-
-                for part in iter_detect_flight(fd, frames, det, batch_size=batch,
-                                               on_frame=advance):  # fmt: skip
-                    parts.append(part)
-                    if frames_in >= WRITE_EVERY_FRAMES:
-                        flush()
-                if parts or first:
-                    flush()
         typer.echo(f"{n_rows} detections of {det.info.cls} in {len(frames)} frames")
 
     @grp.command("image")

@@ -475,6 +475,46 @@ def iter_detect_flight(
     )  # fmt: skip
 
 
+#: Frames per part of :func:`iter_detect_parts`: one store write of ``detect run``, one
+#: spilled part of ``process``'s detection job.
+PART_FRAMES = 256
+
+
+def iter_detect_parts(
+    fd: Any,
+    frames: Any,
+    det: Detector,
+    *,
+    batch_size: int = 8,
+    sample_fps: float | None = None,
+    part_frames: int = PART_FRAMES,
+    on_frame: Callable[[int], None] | None = None,
+) -> Iterator[DetectionColumns]:
+    """:func:`iter_detect_flight` in the store's columns (:func:`store_columns`), one part
+    per ``part_frames`` frames or more (whole batches; the last part may hold fewer). At
+    least one part comes, empty when nothing was detected, so a writer that replaces a
+    model's rows on its first part always does."""
+    pending: list[DetectionColumns] = []
+    frames_in = 0
+    sent = False
+
+    def count(n: int) -> None:
+        nonlocal frames_in
+        frames_in += n
+        if on_frame is not None:
+            on_frame(n)
+
+    for part in iter_detect_flight(fd, frames, det, batch_size=batch_size,
+                                   sample_fps=sample_fps, on_frame=count):  # fmt: skip
+        pending.append(part)
+        if frames_in >= part_frames:
+            yield store_columns(concat_columns(pending))
+            pending.clear()
+            frames_in, sent = 0, True
+    if pending or not sent:
+        yield store_columns(concat_columns(pending))
+
+
 #: Columns of a detection result that the store's detections table does not keep.
 _NOT_STORED = ("x_m", "y_m")
 

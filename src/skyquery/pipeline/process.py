@@ -12,7 +12,7 @@ The stages, per flight, in order:
    co-registration), so a region's alignments form a chain; regions are independent;
 3. **detect**: every registered detector a program names (``ObjectDetection(Video,
    'NAME')``, through ``--model`` aliases), on the flight's frames with the alignment's
-   estimated poses. A job writes its detections in parts of :data:`PART_FRAMES` frames
+   estimated poses. A job writes its detections in parts of 256 frames
    beside the store and returns their paths, so memory holds one part on any flight; one
    model's parts and its mark commit as one transaction
    (:func:`skyquery.store.stages.commit_detection_parts`). Detection of a flight starts as
@@ -178,10 +178,6 @@ def align_job(
     return res.table, None if res.groups is None else res.groups.to_columns()
 
 
-#: Frames of detections per part that a detection job writes (see :func:`detect_job`).
-PART_FRAMES = 256
-
-
 def detect_job(
     root: str,
     frames: FramesTable,
@@ -190,10 +186,11 @@ def detect_job(
     sample_fps: float | None,
     min_score: float | None,
     spill_dir: str,
-    part_frames: int = PART_FRAMES,
+    part_frames: int | None = None,
 ) -> list[str]:
     """One model's detections of a flight, placed with ``frames``, written into
-    ``spill_dir`` in parts of ``part_frames`` frames; the parts' paths, in order.
+    ``spill_dir`` in parts of ``part_frames`` frames (default
+    :data:`skyquery.detect.infer.PART_FRAMES`); the parts' paths, in order.
 
     The job holds one part in memory, whatever the flight's length, and returns only
     paths, so that a pool worker or a Ray task sends no detections back; the writer reads
@@ -204,13 +201,7 @@ def detect_job(
     """
     import numpy as np
 
-    from skyquery.detect.infer import (
-        PeakParams,
-        concat_columns,
-        iter_detect_flight,
-        load_detector,
-        store_columns,
-    )
+    from skyquery.detect.infer import PART_FRAMES, PeakParams, iter_detect_parts, load_detector
 
     peaks = None if min_score is None else PeakParams(min_score=min_score)
     det = load_detector(model_dir, threads=1, peaks=peaks)
@@ -219,34 +210,18 @@ def detect_job(
     for old in out.glob("part-*.npz"):  # a killed earlier attempt's parts
         old.unlink()
     paths: list[str] = []
-    pending: list[dict[str, Any]] = []
-    frames_in = 0
-
-    def count(n: int) -> None:
-        nonlocal frames_in
-        frames_in += n
-
-    def flush() -> None:
-        nonlocal frames_in
-        cols = store_columns(concat_columns(pending))
-        path = out / f"part-{len(paths):05d}.npz"
+    parts = iter_detect_parts(read_flight_dir(root), frames, det, batch_size=batch,
+                              sample_fps=sample_fps,
+                              part_frames=part_frames or PART_FRAMES)  # fmt: skip
+    for k, cols in enumerate(parts):
         # Strings as fixed-width unicode, so the part loads without pickle.
         arrays: dict[str, Any] = {}
-        for k, v in cols.items():
+        for name, v in cols.items():
             a = np.asarray(v)
-            arrays[k] = a.astype(str) if a.dtype == object else a
+            arrays[name] = a.astype(str) if a.dtype == object else a
+        path = out / f"part-{k:05d}.npz"
         np.savez(path, **arrays)
         paths.append(str(path))
-        pending.clear()
-        frames_in = 0
-
-    for part in iter_detect_flight(read_flight_dir(root), frames, det, batch_size=batch,
-                                   sample_fps=sample_fps, on_frame=count):  # fmt: skip
-        pending.append(part)
-        if frames_in >= part_frames:
-            flush()
-    if pending or not paths:
-        flush()
     return paths
 
 

@@ -12,11 +12,10 @@ from __future__ import annotations
 import os
 import pickle
 import signal
-import struct
 import sys
 from typing import BinaryIO
 
-_HEADER = struct.Struct("<Q")
+from skyquery.routing.watchdog import HEADER, send_frame
 
 
 def _read_exact(stream: BinaryIO, n: int) -> bytes | None:
@@ -31,16 +30,11 @@ def _read_exact(stream: BinaryIO, n: int) -> bytes | None:
 
 def _read_frame(stream: BinaryIO) -> bytes | None:
     """The next frame's pickle, or None when the input closed."""
-    head = _read_exact(stream, _HEADER.size)
+    head = _read_exact(stream, HEADER.size)
     if head is None:
         return None
-    (n,) = _HEADER.unpack(head)
+    (n,) = HEADER.unpack(head)
     return _read_exact(stream, n)
-
-
-def _write_frame(stream: BinaryIO, data: bytes) -> None:
-    stream.write(_HEADER.pack(len(data)) + data)
-    stream.flush()
 
 
 def _run(body: bytes) -> bytes:
@@ -73,9 +67,9 @@ def main() -> None:
     sys.path[:] = [p for p in path if isinstance(p, str)]
     import skyquery.routing.solve_ortools  # noqa: F401  (the searches' module, imported once)
 
-    _write_frame(out, pickle.dumps("ready"))
+    send_frame(out, pickle.dumps("ready"))
     while (body := _read_frame(inp)) is not None:
-        _write_frame(out, _run(body))
+        send_frame(out, _run(body))
 
 
 if __name__ == "__main__":

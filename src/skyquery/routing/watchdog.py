@@ -40,7 +40,8 @@ log = logging.getLogger(__name__)
 #: How long a new worker may take to start and import its modules before the call gives up.
 START_TIMEOUT_S = 120.0
 
-_HEADER = struct.Struct("<Q")
+#: A frame's header: the length of the pickle that follows (read by the worker too).
+HEADER = struct.Struct("<Q")
 
 
 class _Worker:
@@ -68,8 +69,8 @@ class _Worker:
 
     def read_frame(self, end: float) -> object:
         """The next frame's object; TimeoutError past ``end``, EOFError if the worker died."""
-        head = self._read_exact(_HEADER.size, end)
-        (n,) = _HEADER.unpack(head)
+        head = self._read_exact(HEADER.size, end)
+        (n,) = HEADER.unpack(head)
         return pickle.loads(self._read_exact(n, end))
 
     def _read_exact(self, n: int, end: float) -> bytes:
@@ -98,7 +99,7 @@ class _Worker:
 
 def send_frame(stream: IO[bytes], data: bytes) -> None:
     """Write a pickle behind its length, and flush."""
-    stream.write(_HEADER.pack(len(data)))
+    stream.write(HEADER.pack(len(data)))
     stream.write(data)
     stream.flush()
 
